@@ -39,6 +39,8 @@ use thiserror::Error;
 use crate::signal::SignalError;
 
 pub mod file;
+mod kernels;
+mod modal;
 pub mod model;
 pub mod nonlinear;
 pub mod params;

@@ -70,6 +70,7 @@ use nalgebra::{DMatrix, Matrix3, Vector3};
 use rayon::prelude::*;
 
 use super::file::VehicleFile;
+use super::kernels::{self, madd, Isa};
 use super::params::ParamId;
 use super::sensitivity::{self, GroupDerivative};
 use super::{Vehicle, VehicleError};
@@ -336,11 +337,96 @@ pub(crate) fn check_support(file: &VehicleFile) -> Result<(), String> {
 
 /// The Van Loan integrals of `ẋ = A x + G f(σ)` with `f` a cubic in σ = (t − t_k)/h:
 /// returns `Φ = e^{Ah}` and `Γ_j = ∫₀¹ e^{Ah(1−σ)} G h σʲ dσ`, j = 0..3.
+///
+/// Evaluated by scaling and squaring: at `h' = h / 2^s` with `‖A h'‖₁ ≤ 1/2` the Taylor
+/// series `Φ = Σ (Ah')^m / m!`, `Γ_j = Σ (Ah')^m G h' j! / (m + j + 1)!` converge to
+/// rounding in at most 24 terms; then `s` doublings of the interval,
+/// `Φ(2h) = Φ(h)²` and `Γ_j(2h) = 2^{−j} [Φ(h) Γ_j(h) + Σ_{i≤j} C(j,i) Γ_i(h)]` (the two
+/// halves of the interval). This is the block-exponential of Van Loan (1978) without
+/// forming the (n + 4r)-square block matrix; test `van_loan_matches_the_block_exponential`
+/// checks it against nalgebra's Padé exponential of that matrix.
 pub(crate) fn van_loan(
     a: &DMatrix<f64>,
     g: &DMatrix<f64>,
     h: f64,
 ) -> Result<(DMatrix<f64>, [DMatrix<f64>; 4]), VehicleError> {
+    let n = a.nrows();
+    if a.iter().chain(g.iter()).any(|v| !v.is_finite()) || !h.is_finite() {
+        return Err(VehicleError::Model("non-finite model matrices".into()));
+    }
+    let norm1 = (0..n)
+        .map(|c| (0..n).map(|r| a[(r, c)].abs()).sum::<f64>())
+        .fold(0.0, f64::max)
+        * h;
+    let mut s = 0u32;
+    while norm1 / f64::from(2u32.pow(s.min(30))) > 0.5 && s < 60 {
+        s += 1;
+    }
+    let hs = h / 2f64.powi(s as i32);
+    let ah = a * hs;
+    // Taylor terms: T_m = (Ah)^m; Φ = Σ T_m / m!, Γ_j = Σ T_m G h j!/(m+j+1)!.
+    let gh = g * hs;
+    let mut phi = DMatrix::identity(n, n);
+    let fact = [1.0, 1.0, 2.0, 6.0];
+    let mut gam: [DMatrix<f64>; 4] =
+        std::array::from_fn(|j| &gh / ((1..=j + 1).product::<usize>() as f64) * fact[j]);
+    let mut term = DMatrix::identity(n, n); // (Ah)^m / m!
+    let mut tg = gh.clone(); // (Ah)^m G h
+    let mut mfact = 1.0; // m!
+    for m in 1..=30usize {
+        term = &ah * &term / m as f64;
+        tg = &ah * &tg;
+        mfact *= m as f64;
+        phi += &term;
+        let mut small = term.amax() <= 1e-18 * phi.amax();
+        for (j, gj) in gam.iter_mut().enumerate() {
+            // j! / (m + j + 1)!
+            let c = fact[j] / ((m + 1..=m + j + 1).map(|x| x as f64).product::<f64>() * mfact);
+            let add = &tg * c;
+            small &= add.amax() <= 1e-18 * gj.amax().max(f64::MIN_POSITIVE);
+            *gj += add;
+        }
+        if small {
+            break;
+        }
+    }
+    for _ in 0..s {
+        let binom = [
+            [1.0, 0.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0, 0.0],
+            [1.0, 2.0, 1.0, 0.0],
+            [1.0, 3.0, 3.0, 1.0],
+        ];
+        let next: [DMatrix<f64>; 4] = std::array::from_fn(|j| {
+            let mut acc = &phi * &gam[j];
+            for (i, gi) in gam.iter().enumerate().take(j + 1) {
+                acc += gi * binom[j][i];
+            }
+            acc / f64::from(1u32 << j)
+        });
+        gam = next;
+        phi = &phi * &phi;
+    }
+    if phi
+        .iter()
+        .chain(gam.iter().flat_map(|m| m.iter()))
+        .any(|v| !v.is_finite())
+    {
+        return Err(VehicleError::Model(
+            "matrix exponential overflowed (model too fast for the sample rate)".into(),
+        ));
+    }
+    Ok((phi, gam))
+}
+
+/// The reference evaluation of [`van_loan`]: nalgebra's Padé exponential of the
+/// (n + 4r)-square Van Loan block matrix.
+#[cfg(test)]
+pub(crate) fn van_loan_block(
+    a: &DMatrix<f64>,
+    g: &DMatrix<f64>,
+    h: f64,
+) -> (DMatrix<f64>, [DMatrix<f64>; 4]) {
     let n = a.nrows();
     let r = g.ncols();
     let size = n + 4 * r;
@@ -352,19 +438,11 @@ pub(crate) fn van_loan(
             big[(n + blk * r + i, n + (blk + 1) * r + i)] = 1.0;
         }
     }
-    if big.iter().any(|v| !v.is_finite()) {
-        return Err(VehicleError::Model("non-finite model matrices".into()));
-    }
     let ex = big.exp();
-    if ex.iter().any(|v| !v.is_finite()) {
-        return Err(VehicleError::Model(
-            "matrix exponential overflowed (model too fast for the sample rate)".into(),
-        ));
-    }
     let fact = [1.0, 1.0, 2.0, 6.0];
     let phi = ex.view((0, 0), (n, n)).into_owned();
     let gam = std::array::from_fn(|j| ex.view((0, n + j * r), (n, r)).into_owned() * fact[j]);
-    Ok((phi, gam))
+    (phi, gam)
 }
 
 /// Tap weights of the three interval kinds (first, interior, last) for force inputs
@@ -478,7 +556,7 @@ pub(crate) fn prepare_inputs(
             for i in 0..4 {
                 acc += d[i] * ut[(k as isize + o[i]) as usize * n + c];
             }
-            udt[k * n + c] = acc / dt;
+            udt[k * n + c] = acc * (1.0 / dt);
         }
     }
 }
@@ -496,16 +574,6 @@ pub(crate) fn fma_available() -> bool {
     #[cfg(not(target_arch = "x86_64"))]
     {
         false
-    }
-}
-
-/// `a b + c`, fused when `FMA`.
-#[inline(always)]
-fn madd<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
-    if FMA {
-        a.mul_add(b, c)
-    } else {
-        a * b + c
     }
 }
 
@@ -693,23 +761,27 @@ pub struct Simulator {
     groups: Vec<Vec<ParamId>>,
     dw: DerivWeights,
     // workspace, sized at construction
-    ut: Vec<f64>,
-    udt: Vec<f64>,
     /// Base step matrices per interval kind, column-major 6 × (6 + 4n).
     bstep: [Vec<f64>; 3],
     /// Base acceleration matrix, column-major 3 × (6 + 2n).
     bout: Vec<f64>,
-    /// Stacked group step matrices per kind, column-major 6G × (6 + 4n).
-    gstep: [Vec<f64>; 3],
-    /// Stacked group acceleration matrices, column-major 3G × (6 + 2n).
-    gout: Vec<f64>,
-    /// Sensitivity start states (6G).
-    s: Vec<f64>,
-    /// State and acceleration trajectories (6 × len, 3 × len; only with groups).
+    /// State, u̇ and q̈ trajectories of a block (6, n, 3 rows of [`BLOCK`]).
     xs: Vec<f64>,
+    uds: Vec<f64>,
     qdds: Vec<f64>,
-    /// ∂ of the sensor geometry vectors per group (3G).
-    dsel: Vec<f64>,
+    /// Window forcing of a chunk (6 × [`CHUNK`]).
+    wf: Vec<f64>,
+    /// Per-group matrices and scratch.
+    gdata: Vec<GroupData>,
+    gscratch: Vec<f64>,
+    /// Per-group sensitivity states, carried from block to block.
+    gstate: Vec<[f64; 6]>,
+    /// A streamed Jacobian block (groups × channels × [`BLOCK`]).
+    jblock: Vec<f64>,
+    /// Tests only: use the dense physical-basis recursion even when the modal one is
+    /// available.
+    #[cfg(test)]
+    force_dense: bool,
 }
 
 impl Simulator {
@@ -756,6 +828,7 @@ impl Simulator {
         let ng = groups.len();
         let cs = 6 + 4 * n;
         let co = 6 + 2 * n;
+        let rows = BLOCK;
         Ok(Self {
             n,
             n_sensors,
@@ -764,16 +837,18 @@ impl Simulator {
             channels: channels.to_vec(),
             groups: groups.to_vec(),
             dw: DerivWeights::new(len),
-            ut: vec![0.0; n * len],
-            udt: vec![0.0; n * len],
             bstep: std::array::from_fn(|_| vec![0.0; 6 * cs]),
             bout: vec![0.0; 3 * co],
-            gstep: std::array::from_fn(|_| vec![0.0; 6 * ng * cs]),
-            gout: vec![0.0; 3 * ng * co],
-            s: vec![0.0; 6 * ng],
-            xs: vec![0.0; if ng > 0 { 6 * len } else { 0 }],
-            qdds: vec![0.0; if ng > 0 { 3 * len } else { 0 }],
-            dsel: vec![0.0; 3 * ng],
+            xs: vec![0.0; 6 * rows],
+            uds: vec![0.0; n * rows],
+            qdds: vec![0.0; 3 * rows],
+            wf: vec![0.0; 6 * CHUNK],
+            gdata: vec![GroupData::default(); ng],
+            gscratch: vec![0.0; ng * GROUP_SCRATCH],
+            gstate: vec![[0.0; 6]; ng],
+            jblock: vec![0.0; ng * channels.len() * BLOCK],
+            #[cfg(test)]
+            force_dense: false,
         })
     }
 
@@ -885,50 +960,46 @@ impl Simulator {
         jacobian: Option<&mut [f64]>,
     ) -> Result<(), VehicleError> {
         self.check(vehicle, u, outputs, jacobian.as_deref())?;
+        match jacobian {
+            Some(j) => self.run_impl(vehicle, u, outputs, Jac::Full(j)),
+            None => self.run_impl(vehicle, u, outputs, Jac::None),
+        }
+    }
+
+    /// Like [`Simulator::run`] with the sensitivities, but hands the Jacobian to `sink` in
+    /// consecutive blocks of samples instead of filling a `groups × channels × len` buffer:
+    /// the memory is a few thousand samples × groups × channels whatever the record length
+    /// (for accumulating normal equations or a QR factorisation as the samples stream).
+    /// The values are the same as [`Simulator::run`]'s, bit for bit.
+    pub fn run_streaming(
+        &mut self,
+        vehicle: &Vehicle,
+        u: &[&[f64]],
+        outputs: &mut [f64],
+        sink: &mut dyn FnMut(&JacobianBlock<'_>),
+    ) -> Result<(), VehicleError> {
+        self.check(vehicle, u, outputs, None)?;
+        self.run_impl(vehicle, u, outputs, Jac::Stream(sink))
+    }
+
+    fn run_impl(
+        &mut self,
+        vehicle: &Vehicle,
+        u: &[&[f64]],
+        outputs: &mut [f64],
+        mut jac: Jac<'_>,
+    ) -> Result<(), VehicleError> {
         let (n, len, dt) = (self.n, self.len, self.dt);
         let ng = self.groups.len();
-        let cs = 6 + 4 * n;
-        let co = 6 + 2 * n;
-        prepare_inputs(u, dt, &self.dw, &mut self.ut, &mut self.udt);
+        let isa = Isa::detect();
 
         // Base discretisation.
         let model = RigModel::new(vehicle);
         let a = base_matrices(&model, dt, &mut self.bstep, &mut self.bout)?;
         let u0: Vec<f64> = u.iter().map(|c| c[0]).collect();
         let q0 = model.equilibrium(&u0)?;
-        let x = [q0[0], q0[1], q0[2], 0.0, 0.0, 0.0];
-
-        let with_jac = jacobian.is_some() && ng > 0;
-        if with_jac {
-            for (g, group) in self.groups.iter().enumerate() {
-                let d = GroupDerivative::new(&model, vehicle, group);
-                let p = sensitivity::discretise(&model, &a, &d, dt, &q0, &u0)?;
-                for (kind, gs) in self.gstep.iter_mut().enumerate() {
-                    for r in 0..6 {
-                        for j in 0..6 {
-                            gs[(g * cs + 4 * n + j) * 6 + r] = p.phi_p[r][j];
-                        }
-                        for t in 0..4 * n {
-                            gs[(g * cs + t) * 6 + r] = p.w[kind][r * 4 * n + t];
-                        }
-                    }
-                }
-                for r in 0..3 {
-                    for j in 0..6 {
-                        self.gout[(g * co + 2 * n + j) * 3 + r] = p.dal[r][j];
-                    }
-                    for c in 0..n {
-                        self.gout[(g * co + c) * 3 + r] = p.dbl[r * n + c];
-                        self.gout[(g * co + n + c) * 3 + r] = p.del[r * n + c];
-                    }
-                }
-                self.s[g * 6..g * 6 + 6].copy_from_slice(&p.s0);
-                self.dsel[g * 3..g * 3 + 3].copy_from_slice(&d.dsel);
-            }
-        }
 
         // Channel selection vectors: (s, acceleration?, sensor?).
-        let nch = self.channels.len();
         let sel: Vec<([f64; 3], bool, bool)> = self
             .channels
             .iter()
@@ -945,249 +1016,713 @@ impl Simulator {
                 }
             })
             .collect();
+        let with_jac = !matches!(jac, Jac::None) && ng > 0;
         let need_acc = sel.iter().any(|s| s.1);
-        let al = &self.bout[6 * n..6 * n + 18];
-
-        // Pass 1: the state, the outputs, and (for the sensitivities) the state trajectory.
+        let phi: Vec<f64> = self.bstep[0][24 * n..24 * n + 36].to_vec();
         let base = BasePass {
             n,
             len,
+            inv_dt: 1.0 / dt,
             need_acc,
-            with_jac,
             sel: &sel,
-            ut: &self.ut,
-            udt: &self.udt,
-            bstep: &self.bstep,
-            bout: &self.bout,
+            u,
+            dw: &self.dw,
+            wrm: &self.bstep,
+            phi: &phi,
+            arm: &self.bout,
         };
-        base.run(x, outputs, &mut self.xs, &mut self.qdds);
 
-        // Pass 2: every group's sensitivity recursion, independent given x, in parallel.
-        if let (true, Some(jac)) = (with_jac, jacobian) {
-            let ctx = GroupPass {
-                n,
-                len,
-                need_acc,
-                sel: &sel,
-                ut: &self.ut,
-                udt: &self.udt,
-                xs: &self.xs,
-                qdds: &self.qdds,
-                bstep: &self.bstep,
-                al,
+        // The groups' matrices, in the modal basis when it is accurate (else physical).
+        let (t, rec) = if with_jac {
+            let a6 = nalgebra::Matrix6::from_fn(|r, c| a[(r, c)]);
+            let phi6 = nalgebra::Matrix6::from_fn(|r, c| phi[c * 6 + r]);
+            let modal = super::modal::modal_form(&model, &a6, &phi6);
+            #[cfg(test)]
+            let modal = modal.filter(|_| !self.force_dense);
+            let (t, tinv, rec) = match modal {
+                Some(m) => (m.t, m.tinv, Recursion::Modal(m.blocks)),
+                None => {
+                    let id: [[f64; 6]; 6] = std::array::from_fn(|r| {
+                        std::array::from_fn(|c| f64::from(u8::from(r == c)))
+                    });
+                    let mut dense = [0.0; 36];
+                    dense.copy_from_slice(&phi);
+                    (id, id, Recursion::Dense(dense))
+                }
             };
-            let (gstep, gout) = (&self.gstep, &self.gout);
-            jac.par_chunks_mut(nch * len)
-                .zip(self.s.par_chunks(6))
-                .zip(self.dsel.par_chunks(3))
-                .enumerate()
-                .for_each(|(g, ((jg, s0), ds))| {
-                    let steps: [&[f64]; 3] =
-                        std::array::from_fn(|kind| &gstep[kind][g * cs * 6..(g + 1) * cs * 6]);
-                    ctx.run(jg, s0, ds, steps, &gout[g * co * 3..(g + 1) * co * 3]);
-                });
+            let al: [[f64; 6]; 3] = std::array::from_fn(|r| std::array::from_fn(|j| a[(r + 3, j)]));
+            let prepared: Result<Vec<()>, VehicleError> = self
+                .gdata
+                .par_iter_mut()
+                .zip(self.groups.par_iter())
+                .map(|(gd, group)| {
+                    let d = GroupDerivative::new(&model, vehicle, group);
+                    let p = sensitivity::discretise(&model, &a, &d, dt, &q0, &u0)?;
+                    gd.set(&p, &d, &t, &tinv, &al, n);
+                    Ok(())
+                })
+                .collect();
+            prepared?;
+            (t, rec)
+        } else {
+            ([[0.0; 6]; 6], Recursion::Dense([0.0; 36]))
+        };
+        let tq: Vec<f64> = (0..6).flat_map(|c| (0..3).map(move |r| t[r][c])).collect();
+        let nch = self.channels.len();
+        for (gs, gd) in self.gstate.iter_mut().zip(&self.gdata) {
+            *gs = gd.s0;
+        }
+
+        // Block by block: the state pass, then every group (independent given the state)
+        // in parallel.
+        let mut x = [q0[0], q0[1], q0[2], 0.0, 0.0, 0.0];
+        let mut b0 = 0;
+        while b0 < len {
+            let b1 = (b0 + BLOCK).min(len);
+            base.run(
+                isa,
+                &mut x,
+                b0..b1,
+                outputs,
+                BaseBuffers {
+                    xs: &mut self.xs,
+                    uds: &mut self.uds,
+                    qdds: &mut self.qdds,
+                    wf: &mut self.wf,
+                },
+            );
+            if with_jac {
+                let ctx = GroupPass {
+                    n,
+                    len,
+                    need_acc,
+                    need_pos: sel.iter().any(|s| !s.1),
+                    sel: &sel,
+                    u,
+                    xs: &self.xs,
+                    uds: &self.uds,
+                    qdds: &self.qdds,
+                    rec: &rec,
+                    tq: &tq,
+                };
+                let per = 1;
+                let jobs = self
+                    .gdata
+                    .iter()
+                    .zip(self.gstate.iter_mut())
+                    .zip(self.gscratch.chunks_mut(GROUP_SCRATCH));
+                match &mut jac {
+                    Jac::Full(j) => {
+                        let mut batch: Vec<GroupJob<'_>> = jobs
+                            .zip(j.chunks_mut(nch * len))
+                            .map(|(((gd, st), scratch), jg)| {
+                                let out = Out {
+                                    data: &mut jg[b0..],
+                                    stride: len,
+                                };
+                                GroupJob::new(gd, st, out, scratch)
+                            })
+                            .collect();
+                        batch
+                            .par_chunks_mut(per)
+                            .for_each(|b| ctx.run(isa, b, b0..b1));
+                    }
+                    Jac::Stream(sink) => {
+                        let mut batch: Vec<GroupJob<'_>> = jobs
+                            .zip(self.jblock.chunks_mut(nch * BLOCK))
+                            .map(|(((gd, st), scratch), jb)| {
+                                let out = Out {
+                                    data: jb,
+                                    stride: BLOCK,
+                                };
+                                GroupJob::new(gd, st, out, scratch)
+                            })
+                            .collect();
+                        batch
+                            .par_chunks_mut(per)
+                            .for_each(|b| ctx.run(isa, b, b0..b1));
+                        drop(batch);
+                        sink(&JacobianBlock {
+                            start: b0,
+                            len: b1 - b0,
+                            channels: nch,
+                            data: &self.jblock,
+                        });
+                    }
+                    Jac::None => {}
+                }
+            }
+            b0 = b1;
         }
         Ok(())
     }
 }
 
-/// The read-only data of the state pass.
+/// Where [`Simulator::run_impl`] puts the sensitivities.
+enum Jac<'a> {
+    None,
+    Full(&'a mut [f64]),
+    Stream(&'a mut dyn FnMut(&JacobianBlock<'_>)),
+}
+
+/// A block of consecutive samples of the Jacobian, from [`Simulator::run_streaming`].
+#[derive(Debug, Clone, Copy)]
+pub struct JacobianBlock<'a> {
+    /// First sample of the block.
+    pub start: usize,
+    /// Number of samples.
+    pub len: usize,
+    channels: usize,
+    data: &'a [f64],
+}
+
+impl JacobianBlock<'_> {
+    /// ∂ channel `channel` (index in the simulator's channel list) / ∂ group `group` at the
+    /// block's samples (`len` values; channel unit per parameter unit).
+    pub fn column(&self, group: usize, channel: usize) -> &[f64] {
+        let o = (group * self.channels + channel) * BLOCK;
+        &self.data[o..o + self.len]
+    }
+}
+
+impl GroupData {
+    /// Fills the matrices from a group's discretisation `p` and derivatives `d` in the basis
+    /// `t` (inverse `tinv`); `al` are the acceleration rows of A.
+    fn set(
+        &mut self,
+        p: &sensitivity::Prepared,
+        d: &GroupDerivative,
+        t: &[[f64; 6]; 6],
+        tinv: &[[f64; 6]; 6],
+        al: &[[f64; 6]; 3],
+        n: usize,
+    ) {
+        let w4 = 4 * n;
+        for (kind, fk) in self.forcing.iter_mut().enumerate() {
+            fk.resize(6 * (w4 + 6), 0.0);
+            for r in 0..6 {
+                for c in 0..w4 + 6 {
+                    let mut acc = 0.0;
+                    for (j, ti) in tinv[r].iter().enumerate() {
+                        let v = if c < w4 {
+                            p.w[kind][j * w4 + c]
+                        } else {
+                            p.phi_p[j][c - w4]
+                        };
+                        acc += ti * v;
+                    }
+                    fk[c * 6 + r] = acc;
+                }
+            }
+        }
+        let cd = 12 + 2 * n;
+        self.dacc.resize(3 * cd, 0.0);
+        for (r, alr) in al.iter().enumerate() {
+            for (c, dal) in p.dal[r].iter().enumerate() {
+                self.dacc[c * 3 + r] = alr.iter().zip(t).map(|(a, tj)| a * tj[c]).sum();
+                self.dacc[(6 + c) * 3 + r] = *dal;
+            }
+            for c in 0..n {
+                self.dacc[(12 + c) * 3 + r] = p.dbl[r * n + c];
+                self.dacc[(12 + n + c) * 3 + r] = p.del[r * n + c];
+            }
+        }
+        self.s0 = std::array::from_fn(|r| (0..6).map(|j| tinv[r][j] * p.s0[j]).sum());
+        self.ds = d.dsel;
+    }
+}
+
+/// Samples per chunk of the time-vectorised passes (their scratch stays in L1/L2).
+const CHUNK: usize = 128;
+
+/// Samples per block: the state pass and then every group's pass run block by block, so
+/// trajectories and a streamed Jacobian block take `BLOCK` samples of memory, not `len`.
+const BLOCK: usize = 4 * CHUNK;
+
+/// The matrices of one group's sensitivity pass.
+#[derive(Debug, Clone, Default)]
+struct GroupData {
+    /// Forcing `T⁻¹ [W_p | Φ_p]` per interval kind (column-major 6 × (4n + 6)), in the
+    /// recursion's basis.
+    forcing: [Vec<f64>; 3],
+    /// `[A_l T | ∂A_l | ∂B_l | ∂E_l]`, column-major 3 × (12 + 2n): ∂q̈ from (s̃, x, u, u̇).
+    dacc: Vec<f64>,
+    /// Start state in the recursion's basis.
+    s0: [f64; 6],
+    /// ∂ of the sensor geometry vectors.
+    ds: [f64; 3],
+}
+
+/// The recursion matrix of the sensitivity states.
+#[derive(Debug, Clone, PartialEq)]
+enum Recursion {
+    /// Three 2 × 2 blocks (modal basis, [`super::modal`]).
+    Modal([[f64; 4]; 3]),
+    /// Dense Φ, column-major 6 × 6 (physical basis).
+    Dense([f64; 36]),
+}
+
+/// `R` mutable rows `[r·stride + off .. + cnt]` of `buf`.
+#[inline(always)]
+fn rows_mut<const R: usize>(
+    buf: &mut [f64],
+    stride: usize,
+    off: usize,
+    cnt: usize,
+) -> [&mut [f64]; R] {
+    let mut rest = buf;
+    std::array::from_fn(|_| {
+        let taken = std::mem::take(&mut rest);
+        let (head, tail) = taken.split_at_mut(stride.min(taken.len()));
+        rest = tail;
+        &mut head[off..off + cnt]
+    })
+}
+
+/// Read-only data of the state pass.
 struct BasePass<'a> {
     n: usize,
     len: usize,
+    /// 1 / sample interval, 1/s.
+    inv_dt: f64,
     need_acc: bool,
-    with_jac: bool,
     sel: &'a [([f64; 3], bool, bool)],
-    ut: &'a [f64],
-    udt: &'a [f64],
-    bstep: &'a [Vec<f64>; 3],
-    bout: &'a [f64],
+    u: &'a [&'a [f64]],
+    dw: &'a DerivWeights,
+    /// Step matrices `[W | Φ]` per interval kind, column-major 6 × (4n + 6).
+    wrm: &'a [Vec<f64>; 3],
+    /// Φ, column-major 6 × 6.
+    phi: &'a [f64],
+    /// Acceleration matrix `M⁻¹[B_k B_c −K −C]`, column-major 3 × (2n + 6).
+    arm: &'a [f64],
+}
+
+/// Buffers of the state pass: the state `xs` (6 rows), u̇ `uds` (n rows), q̈ `qdds` (3 rows)
+/// of a block (rows [`BLOCK`] long); the window forcing `wf` (6 rows of [`CHUNK`]).
+struct BaseBuffers<'a> {
+    xs: &'a mut [f64],
+    uds: &'a mut [f64],
+    qdds: &'a mut [f64],
+    wf: &'a mut [f64],
+}
+
+/// The window forcing of `cnt` intervals from interval `k` (interval kind `kind`, window
+/// starting at sample `start`), into `wf[r·CHUNK + i]`, `i = k − k0`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn window_forcing<const FMA: bool, const L: usize>(
+    u: &[&[f64]],
+    w: &[f64],
+    extra: &[&[f64]],
+    start: usize,
+    out: &mut [f64],
+    stride: usize,
+    off: usize,
+    cnt: usize,
+) {
+    let n = u.len();
+    let mut rows = kernels::Rows::new();
+    for tap in 0..4 {
+        for c in u.iter().take(n) {
+            rows.push(&c[start + tap..]);
+        }
+    }
+    for e in extra {
+        rows.push(e);
+    }
+    kernels::gemm::<FMA, 6, L>(w, rows.as_slice(), out, stride, off, cnt);
 }
 
 impl BasePass<'_> {
-    /// Runs the state recursion from `x`, writing the channels into `outputs` and, with the
-    /// sensitivities, the state and acceleration trajectories into `xs`, `qdds`.
-    fn run(&self, x: [f64; 6], outputs: &mut [f64], xs: &mut [f64], qdds: &mut [f64]) {
-        #[cfg(target_arch = "x86_64")]
-        if fma_available() {
-            // SAFETY: the CPU supports AVX2 and FMA (checked at run time).
-            unsafe { self.run_fma(x, outputs, xs, qdds) };
-            return;
+    /// Runs samples `span` from state `x` (updated); trajectories go to row offset
+    /// `k − span.start` of rows [`BLOCK`] long.
+    fn run(&self, isa: Isa, x: &mut [f64; 6], span: Span, outputs: &mut [f64], b: BaseBuffers<'_>) {
+        match isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::Avx512` is only detected on CPUs with AVX-512F, AVX2 and FMA.
+            Isa::Avx512 => unsafe { self.run_avx512(x, span, outputs, b) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::Avx2` is only detected on CPUs with AVX2 and FMA.
+            Isa::Avx2 => unsafe { self.run_avx2(x, span, outputs, b) },
+            _ => self.run_k::<false, 4>(x, span, outputs, b),
         }
-        self.run_n::<false>(x, outputs, xs, qdds);
     }
 
-    /// Dispatches to a kernel specialised for the common corner counts (same arithmetic).
-    #[inline(always)]
-    fn run_n<const FMA: bool>(
+    /// # Safety
+    /// The CPU must support AVX-512F, AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn run_avx512(
         &self,
-        x: [f64; 6],
+        x: &mut [f64; 6],
+        span: Span,
         outputs: &mut [f64],
-        xs: &mut [f64],
-        qdds: &mut [f64],
+        b: BaseBuffers<'_>,
     ) {
-        match self.n {
-            4 => self.run_k::<FMA, 4>(x, outputs, xs, qdds),
-            8 => self.run_k::<FMA, 8>(x, outputs, xs, qdds),
-            _ => self.run_k::<FMA, 0>(x, outputs, xs, qdds),
-        }
+        self.run_k::<true, 16>(x, span, outputs, b)
     }
 
-    /// [`BasePass::run_k`] compiled with AVX2 + FMA.
-    ///
     /// # Safety
     /// The CPU must support AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn run_fma(&self, x: [f64; 6], outputs: &mut [f64], xs: &mut [f64], qdds: &mut [f64]) {
-        self.run_n::<true>(x, outputs, xs, qdds);
+    unsafe fn run_avx2(
+        &self,
+        x: &mut [f64; 6],
+        span: Span,
+        outputs: &mut [f64],
+        b: BaseBuffers<'_>,
+    ) {
+        self.run_k::<true, 8>(x, span, outputs, b)
     }
 
-    /// The state pass for `N` corners (`N = 0`: any count, `self.n`).
     #[inline(always)]
-    fn run_k<const FMA: bool, const N: usize>(
+    fn run_k<const FMA: bool, const L: usize>(
         &self,
-        mut x: [f64; 6],
+        state: &mut [f64; 6],
+        span: Span,
         outputs: &mut [f64],
-        xs: &mut [f64],
-        qdds: &mut [f64],
+        b: BaseBuffers<'_>,
     ) {
-        let (n, len) = (if N > 0 { N } else { self.n }, self.len);
-        for k in 0..len {
-            let uk = &self.ut[k * n..(k + 1) * n];
-            let udk = &self.udt[k * n..(k + 1) * n];
-            let qdd = if self.need_acc {
-                out_k::<FMA>(self.bout, uk, udk, &x)
-            } else {
-                [0.0; 3]
-            };
-            let qv = [x[0], x[1], x[2]];
+        let (n, len) = (self.n, self.len);
+        let st = BLOCK;
+        let mut x = *state;
+        let mut k0 = span.start;
+        while k0 < span.end {
+            let k1 = (k0 + CHUNK).min(span.end);
+            let cnt = k1 - k0;
+            let off = k0 - span.start;
+            // u̇ at the samples: the central stencil inside, one-sided at the ends.
+            for (c, uc) in self.u.iter().enumerate().filter(|_| self.need_acc) {
+                let dst = &mut b.uds[c * st + off..c * st + off + cnt];
+                let (i0, i1) = (k0.max(2).min(k1), k1.min(len - 2).max(k0.max(2).min(k1)));
+                for k in (k0..i0).chain(i1..k1) {
+                    let (d, o) = self.dw.at(k, len);
+                    let mut acc = 0.0;
+                    for i in 0..4 {
+                        acc += d[i] * uc[(k as isize + o[i]) as usize];
+                    }
+                    dst[k - k0] = acc * self.inv_dt;
+                }
+                if i1 > i0 {
+                    let (d, _) = self.dw.at(i0, len);
+                    let src = [&uc[i0 - 2..], &uc[i0 - 1..], &uc[i0 + 1..], &uc[i0 + 2..]];
+                    kernels::stencil4(d, src, self.inv_dt, &mut dst[i0 - k0..], i1 - i0);
+                }
+            }
+            // Window forcing of the intervals k0..kend (first, interior, last kinds).
+            let kend = k1.min(len - 1);
+            let (i0, i1) = (k0.max(1), kend.min(len - 2));
+            if k0 == 0 {
+                window_forcing::<FMA, L>(self.u, &self.wrm[0], &[], 0, b.wf, CHUNK, 0, 1);
+            }
+            if i1 > i0 {
+                window_forcing::<FMA, L>(
+                    self.u,
+                    &self.wrm[1],
+                    &[],
+                    i0 - 1,
+                    b.wf,
+                    CHUNK,
+                    i0 - k0,
+                    i1 - i0,
+                );
+            }
+            if (k0..kend).contains(&(len - 2)) && len > 2 {
+                let i = len - 2 - k0;
+                window_forcing::<FMA, L>(self.u, &self.wrm[2], &[], len - 4, b.wf, CHUNK, i, 1);
+            }
+            // The state recursion (the only serial part).
+            {
+                let xr = rows_mut::<6>(b.xs, st, off, cnt);
+                let wr: [&[f64]; 6] = std::array::from_fn(|r| &b.wf[r * CHUNK..r * CHUNK + cnt]);
+                for i in 0..cnt {
+                    for r in 0..6 {
+                        xr[r][i] = x[r];
+                    }
+                    if k0 + i + 1 < len {
+                        let w: [f64; 6] = std::array::from_fn(|r| wr[r][i]);
+                        x = acc6x6::<FMA>(w, self.phi, &x);
+                    }
+                }
+            }
+            // Accelerations and outputs.
+            let xs: &[f64] = b.xs;
+            let xrow = |r: usize| &xs[r * st + off..r * st + off + cnt];
+            if self.need_acc {
+                let mut rows = kernels::Rows::new();
+                for uc in self.u {
+                    rows.push(&uc[k0..k1]);
+                }
+                for c in 0..n {
+                    rows.push(&b.uds[c * st + off..c * st + off + cnt]);
+                }
+                for r in 0..6 {
+                    rows.push(xrow(r));
+                }
+                kernels::gemm::<FMA, 3, L>(self.arm, rows.as_slice(), b.qdds, st, off, cnt);
+            }
             for (ci, (s, acc, _)) in self.sel.iter().enumerate() {
-                let v = if *acc { &qdd } else { &qv };
-                outputs[ci * len + k] = s[0] * v[0] + s[1] * v[1] + s[2] * v[2];
+                let src: [&[f64]; 3] = if *acc {
+                    std::array::from_fn(|r| &b.qdds[r * st + off..r * st + off + cnt])
+                } else {
+                    std::array::from_fn(xrow)
+                };
+                kernels::dot3(s, src, &mut outputs[ci * len + k0..ci * len + k1], cnt);
             }
-            if self.with_jac {
-                xs[k * 6..k * 6 + 6].copy_from_slice(&x);
-                qdds[k * 3..k * 3 + 3].copy_from_slice(&qdd);
-            }
-            if k + 1 == len {
-                break;
-            }
-            let (kind, start) = window_start(k, len);
-            x = step_k::<FMA>(&self.bstep[kind], &self.ut[start * n..(start + 4) * n], &x);
+            k0 = k1;
         }
+        *state = x;
     }
 }
 
-/// The read-only data of the sensitivity pass.
+/// Read-only data of the sensitivity pass (the state pass's full trajectories).
 struct GroupPass<'a> {
     n: usize,
     len: usize,
     need_acc: bool,
+    need_pos: bool,
     sel: &'a [([f64; 3], bool, bool)],
-    ut: &'a [f64],
-    udt: &'a [f64],
+    u: &'a [&'a [f64]],
     xs: &'a [f64],
+    uds: &'a [f64],
     qdds: &'a [f64],
-    bstep: &'a [Vec<f64>; 3],
-    al: &'a [f64],
+    rec: &'a Recursion,
+    /// The first three rows of `T` (column-major 3 × 6): q from the recursion's state.
+    tq: &'a [f64],
+}
+
+/// Scratch of one group's pass: forcing, states, ∂q and ∂q̈ rows of [`CHUNK`].
+const GROUP_SCRATCH: usize = 18 * CHUNK;
+
+/// A range of samples.
+type Span = std::ops::Range<usize>;
+
+/// Where a group pass writes: channel rows `stride` apart.
+struct Out<'a> {
+    data: &'a mut [f64],
+    stride: usize,
+}
+
+/// One group's share of a sensitivity pass.
+struct GroupJob<'a> {
+    g: &'a GroupData,
+    /// Sensitivity state in the recursion's basis, carried between blocks.
+    s: &'a mut [f64; 6],
+    out: Out<'a>,
+    /// Forcing, state, ∂q and ∂q̈ rows of a chunk.
+    f: &'a mut [f64],
+    sv: &'a mut [f64],
+    dq: &'a mut [f64],
+    dqq: &'a mut [f64],
+}
+
+impl<'a> GroupJob<'a> {
+    fn new(g: &'a GroupData, s: &'a mut [f64; 6], out: Out<'a>, scratch: &'a mut [f64]) -> Self {
+        let (f, rest) = scratch.split_at_mut(6 * CHUNK);
+        let (sv, rest) = rest.split_at_mut(6 * CHUNK);
+        let (dq, dqq) = rest.split_at_mut(3 * CHUNK);
+        Self {
+            g,
+            s,
+            out,
+            f,
+            sv,
+            dq,
+            dqq,
+        }
+    }
 }
 
 impl GroupPass<'_> {
-    /// Runs one group from `s0` (6), writing its Jacobian block `jg`
-    /// (channels × len); `steps` are its `[W_p | Φ_p]` per interval kind, `gout` its
-    /// `[∂B_l ∂E_l ∂A_l]`.
-    fn run(&self, jg: &mut [f64], s0: &[f64], ds: &[f64], steps: [&[f64]; 3], gout: &[f64]) {
-        #[cfg(target_arch = "x86_64")]
-        if fma_available() {
-            // SAFETY: the CPU supports AVX2 and FMA (checked at run time).
-            unsafe { self.run_fma(jg, s0, ds, steps, gout) };
-            return;
-        }
-        self.run_n::<false>(jg, s0, ds, steps, gout);
-    }
-
-    /// Dispatches to a kernel specialised for the common corner counts.
-    #[inline(always)]
-    fn run_n<const FMA: bool>(
-        &self,
-        jg: &mut [f64],
-        s0: &[f64],
-        ds: &[f64],
-        steps: [&[f64]; 3],
-        gout: &[f64],
-    ) {
-        match self.n {
-            4 => self.run_k::<FMA, 4>(jg, s0, ds, steps, gout),
-            8 => self.run_k::<FMA, 8>(jg, s0, ds, steps, gout),
-            _ => self.run_k::<FMA, 0>(jg, s0, ds, steps, gout),
+    /// Runs a batch of groups over samples `span` (within one block): each chunk's forcing
+    /// per group, then the recursions of the whole batch interleaved sample by sample (so
+    /// that their dependency chains overlap), then the output sensitivities per group.
+    /// Channel `ci`'s sensitivity at sample k goes to `out.data[ci·out.stride + k − span.start]`.
+    fn run(&self, isa: Isa, batch: &mut [GroupJob<'_>], span: Span) {
+        match isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::Avx512` is only detected on CPUs with AVX-512F, AVX2 and FMA.
+            Isa::Avx512 => unsafe { self.run_avx512(batch, span) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::Avx2` is only detected on CPUs with AVX2 and FMA.
+            Isa::Avx2 => unsafe { self.run_avx2(batch, span) },
+            _ => self.run_k::<false, 4>(batch, span),
         }
     }
 
-    /// [`GroupPass::run_k`] compiled with AVX2 + FMA.
-    ///
+    /// # Safety
+    /// The CPU must support AVX-512F, AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn run_avx512(&self, batch: &mut [GroupJob<'_>], span: Span) {
+        self.run_k::<true, 16>(batch, span)
+    }
+
     /// # Safety
     /// The CPU must support AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn run_fma(
-        &self,
-        jg: &mut [f64],
-        s0: &[f64],
-        ds: &[f64],
-        steps: [&[f64]; 3],
-        gout: &[f64],
-    ) {
-        self.run_n::<true>(jg, s0, ds, steps, gout);
+    unsafe fn run_avx2(&self, batch: &mut [GroupJob<'_>], span: Span) {
+        self.run_k::<true, 8>(batch, span)
     }
 
-    /// The sensitivity pass for `N` corners (`N = 0`: any count, `self.n`).
     #[inline(always)]
-    fn run_k<const FMA: bool, const N: usize>(
-        &self,
-        jg: &mut [f64],
-        s0: &[f64],
-        ds: &[f64],
-        steps: [&[f64]; 3],
-        gout: &[f64],
-    ) {
-        let (n, len) = (if N > 0 { N } else { self.n }, self.len);
-        let ds: [f64; 3] = std::array::from_fn(|i| ds.get(i).copied().unwrap_or(0.0));
-        let mut s = [0.0; 6];
-        s.copy_from_slice(s0);
-        let xs = arrays::<6>(self.xs);
-        let qdds = arrays::<3>(self.qdds);
-        for (k, (x, qdd)) in xs.zip(qdds).enumerate().take(len) {
-            let uk = &self.ut[k * n..(k + 1) * n];
-            let udk = &self.udt[k * n..(k + 1) * n];
-            // ∂q̈ = [∂B_l ∂E_l ∂A_l] (u, u̇, x) + A_l s.
-            let da = if self.need_acc {
-                let mut a = out_k::<FMA>(gout, uk, udk, x);
-                acc3::<FMA>(&mut a, self.al, &s);
-                a
-            } else {
-                [0.0; 3]
-            };
-            let dq = [s[0], s[1], s[2]];
-            // The sensor-geometry terms ∂sᵀ q and ∂sᵀ q̈ are the same for every sensor.
-            let dsq = ds[0] * x[0] + ds[1] * x[1] + ds[2] * x[2];
-            let dsa = ds[0] * qdd[0] + ds[1] * qdd[1] + ds[2] * qdd[2];
-            for (ci, (sv, acc, sensor)) in self.sel.iter().enumerate() {
-                let (dv, dsv) = if *acc { (&da, dsa) } else { (&dq, dsq) };
-                let mut d = sv[0] * dv[0] + sv[1] * dv[1] + sv[2] * dv[2];
-                if *sensor {
-                    d += dsv;
+    fn run_k<const FMA: bool, const L: usize>(&self, batch: &mut [GroupJob<'_>], span: Span) {
+        let (n, len) = (self.n, self.len);
+        let t0 = span.start;
+        let xrow = |r: usize, a: usize, b: usize| &self.xs[r * BLOCK + a - t0..r * BLOCK + b - t0];
+        let mut k0 = span.start;
+        while k0 < span.end {
+            let k1 = (k0 + CHUNK).min(span.end);
+            let cnt = k1 - k0;
+            // Forcing: window and state terms.
+            let kend = k1.min(len - 1);
+            let (i0, i1) = (k0.max(1), kend.min(len - 2));
+            let state =
+                |k: usize, c: usize| -> [&[f64]; 6] { std::array::from_fn(|r| xrow(r, k, k + c)) };
+            for job in batch.iter_mut() {
+                let (g, f) = (job.g, &mut *job.f);
+                if k0 == 0 {
+                    window_forcing::<FMA, L>(
+                        self.u,
+                        &g.forcing[0],
+                        &state(0, 1),
+                        0,
+                        f,
+                        CHUNK,
+                        0,
+                        1,
+                    );
                 }
-                jg[ci * len + k] = d;
+                if i1 > i0 {
+                    window_forcing::<FMA, L>(
+                        self.u,
+                        &g.forcing[1],
+                        &state(i0, i1 - i0),
+                        i0 - 1,
+                        f,
+                        CHUNK,
+                        i0 - k0,
+                        i1 - i0,
+                    );
+                }
+                if (k0..kend).contains(&(len - 2)) && len > 2 {
+                    let k = len - 2;
+                    window_forcing::<FMA, L>(
+                        self.u,
+                        &g.forcing[2],
+                        &state(k, 1),
+                        len - 4,
+                        f,
+                        CHUNK,
+                        k - k0,
+                        1,
+                    );
+                }
             }
-            if k + 1 == len {
-                break;
+            // The recursion (serial in the samples; batches run one group after another).
+            for job in batch.iter_mut() {
+                let mut s = *job.s;
+                let f: [&[f64]; 6] = std::array::from_fn(|r| &job.f[r * CHUNK..r * CHUNK + cnt]);
+                let (sv0, rest) = job.sv.split_at_mut(CHUNK);
+                let (sv1, rest) = rest.split_at_mut(CHUNK);
+                let (sv2, rest) = rest.split_at_mut(CHUNK);
+                let (sv3, rest) = rest.split_at_mut(CHUNK);
+                let (sv4, sv5) = rest.split_at_mut(CHUNK);
+                let sv: [&mut [f64]; 6] = [
+                    &mut sv0[..cnt],
+                    &mut sv1[..cnt],
+                    &mut sv2[..cnt],
+                    &mut sv3[..cnt],
+                    &mut sv4[..cnt],
+                    &mut sv5[..cnt],
+                ];
+                let steps = if k1 == len { cnt - 1 } else { cnt };
+                match self.rec {
+                    Recursion::Modal(bl) => {
+                        for i in 0..steps {
+                            for r in 0..6 {
+                                sv[r][i] = s[r];
+                            }
+                            s = [
+                                madd::<FMA>(bl[0][1], s[1], madd::<FMA>(bl[0][0], s[0], f[0][i])),
+                                madd::<FMA>(bl[0][3], s[1], madd::<FMA>(bl[0][2], s[0], f[1][i])),
+                                madd::<FMA>(bl[1][1], s[3], madd::<FMA>(bl[1][0], s[2], f[2][i])),
+                                madd::<FMA>(bl[1][3], s[3], madd::<FMA>(bl[1][2], s[2], f[3][i])),
+                                madd::<FMA>(bl[2][1], s[5], madd::<FMA>(bl[2][0], s[4], f[4][i])),
+                                madd::<FMA>(bl[2][3], s[5], madd::<FMA>(bl[2][2], s[4], f[5][i])),
+                            ];
+                        }
+                    }
+                    Recursion::Dense(phi) => {
+                        for i in 0..steps {
+                            for r in 0..6 {
+                                sv[r][i] = s[r];
+                            }
+                            let w: [f64; 6] = std::array::from_fn(|r| f[r][i]);
+                            s = acc6x6::<FMA>(w, phi, &s);
+                        }
+                    }
+                }
+                if steps < cnt {
+                    for r in 0..6 {
+                        sv[r][steps] = s[r];
+                    }
+                }
+                *job.s = s;
             }
-            // s ← [W_p Φ_p] (window, x) + Φ s: the first product does not depend on s, so the
-            // recursion's dependency chain is only the Φ s product (two accumulators).
-            let (kind, start) = window_start(k, len);
-            let forced = step_k::<FMA>(steps[kind], &self.ut[start * n..(start + 4) * n], x);
-            s = acc6x6::<FMA>(forced, &self.bstep[kind][24 * n..24 * n + 36], &s);
+            // Output sensitivities: ∂q = T_q s̃ and ∂q̈ = [A_l T | ∂A_l | ∂B_l | ∂E_l] (s̃, x, u, u̇).
+            for job in batch.iter_mut() {
+                let g = job.g;
+                let sv: &[f64] = job.sv;
+                let srows: [&[f64]; 6] = std::array::from_fn(|r| &sv[r * CHUNK..r * CHUNK + cnt]);
+                if self.need_pos {
+                    kernels::gemm::<FMA, 3, L>(self.tq, &srows, job.dq, CHUNK, 0, cnt);
+                }
+                if self.need_acc {
+                    let mut rows = kernels::Rows::new();
+                    for r in srows {
+                        rows.push(r);
+                    }
+                    for r in 0..6 {
+                        rows.push(xrow(r, k0, k1));
+                    }
+                    for uc in self.u {
+                        rows.push(&uc[k0..k1]);
+                    }
+                    for c in 0..n {
+                        rows.push(&self.uds[c * BLOCK + k0 - t0..c * BLOCK + k1 - t0]);
+                    }
+                    kernels::gemm::<FMA, 3, L>(&g.dacc, rows.as_slice(), job.dqq, CHUNK, 0, cnt);
+                }
+                let (dq, dqq): (&[f64], &[f64]) = (job.dq, job.dqq);
+                for (ci, (sc, acc, sensor)) in self.sel.iter().enumerate() {
+                    let o = ci * job.out.stride + k0 - t0;
+                    let out = &mut job.out.data[o..o + cnt];
+                    let (d, geo): ([&[f64]; 3], [&[f64]; 3]) = if *acc {
+                        (
+                            std::array::from_fn(|r| &dqq[r * CHUNK..r * CHUNK + cnt]),
+                            std::array::from_fn(|r| {
+                                &self.qdds[r * BLOCK + k0 - t0..r * BLOCK + k1 - t0]
+                            }),
+                        )
+                    } else {
+                        (
+                            std::array::from_fn(|r| &dq[r * CHUNK..r * CHUNK + cnt]),
+                            std::array::from_fn(|r| xrow(r, k0, k1)),
+                        )
+                    };
+                    kernels::dot3(sc, d, out, cnt);
+                    if *sensor && g.ds != [0.0; 3] {
+                        for i in 0..cnt {
+                            out[i] +=
+                                g.ds[0] * geo[0][i] + g.ds[1] * geo[1][i] + g.ds[2] * geo[2][i];
+                        }
+                    }
+                }
+            }
+            k0 = k1;
         }
     }
 }
@@ -1321,7 +1856,9 @@ pub fn simulate_states(
     let u0: Vec<f64> = u.iter().map(|c| c[0]).collect();
     let q0 = m.equilibrium(&u0)?;
     let mut x = [q0[0], q0[1], q0[2], 0.0, 0.0, 0.0];
-    let ut = &sim.ut;
+    let mut ut = vec![0.0; n * len];
+    let mut udt = vec![0.0; n * len];
+    prepare_inputs(u, dt, &sim.dw, &mut ut, &mut udt);
     let mut out = Vec::with_capacity(len);
     for k in 0..len {
         out.push(x);
@@ -1331,4 +1868,125 @@ pub fn simulate_states(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn m151() -> Vehicle {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/m151.toml");
+        let text = std::fs::read_to_string(&p).expect("fixture");
+        Vehicle::from_toml(&text, &p).expect("valid fixture")
+    }
+
+    fn inputs(n: usize, len: usize, dt: f64) -> Vec<Vec<f64>> {
+        (0..n)
+            .map(|c| {
+                (0..len)
+                    .map(|k| {
+                        let t = k as f64 * dt;
+                        0.01 * (2.0 * std::f64::consts::PI * (1.1 + 0.6 * c as f64) * t).sin()
+                            + 0.002 * (2.0 * std::f64::consts::PI * 9.0 * t + c as f64).cos()
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The scaled Taylor evaluation agrees with the Padé exponential of the Van Loan block
+    /// matrix, at sample rates from 5 kHz down to 20 Hz (where scaling and squaring work).
+    #[test]
+    fn van_loan_matches_the_block_exponential() {
+        let m = RigModel::new(&m151());
+        let (a, _, _) = m.state_space();
+        let mut bq = DMatrix::zeros(6, 3);
+        for r in 0..3 {
+            bq[(r + 3, r)] = 1.0 / m.mass[r];
+        }
+        for h in [2e-4, 1e-3, 2e-3, 1e-2, 5e-2] {
+            let (phi, gam) = van_loan(&a, &bq, h).unwrap();
+            let (phi_r, gam_r) = van_loan_block(&a, &bq, h);
+            let rel = |x: &DMatrix<f64>, y: &DMatrix<f64>| (x - y).amax() / y.amax();
+            assert!(rel(&phi, &phi_r) < 1e-13, "h {h}: Φ {}", rel(&phi, &phi_r));
+            for j in 0..4 {
+                assert!(
+                    rel(&gam[j], &gam_r[j]) < 1e-12,
+                    "h {h}: Γ{j} {}",
+                    rel(&gam[j], &gam_r[j])
+                );
+            }
+        }
+    }
+
+    /// The streamed Jacobian equals the buffered one bit for bit, and both equal the
+    /// physical-basis (dense) recursion to rounding.
+    #[test]
+    fn streamed_and_modal_sensitivities_match_buffered_and_dense() {
+        let v = m151();
+        let dt = 2e-3;
+        let len = 3 * BLOCK + 77;
+        let u = inputs(4, len, dt);
+        let u: Vec<&[f64]> = u.iter().map(Vec::as_slice).collect();
+        let channels = Channel::all(&v);
+        let names = [
+            "body.mass",
+            "body.cg_x",
+            "corner.fl.spring",
+            "corner.rr.damper",
+        ];
+        let groups: Vec<Vec<ParamId>> = names.iter().map(|n| vec![v.param(n).unwrap()]).collect();
+        let mut sim = Simulator::new(&v, dt, len, &channels, &groups).unwrap();
+        let mut out = vec![0.0; sim.outputs_len()];
+        let mut jac = vec![0.0; sim.jacobian_len()];
+        sim.run(&v, &u, &mut out, Some(&mut jac)).unwrap();
+        let nch = channels.len();
+        let mut streamed = vec![f64::NAN; jac.len()];
+        let mut out2 = vec![0.0; out.len()];
+        let mut blocks = 0;
+        sim.run_streaming(&v, &u, &mut out2, &mut |b| {
+            blocks += 1;
+            for g in 0..groups.len() {
+                for c in 0..nch {
+                    let o = (g * nch + c) * len + b.start;
+                    streamed[o..o + b.len].copy_from_slice(b.column(g, c));
+                }
+            }
+        })
+        .unwrap();
+        assert_eq!(blocks, 4);
+        assert_eq!(out, out2);
+        assert!(jac
+            .iter()
+            .zip(&streamed)
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
+        // The same model through the dense recursion: an independent basis.
+        let model = RigModel::new(&v);
+        let (a, _, _) = model.state_space();
+        let a6 = nalgebra::Matrix6::from_fn(|r, c| a[(r, c)]);
+        let mut bstep: [Vec<f64>; 3] = Default::default();
+        let mut bout = vec![0.0; 3 * 14];
+        base_matrices(&model, dt, &mut bstep, &mut bout).unwrap();
+        let phi6 = nalgebra::Matrix6::from_fn(|r, c| bstep[0][24 * 4 + c * 6 + r]);
+        assert!(super::super::modal::modal_form(&model, &a6, &phi6).is_some());
+        let mut dense = Simulator::new(&v, dt, len, &channels, &groups).unwrap();
+        dense.force_dense = true;
+        let mut jd = vec![0.0; jac.len()];
+        dense.run(&v, &u, &mut out2, Some(&mut jd)).unwrap();
+        for g in 0..groups.len() {
+            for c in 0..nch {
+                let r = (g * nch + c) * len..(g * nch + c + 1) * len;
+                let scale = jd[r.clone()].iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                let err = jac[r.clone()]
+                    .iter()
+                    .zip(&jd[r])
+                    .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+                assert!(
+                    err <= 1e-9 * scale,
+                    "group {g} channel {c}: {err} of {scale}"
+                );
+            }
+        }
+    }
 }

@@ -1,0 +1,164 @@
+//! Time-vectorised kernels of the rig-mode simulation.
+//!
+//! Everything in a simulation that does not carry a state from one sample to the next — the
+//! input-window forcing of the state update, the input derivative, the accelerations, the
+//! output channels, the sensitivity forcing and output sensitivities — is a small matrix
+//! times a set of signals ("rows", each contiguous in time). These kernels evaluate such
+//! products for `L` consecutive samples at a time, so that the multiply-adds run on full
+//! SIMD vectors (`L = 16` with AVX-512, `8` with AVX2, `4` otherwise) with `R` independent
+//! accumulators per vector, and only the short state recursion itself remains serial.
+//!
+//! Every output element is accumulated in the same order (row `j = 0, 1, …`, from zero) as
+//! the scalar step kernels of [`super::model`], so the vectorised and the per-sample paths
+//! (e.g. the non-linear integrator with linear corners) agree bit for bit on one machine.
+
+/// Which instruction set the kernels run with (detected once per call at run time).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Isa {
+    /// Plain multiply and add (no fused multiply–add).
+    Plain,
+    /// AVX2 + FMA, 256-bit vectors.
+    Avx2,
+    /// AVX-512F + FMA, 512-bit vectors (same arithmetic as [`Isa::Avx2`]).
+    Avx512,
+}
+
+impl Isa {
+    /// The best instruction set of this CPU. FMA is used exactly when
+    /// [`super::model::fma_available`] says so, so every path rounds the same way.
+    #[inline]
+    pub(crate) fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if super::model::fma_available() {
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    return Self::Avx512;
+                }
+                return Self::Avx2;
+            }
+        }
+        Self::Plain
+    }
+}
+
+/// `a b + c`, fused when `FMA`.
+#[inline(always)]
+pub(crate) fn madd<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
+    if FMA {
+        a.mul_add(b, c)
+    } else {
+        a * b + c
+    }
+}
+
+/// `out[r·stride + off + i] = Σ_j m[j·R + r] · rows[j][i]` for `r < R`, `i < cnt`
+/// (`m` column-major R × K, K = `rows.len()`), accumulated over `j` in order from zero.
+/// Every row must hold at least `cnt` values.
+#[inline(always)]
+pub(crate) fn gemm<const FMA: bool, const R: usize, const L: usize>(
+    m: &[f64],
+    rows: &[&[f64]],
+    out: &mut [f64],
+    stride: usize,
+    off: usize,
+    cnt: usize,
+) {
+    let mt = &m[..rows.len() * R];
+    let mut i = 0;
+    while i + L <= cnt {
+        let mut acc = [[0.0f64; L]; R];
+        for (row, c) in rows.iter().zip(mt.chunks_exact(R)) {
+            let d: &[f64; L] = match row.get(i..i + L).and_then(|d| d.try_into().ok()) {
+                Some(d) => d,
+                None => unreachable_len(),
+            };
+            for r in 0..R {
+                for l in 0..L {
+                    acc[r][l] = madd::<FMA>(c[r], d[l], acc[r][l]);
+                }
+            }
+        }
+        for (r, a) in acc.iter().enumerate() {
+            let o = r * stride + off + i;
+            out[o..o + L].copy_from_slice(a);
+        }
+        i += L;
+    }
+    for ii in i..cnt {
+        let mut a = [0.0; R];
+        for (row, c) in rows.iter().zip(mt.chunks_exact(R)) {
+            for r in 0..R {
+                a[r] = madd::<FMA>(c[r], row[ii], a[r]);
+            }
+        }
+        for (r, v) in a.iter().enumerate() {
+            out[r * stride + off + ii] = *v;
+        }
+    }
+}
+
+#[cold]
+#[inline(never)]
+fn unreachable_len() -> ! {
+    unreachable!("every row holds at least `cnt` values")
+}
+
+/// A short list of signal rows (no allocation up to 64 rows).
+pub(crate) struct Rows<'a> {
+    fixed: [&'a [f64]; 64],
+    extra: Vec<&'a [f64]>,
+    len: usize,
+}
+
+impl<'a> Rows<'a> {
+    /// An empty list.
+    #[inline]
+    pub(crate) fn new() -> Self {
+        Self {
+            fixed: [&[]; 64],
+            extra: Vec::new(),
+            len: 0,
+        }
+    }
+    /// Appends a row.
+    #[inline]
+    pub(crate) fn push(&mut self, row: &'a [f64]) {
+        if self.len < 64 {
+            self.fixed[self.len] = row;
+        } else {
+            if self.extra.is_empty() {
+                self.extra.extend_from_slice(&self.fixed);
+            }
+            self.extra.push(row);
+        }
+        self.len += 1;
+    }
+    /// The rows.
+    #[inline]
+    pub(crate) fn as_slice(&self) -> &[&'a [f64]] {
+        if self.len <= 64 {
+            &self.fixed[..self.len]
+        } else {
+            &self.extra
+        }
+    }
+}
+
+/// `out[i] = (((w0 a[i] + w1 b[i]) + w2 c[i]) + w3 d[i]) · s` for `i < cnt`, plain arithmetic
+/// (the input-derivative stencil, same order as the per-sample path).
+#[inline(always)]
+pub(crate) fn stencil4(w: &[f64; 4], src: [&[f64]; 4], s: f64, out: &mut [f64], cnt: usize) {
+    let [a, b, c, d] = src;
+    for i in 0..cnt {
+        out[i] = ((((0.0 + w[0] * a[i]) + w[1] * b[i]) + w[2] * c[i]) + w[3] * d[i]) * s;
+    }
+}
+
+/// `out[i] = s0 a[i] + s1 b[i] + s2 c[i]` (plain arithmetic, left to right) for `i < cnt`.
+#[inline(always)]
+pub(crate) fn dot3(s: &[f64; 3], src: [&[f64]; 3], out: &mut [f64], cnt: usize) {
+    let [a, b, c] = src;
+    for i in 0..cnt {
+        out[i] = s[0] * a[i] + s[1] * b[i] + s[2] * c[i];
+    }
+}
