@@ -8,6 +8,7 @@ use std::process::Command;
 use roadsim::ident::study::{
     experiment_from_series, fit_files, fit_vehicle, FitOutcome, FitRequest,
 };
+use roadsim::ident::vehicle_fit::{Experiment, Weighting};
 use roadsim::vehicle::params::FreeSet;
 use roadsim::vehicle::Vehicle;
 
@@ -25,7 +26,16 @@ struct Case {
     outcome: FitOutcome,
 }
 
-fn run_case(case: &str) -> Case {
+/// A committed record: the truth, the start (20–30 % off), the experiment as read from the
+/// noisy file, and the noise-free scipy responses of its channels.
+struct Record {
+    truth: Vehicle,
+    start: Vehicle,
+    noisy: Experiment,
+    clean: Vec<Vec<f64>>,
+}
+
+fn load_record(case: &str) -> Record {
     let truth_path = data(&format!("ident_{case}_truth.toml"));
     let text = std::fs::read_to_string(&truth_path).unwrap();
     let truth = Vehicle::from_toml(&text, &truth_path).unwrap();
@@ -41,9 +51,58 @@ fn run_case(case: &str) -> Case {
     let req: Vec<String> = start.input_columns();
     let req: Vec<&str> = req.iter().map(String::as_str).collect();
     let ts = roadsim::io::read_timeseries(&data(&format!("ident_{case}.csv")), &req).unwrap();
-    let exp = experiment_from_series(&start, &ts).unwrap();
-    let outcome = fit_vehicle(&start, vec![exp], &FitRequest::default()).unwrap();
-    Case { truth, outcome }
+    let noisy = experiment_from_series(&start, &ts).unwrap();
+    let clean_ts =
+        roadsim::io::read_timeseries(&data(&format!("ident_{case}_clean.csv")), &[]).unwrap();
+    let clean = noisy
+        .channels
+        .iter()
+        .map(|ch| clean_ts.column(&ch.name(&start)).unwrap().to_vec())
+        .collect();
+    Record {
+        truth,
+        start,
+        noisy,
+        clean,
+    }
+}
+
+/// The record's clean responses plus seeded white Gaussian noise of `levels[c]` × the clean
+/// channel's r.m.s. (as tests/reference/ident_data.py adds it).
+fn renoised(rec: &Record, levels: &[f64], seed: u64) -> Experiment {
+    use rand::SeedableRng;
+    use rand_distr::Distribution;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut exp = rec.noisy.clone();
+    for ((y, yc), level) in exp.measured.iter_mut().zip(&rec.clean).zip(levels) {
+        let nd = rand_distr::Normal::new(0.0, level * rms0(yc)).unwrap();
+        for (v, vc) in y.iter_mut().zip(yc) {
+            *v = vc + nd.sample(&mut rng);
+        }
+    }
+    exp
+}
+
+/// r.m.s. about zero.
+fn rms0(y: &[f64]) -> f64 {
+    (y.iter().map(|v| v * v).sum::<f64>() / y.len() as f64).sqrt()
+}
+
+fn run_case(case: &str) -> Case {
+    run_case_with(case, Weighting::Rms)
+}
+
+fn run_case_with(case: &str, weighting: Weighting) -> Case {
+    let rec = load_record(case);
+    let request = FitRequest {
+        weighting,
+        ..FitRequest::default()
+    };
+    let outcome = fit_vehicle(&rec.start, vec![rec.noisy], &request).unwrap();
+    Case {
+        truth: rec.truth,
+        outcome,
+    }
 }
 
 /// Asserts the issue's accuracy targets; returns (truth inside CI, parameters).
@@ -118,12 +177,11 @@ fn m151_displacement_and_sensor_channels_recover_truth() {
 /// interval for at least 80 % of the parameters in every realization, about 95 % pooled, and
 /// the normalised errors (value − truth) / std_error have unit r.m.s.
 ///
-/// (The committed noisy records are one realization each; their three-run coverage is printed
-/// by `--nocapture` — a single realization of correlated estimates is a noisy statistic.)
+/// The committed noisy records themselves (one realization each, printed by `--nocapture`)
+/// give 30 of 38: that shortfall is a property of that noise draw, not of the estimator — see
+/// `committed_draws_miss_exactly_where_the_exact_noise_oracle_does`.
 #[test]
 fn confidence_intervals_cover_the_truth_over_three_runs() {
-    use rand::SeedableRng;
-    use rand_distr::Distribution;
     const SEEDS: usize = 20;
     let mut per_seed = vec![(0usize, 0usize); SEEDS];
     let (mut z2, mut count) = (0.0, 0usize);
@@ -133,39 +191,12 @@ fn confidence_intervals_cover_the_truth_over_three_runs() {
         let (i, n) = check_case(case, &c);
         committed.0 += i;
         committed.1 += n;
-        let truth = &c.truth;
-        let free = FreeSet::resolve(truth, None).unwrap();
-        let mut start = truth.clone();
-        let values: Vec<f64> = free
-            .values(truth)
-            .iter()
-            .enumerate()
-            .map(|(i, v)| v * FACTORS[i % FACTORS.len()])
-            .collect();
-        free.apply(&mut start, &values).unwrap();
-        let req: Vec<String> = start.input_columns();
-        let req: Vec<&str> = req.iter().map(String::as_str).collect();
-        let noisy =
-            roadsim::io::read_timeseries(&data(&format!("ident_{case}.csv")), &req).unwrap();
-        let base = experiment_from_series(&start, &noisy).unwrap();
-        let clean_ts =
-            roadsim::io::read_timeseries(&data(&format!("ident_{case}_clean.csv")), &[]).unwrap();
-        let clean: Vec<Vec<f64>> = base
-            .channels
-            .iter()
-            .map(|ch| clean_ts.column(&ch.name(&start)).unwrap().to_vec())
-            .collect();
+        let rec = load_record(case);
+        let truth = &rec.truth;
+        let levels = vec![0.01; rec.clean.len()];
         for (seed, tally) in per_seed.iter_mut().enumerate() {
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1000 + seed as u64);
-            let mut exp = base.clone();
-            for (y, yc) in exp.measured.iter_mut().zip(&clean) {
-                let rms = (yc.iter().map(|v| v * v).sum::<f64>() / yc.len() as f64).sqrt();
-                let nd = rand_distr::Normal::new(0.0, 0.01 * rms).unwrap();
-                for (v, vc) in y.iter_mut().zip(yc) {
-                    *v = vc + nd.sample(&mut rng);
-                }
-            }
-            let out = fit_vehicle(&start, vec![exp], &FitRequest::default()).unwrap();
+            let exp = renoised(&rec, &levels, 1000 + seed as u64);
+            let out = fit_vehicle(&rec.start, vec![exp], &FitRequest::default()).unwrap();
             for p in &out.json.parameters {
                 let t = truth.get(truth.param(&p.name).unwrap());
                 let ci = p.ci95.unwrap();
@@ -191,6 +222,268 @@ fn confidence_intervals_cover_the_truth_over_three_runs() {
     assert!((0.92..=0.98).contains(&frac), "pooled coverage {frac}");
     let rms_z = (z2 / count as f64).sqrt();
     assert!((0.85..=1.15).contains(&rms_z), "rms z {rms_z}");
+}
+
+/// Normalised errors z = (value − truth) / std_error of a fit, and the chi-square
+/// zᵀ C⁻¹ z with C the fit's correlation matrix.
+fn normalised_errors(out: &FitOutcome, truth: &Vehicle) -> (Vec<f64>, f64) {
+    let ps = &out.json.parameters;
+    let k = ps.len();
+    let z: Vec<f64> = ps
+        .iter()
+        .map(|p| (p.value - truth.get(truth.param(&p.name).unwrap())) / p.std_error.unwrap())
+        .collect();
+    let c = nalgebra::DMatrix::from_fn(k, k, |a, b| out.json.correlation.matrix[a][b]);
+    let zv = nalgebra::DVector::from_vec(z.clone());
+    let x = c.lu().solve(&zv).unwrap();
+    (z, zv.dot(&x))
+}
+
+/// Rows of tests/data/ident_oracle.csv: (case, parameter) → (z, chi-square of the case).
+fn oracle_z() -> std::collections::BTreeMap<(String, String), (f64, f64)> {
+    let text = std::fs::read_to_string(data("ident_oracle.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (
+                (f[0].to_string(), f[1].to_string()),
+                (f[2].parse().unwrap(), f[3].parse().unwrap()),
+            )
+        })
+        .collect()
+}
+
+/// Why the committed records cover the truth for only 30 of 38 parameters (issue 4 asks 80 %).
+///
+/// tests/reference/ident_oracle.py regenerates the exact noise that ident_data.py added and
+/// applies the ideal estimator — generalized least squares with the TRUE noise levels, exact
+/// scipy sensitivities at the truth — to it: that estimator, too, puts 8 of 38 truths
+/// outside ±1.96 sd, the M656 record's chi-square is 34.7 on 18 degrees of freedom
+/// (p = 0.010), and the two M151 records' are ordinary (p ≈ 0.21). roadsim's normalised
+/// errors agree with the oracle's parameter by parameter, with the default r.m.s. weighting
+/// and with the estimated-noise weighting (whose weights differ from r.m.s. weights by < 1 %
+/// here, since the script's noise is 1 % of every channel's r.m.s.). So the shortfall is in the
+/// noise realization (a draw at the ~0.3 % tail of the coverage distribution that the Monte
+/// Carlo test samples), not in the weighting, the model, the CSV precision or the error bars.
+#[test]
+fn committed_draws_miss_exactly_where_the_exact_noise_oracle_does() {
+    let oracle = oracle_z();
+    assert_eq!(oracle.len(), 38);
+    let mut inside_oracle = 0;
+    for weighting in [Weighting::Rms, Weighting::Noise] {
+        let mut inside = 0;
+        for case in ["m151_acc", "m656_acc", "m151_disp"] {
+            let c = run_case_with(case, weighting);
+            check_case(case, &c);
+            let (z, chi2) = normalised_errors(&c.outcome, &c.truth);
+            for (p, zi) in c.outcome.json.parameters.iter().zip(&z) {
+                let (zo, chi2o) = oracle[&(case.to_string(), p.name.clone())];
+                assert!(
+                    (zi - zo).abs() < 0.06,
+                    "{case} {weighting:?}: {} z = {zi:.4}, oracle {zo:.4}",
+                    p.name
+                );
+                assert!(
+                    (chi2 / chi2o - 1.0).abs() < 0.03,
+                    "{case}: chi2 {chi2} vs {chi2o}"
+                );
+                let t = c.truth.get(c.truth.param(&p.name).unwrap());
+                let ci = p.ci95.unwrap();
+                inside += usize::from(ci[0] <= t && t <= ci[1]);
+                if weighting == Weighting::Rms {
+                    inside_oracle += usize::from(zo.abs() <= 1.96);
+                }
+            }
+        }
+        assert_eq!(inside_oracle, 30);
+        // a1l.damper sits at z = 1.963 (oracle 1.9627), on the edge of its interval
+        assert!(
+            inside.abs_diff(inside_oracle) <= 1,
+            "{weighting:?}: {inside} inside vs the oracle's {inside_oracle}"
+        );
+    }
+}
+
+/// Rows of tests/data/ident_oracle_se.csv for one scenario: parameter → (gls,
+/// rms_true, rms_reported) standard errors.
+fn oracle_se(scenario: &str) -> std::collections::BTreeMap<String, [f64; 3]> {
+    let text = std::fs::read_to_string(data("ident_oracle_se.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[0] == scenario).then(|| {
+                (
+                    f[1].to_string(),
+                    [
+                        f[2].parse().unwrap(),
+                        f[3].parse().unwrap(),
+                        f[4].parse().unwrap(),
+                    ],
+                )
+            })
+        })
+        .collect()
+}
+
+/// `--weighting noise` (feasible generalized least squares): on the M151 acceleration record
+/// with ten times the noise on pitch_acc (10 % of its r.m.s., 1 % on the others),
+/// - each channel's weight scale σ is its noise level: within 0.5 % of the r.m.s. of the
+///   noise realization, within 5 % of the injected level, so
+///   relative to its signal pitch_acc gets 1/10 of the others' weight (r.m.s. weighting
+///   would weight every channel alike relative to its signal);
+/// - the standard errors are those of the ideal estimator with the exact noise levels
+///   (scipy sensitivities, tests/reference/ident_oracle.py `gls`) within 3 %; the default
+///   r.m.s. weighting reports what the oracle predicts for it (`rms_reported`) within 3 %;
+/// - over 40 seeded realizations its intervals are calibrated (about 95 % coverage, unit
+///   r.m.s. normalised error), while the r.m.s. weighting's normalised errors have the
+///   r.m.s. that the oracle's sandwich formula predicts (`rms_true / rms_reported`), i.e.
+///   its intervals are miscalibrated by that factor; and the noise weighting's actual errors
+///   are smaller, as the oracle predicts (`gls < rms_true`).
+#[test]
+fn noise_weighting_estimates_channel_noise_and_calibrates_intervals() {
+    const SEEDS: usize = 40;
+    let rec = load_record("m151_acc");
+    let names: Vec<String> = rec
+        .noisy
+        .channels
+        .iter()
+        .map(|c| c.name(&rec.start))
+        .collect();
+    assert_eq!(names, ["bounce_acc", "pitch_acc", "roll_acc", "seat_az"]);
+    let levels = [0.01, 0.10, 0.01, 0.01];
+    let truth = &rec.truth;
+    let oracle = oracle_se("pitch10");
+    assert_eq!(oracle.len(), 10);
+    let noise_req = FitRequest {
+        weighting: Weighting::Noise,
+        ..FitRequest::default()
+    };
+    let (mut z2_noise, mut z2_rms, mut inside, mut count) = (0.0, 0.0, 0usize, 0usize);
+    let (mut err2_noise, mut err2_rms) = (vec![0.0; 10], vec![0.0; 10]);
+    for seed in 0..SEEDS as u64 {
+        let exp = renoised(&rec, &levels, 7000 + seed);
+        let rms_measured = exp.channel_rms();
+        let noise = fit_vehicle(&rec.start, vec![exp.clone()], &noise_req).unwrap();
+        let rms = fit_vehicle(&rec.start, vec![exp.clone()], &FitRequest::default()).unwrap();
+        assert_eq!(noise.json.status.as_str(), "converged");
+        assert_eq!(rms.sigma[0], rms_measured);
+        for c in 0..4 {
+            let injected = levels[c] * rms0(&rec.clean[c]);
+            let realized: Vec<f64> = exp.measured[c]
+                .iter()
+                .zip(&rec.clean[c])
+                .map(|(a, b)| a - b)
+                .collect();
+            let realized = rms0(&realized);
+            let got = noise.sigma[0][c];
+            // the estimate is the realized noise's r.m.s. (less what the fit absorbs), which
+            // is the injected level within its sampling spread (1.1 % for 4001 samples)
+            assert!(
+                (got / realized - 1.0).abs() < 0.005,
+                "seed {seed} {}: sigma {got} vs realized noise r.m.s. {realized}",
+                names[c]
+            );
+            assert!(
+                (got / injected - 1.0).abs() < 0.05,
+                "seed {seed} {}: sigma {got} vs injected {injected}",
+                names[c]
+            );
+            assert_eq!(noise.json.channels[c].sigma, got);
+        }
+        // relative to the channels' signal levels, pitch_acc's weight is 1/10 of bounce_acc's
+        let ratio =
+            (noise.sigma[0][0] / rms0(&rec.clean[0])) / (noise.sigma[0][1] / rms0(&rec.clean[1]));
+        assert!((ratio * 10.0 - 1.0).abs() < 0.08, "weight ratio {ratio}");
+        for (j, (pn, pr)) in noise
+            .json
+            .parameters
+            .iter()
+            .zip(&rms.json.parameters)
+            .enumerate()
+        {
+            let [gls, _, rms_reported] = oracle[&pn.name];
+            let (sn, sr) = (pn.std_error.unwrap(), pr.std_error.unwrap());
+            if seed == 0 {
+                assert!((sn / gls - 1.0).abs() < 0.03, "{}: {sn} vs {gls}", pn.name);
+                assert!(
+                    (sr / rms_reported - 1.0).abs() < 0.03,
+                    "{}: {sr} vs {rms_reported}",
+                    pr.name
+                );
+            }
+            let t = truth.get(truth.param(&pn.name).unwrap());
+            let ci = pn.ci95.unwrap();
+            inside += usize::from(ci[0] <= t && t <= ci[1]);
+            count += 1;
+            z2_noise += ((pn.value - t) / sn).powi(2);
+            z2_rms += ((pr.value - t) / sr).powi(2);
+            err2_noise[j] += (pn.value - t).powi(2);
+            err2_rms[j] += (pr.value - t).powi(2);
+        }
+    }
+    let coverage = inside as f64 / count as f64;
+    let rms_z_noise = (z2_noise / count as f64).sqrt();
+    let rms_z_rms = (z2_rms / count as f64).sqrt();
+    let names_p: Vec<String> = oracle.keys().cloned().collect();
+    let predicted = (names_p
+        .iter()
+        .map(|n| (oracle[n][1] / oracle[n][2]).powi(2))
+        .sum::<f64>()
+        / names_p.len() as f64)
+        .sqrt();
+    println!(
+        "noise weighting: coverage {coverage:.3}, rms z {rms_z_noise:.3}; r.m.s. weighting: rms z \
+         {rms_z_rms:.3} (oracle predicts {predicted:.3})"
+    );
+    assert!((0.90..=0.99).contains(&coverage), "coverage {coverage}");
+    assert!((0.85..=1.15).contains(&rms_z_noise), "rms z {rms_z_noise}");
+    assert!(
+        (rms_z_rms / predicted - 1.0).abs() < 0.15,
+        "r.m.s. weighting: rms z {rms_z_rms} vs predicted {predicted}"
+    );
+    // efficiency: pooled over parameters, mean squared error relative to the oracle's
+    // variance of each estimator
+    let rel = |e: &[f64], k: usize| -> f64 {
+        let mut s = 0.0;
+        let mut n = 0;
+        for (j, name) in rec_param_names(&rec).iter().enumerate() {
+            s += e[j] / SEEDS as f64 / oracle[name][k].powi(2);
+            n += 1;
+        }
+        (s / n as f64).sqrt()
+    };
+    let (rn, rr) = (rel(&err2_noise, 0), rel(&err2_rms, 1));
+    assert!(
+        (0.85..=1.15).contains(&rn),
+        "noise weighting error / oracle gls sd {rn}"
+    );
+    assert!(
+        (0.85..=1.15).contains(&rr),
+        "rms weighting error / oracle sandwich sd {rr}"
+    );
+    // the oracle puts the r.m.s. weighting's spread at 1.3–4.4 × the noise weighting's
+    let gain = rel(&err2_rms, 0);
+    println!("r.m.s.-weighted errors / ideal (noise-weighted) sd: {gain:.2}");
+    assert!(
+        gain > 2.0,
+        "r.m.s.-weighted errors only {gain} x the ideal sd"
+    );
+    // body.iyy: the r.m.s. weighting's interval is too narrow by the oracle's factor 1.62
+    let j = rec_param_names(&rec)
+        .iter()
+        .position(|n| n == "body.iyy")
+        .unwrap();
+    let iyy = (err2_rms[j] / SEEDS as f64).sqrt() / oracle["body.iyy"][2];
+    assert!(
+        (iyy / (oracle["body.iyy"][1] / oracle["body.iyy"][2]) - 1.0).abs() < 0.25,
+        "iyy: r.m.s.-weighted error / reported se {iyy}"
+    );
+}
+
+fn rec_param_names(rec: &Record) -> Vec<String> {
+    FreeSet::resolve(&rec.start, None).unwrap().names()
 }
 
 /// Statistics are consistent: the residual variance of the weighted residuals matches the
@@ -303,6 +596,67 @@ fn cli_fit_writes_the_contract_outputs() {
         let s = std::fs::read_to_string(out.join(svg)).unwrap();
         assert!(s.contains("<svg"), "{svg}");
     }
+}
+
+/// `roadsim fit --weighting noise` on the committed M151 record: every channel's `sigma` in
+/// fit.json is its estimated noise level, which matches the 1 % of the clean channel's r.m.s.
+/// that tests/reference/ident_data.py added (within 3 %); the default reports the measured
+/// r.m.s.; a bad value is a one-line error.
+#[test]
+fn cli_fit_weighting_noise_reports_each_channels_noise_level() {
+    let dir = tempfile::tempdir().unwrap();
+    let veh = start_vehicle(dir.path());
+    let d = data("ident_m151_acc.csv");
+    let rec = load_record("m151_acc");
+    let sigmas = |weighting: &str| -> Vec<f64> {
+        let out = dir.path().join(weighting);
+        let o = roadsim(&[
+            "fit",
+            "--vehicle",
+            veh.to_str().unwrap(),
+            "--data",
+            d.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--weighting",
+            weighting,
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+        assert_eq!(json["status"], "converged");
+        json["channels"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c["sigma"].as_f64().unwrap())
+            .collect()
+    };
+    let noise = sigmas("noise");
+    assert_eq!(noise.len(), 4);
+    for (s, clean) in noise.iter().zip(&rec.clean) {
+        let injected = 0.01 * rms0(clean);
+        assert!((s / injected - 1.0).abs() < 0.03, "{s} vs {injected}");
+    }
+    let rms = sigmas("rms");
+    for (s, want) in rms.iter().zip(rec.noisy.channel_rms()) {
+        assert!((s / want - 1.0).abs() < 1e-12, "{s} vs {want}");
+    }
+    let o = roadsim(&[
+        "fit",
+        "--vehicle",
+        veh.to_str().unwrap(),
+        "--data",
+        d.to_str().unwrap(),
+        "--out",
+        dir.path().join("never").to_str().unwrap(),
+        "--weighting",
+        "loud",
+    ]);
+    // a usage error (clap's exit status 2, as for every command)
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("loud"));
+    assert!(!dir.path().join("never").exists());
 }
 
 #[test]
@@ -523,6 +877,54 @@ fn batch_runs_jobs_reports_failures_skips_finished_and_merges_shards() {
         merged.to_str().unwrap(),
     ]);
     assert_one_line_failure(&o, "more than one shard");
+    // the Parquet shards merge to the same table (CSV and Parquet outputs byte-identical to
+    // the CSV merge's), and CSV and Parquet shards mix
+    let p0 = dir.path().join("summary.shard-0-of-2.parquet");
+    let p1 = dir.path().join("summary.shard-1-of-2.parquet");
+    for (label, a, b) in [("pq", &p0, &p1), ("mixed", &p0, &s1)] {
+        let prefix = dir.path().join(format!("merged_{label}"));
+        let o = roadsim(&[
+            "batch-merge",
+            a.to_str().unwrap(),
+            b.to_str().unwrap(),
+            "--out",
+            prefix.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        for ext in ["csv", "parquet"] {
+            let got = std::fs::read(prefix.with_extension(ext)).unwrap();
+            let want = std::fs::read(merged.with_extension(ext)).unwrap();
+            assert!(got == want, "{label}: merged.{ext} differs");
+        }
+    }
+    // a Parquet shard given twice; a file that is not Parquet; an unknown extension
+    let o = roadsim(&[
+        "batch-merge",
+        p0.to_str().unwrap(),
+        s0.to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+    ]);
+    assert_one_line_failure(&o, "more than one shard");
+    let fake = dir.path().join("fake.parquet");
+    std::fs::copy(&s1, &fake).unwrap();
+    let o = roadsim(&[
+        "batch-merge",
+        fake.to_str().unwrap(),
+        "--out",
+        dir.path().join("never").to_str().unwrap(),
+    ]);
+    assert_one_line_failure(&o, "fake.parquet: not a valid Parquet file");
+    let json = dir.path().join("summary.json");
+    std::fs::copy(&s1, &json).unwrap();
+    let o = roadsim(&[
+        "batch-merge",
+        json.to_str().unwrap(),
+        "--out",
+        dir.path().join("never").to_str().unwrap(),
+    ]);
+    assert_one_line_failure(&o, "unsupported summary file type");
+    assert!(!dir.path().join("never.csv").exists());
     // a bad shard spec
     let o = roadsim(&["batch", man.to_str().unwrap(), "--shard", "2/2"]);
     assert_one_line_failure(&o, "--shard");

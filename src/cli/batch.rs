@@ -8,8 +8,8 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 
 use roadsim::ident::batch::{
-    decode_csv, encode_csv, encode_parquet, merge_rows, parse_manifest, rows_from_frame,
-    summary_frame, Job, Shard, SummaryRow,
+    decode_summary, encode_csv, encode_parquet, merge_rows, parse_manifest, summary_frame, Job,
+    Shard, SummaryFormat, SummaryRow,
 };
 use roadsim::ident::study::fit_files;
 
@@ -142,7 +142,8 @@ pub fn run(args: Args) -> roadsim::Result<()> {
 /// Options of `roadsim batch-merge`.
 #[derive(Debug, clap::Args)]
 pub struct MergeArgs {
-    /// Shard summaries (`*.shard-I-of-N.csv` written by `roadsim batch --shard`).
+    /// Shard summaries written by `roadsim batch --shard`: `*.shard-I-of-N.csv` or
+    /// `*.shard-I-of-N.parquet` (by extension; the two kinds may be mixed).
     #[arg(required = true)]
     pub summaries: Vec<PathBuf>,
     /// Output prefix: writes PREFIX.csv and PREFIX.parquet.
@@ -154,10 +155,9 @@ pub struct MergeArgs {
 pub fn merge(args: MergeArgs) -> roadsim::Result<()> {
     let mut shards = Vec::with_capacity(args.summaries.len());
     for p in &args.summaries {
-        let text = roadsim::io::read_text(p)?;
-        let label = p.display().to_string();
-        let df = decode_csv(&text, &label)?;
-        shards.push(rows_from_frame(&df, &label)?);
+        let format = SummaryFormat::of(p)?;
+        let bytes = roadsim::io::read_bytes(p)?;
+        shards.push(decode_summary(bytes, format, &p.display().to_string())?);
     }
     let rows = merge_rows(shards)?;
     write_summary(&args.out, &rows)?;

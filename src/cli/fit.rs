@@ -11,8 +11,9 @@ use roadsim::ident::vehicle_fit::Weighting;
 pub enum WeightingArg {
     /// Each channel divided by its measured r.m.s.
     Rms,
-    /// Each channel divided by its residual r.m.s. after a first fit (noise estimate), then
-    /// polished.
+    /// Each channel divided by its estimated noise level (its r.m.s. residual, re-estimated
+    /// and refitted until it settles); use when channels have different noise-to-signal
+    /// ratios.
     Noise,
 }
 

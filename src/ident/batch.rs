@@ -29,7 +29,8 @@
 //! `--shard I/N` (0 ≤ I < N) takes the jobs with manifest index ≡ I (mod N), so that a
 //! cluster job array splits one manifest: with Slurm, `--array=0-15` and
 //! `roadsim batch manifest.toml --shard $SLURM_ARRAY_TASK_ID/16`. Each shard writes
-//! `<summary>.shard-I-of-N.csv/.parquet`; `roadsim batch-merge` joins them.
+//! `<summary>.shard-I-of-N.csv/.parquet`; `roadsim batch-merge` joins them, reading either
+//! kind by extension ([`SummaryFormat`]).
 //!
 //! # Summary table
 //!
@@ -452,6 +453,71 @@ pub fn decode_csv(text: &str, label: &str) -> Result<DataFrame, IdentError> {
         .into_reader_with_file_handle(Cursor::new(text.as_bytes().to_vec()))
         .finish()
         .map_err(|e| IdentError::Invalid(format!("{label}: {}", one_line(&e.to_string()))))?;
+    check_summary_columns(df, label)
+}
+
+/// Parses a summary Parquet file (as written by [`encode_parquet`]).
+pub fn decode_parquet(bytes: Vec<u8>, label: &str) -> Result<DataFrame, IdentError> {
+    let df = ParquetReader::new(Cursor::new(bytes))
+        .finish()
+        .map_err(|e| {
+            IdentError::Invalid(format!(
+                "{label}: not a valid Parquet file ({})",
+                one_line(&e.to_string())
+            ))
+        })?;
+    check_summary_columns(df, label)
+}
+
+/// The encoding of a summary file, by its extension (case-insensitive).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SummaryFormat {
+    /// `.csv`
+    Csv,
+    /// `.parquet` or `.pq`
+    Parquet,
+}
+
+impl SummaryFormat {
+    /// The format of `path`, or an error naming the file.
+    pub fn of(path: &Path) -> Result<Self, IdentError> {
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase);
+        match ext.as_deref() {
+            Some("csv") => Ok(Self::Csv),
+            Some("parquet") | Some("pq") => Ok(Self::Parquet),
+            _ => Err(IdentError::Invalid(format!(
+                "{}: unsupported summary file type (expected .csv or .parquet)",
+                path.display()
+            ))),
+        }
+    }
+}
+
+/// Decodes a summary file's bytes (CSV or Parquet, see [`SummaryFormat`]) into its rows.
+pub fn decode_summary(
+    bytes: Vec<u8>,
+    format: SummaryFormat,
+    label: &str,
+) -> Result<Vec<SummaryRow>, IdentError> {
+    let df = match format {
+        SummaryFormat::Csv => {
+            let text = String::from_utf8(bytes).map_err(|e| {
+                IdentError::Invalid(format!(
+                    "{label}: not a UTF-8 CSV file (invalid byte at offset {})",
+                    e.utf8_error().valid_up_to()
+                ))
+            })?;
+            decode_csv(&text, label)?
+        }
+        SummaryFormat::Parquet => decode_parquet(bytes, label)?,
+    };
+    rows_from_frame(&df, label)
+}
+
+fn check_summary_columns(df: DataFrame, label: &str) -> Result<DataFrame, IdentError> {
     for c in ["index", "job", "status"] {
         if df.column(c).is_err() {
             return Err(IdentError::Invalid(format!(
@@ -565,4 +631,76 @@ pub fn merge_rows(shards: Vec<Vec<SummaryRow>>) -> Result<Vec<SummaryRow>, Ident
     }
     all.sort_by_key(|r| r.index);
     Ok(all)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rows() -> Vec<SummaryRow> {
+        let mut a = SummaryRow::failed(1, "broken", "data.csv: no such\nfile");
+        a.params = BTreeMap::new();
+        let b = SummaryRow {
+            index: 0,
+            job: "acc".into(),
+            status: "converged".into(),
+            error: String::new(),
+            cost: Some(0.123_456_789_012_345_6),
+            iterations: Some(7.0),
+            wall_time_s: Some(0.031),
+            min_fit_percent: Some(99.25),
+            params: [
+                ("body.iyy".to_string(), (1720.5, Some(1.25))),
+                ("corner.fl.spring".to_string(), (31_500.0, None)),
+            ]
+            .into_iter()
+            .collect(),
+        };
+        vec![a, b]
+    }
+
+    /// Parquet and CSV summaries decode to the same rows as were encoded (values exact,
+    /// missing cells empty), whatever the extension's case.
+    #[test]
+    fn summary_round_trips_through_csv_and_parquet() {
+        let rows = rows();
+        let mut df = summary_frame(&rows).unwrap();
+        let pq = encode_parquet(&mut df).unwrap();
+        let csv = encode_csv(&mut df).unwrap();
+        let mut want = rows.clone();
+        want.sort_by_key(|r| r.index);
+        let from_pq = decode_summary(pq, SummaryFormat::Parquet, "s.parquet").unwrap();
+        let from_csv = decode_summary(csv, SummaryFormat::Csv, "s.csv").unwrap();
+        assert_eq!(from_pq, want);
+        assert_eq!(from_csv, want);
+        assert_eq!(
+            SummaryFormat::of(Path::new("a/s.shard-0-of-2.PQ")).unwrap(),
+            SummaryFormat::Parquet
+        );
+        assert_eq!(
+            SummaryFormat::of(Path::new("s.csv")).unwrap(),
+            SummaryFormat::Csv
+        );
+        let e = SummaryFormat::of(Path::new("s.json"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("s.json") && e.contains(".parquet"), "{e}");
+    }
+
+    /// Bytes that are not Parquet, and a Parquet table that is not a summary, are one-line
+    /// errors naming the file.
+    #[test]
+    fn bad_parquet_summaries_are_named_errors() {
+        let e = decode_summary(b"index,job\n0,a\n".to_vec(), SummaryFormat::Parquet, "x.pq")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("x.pq: not a valid Parquet file"), "{e}");
+        assert_eq!(e.lines().count(), 1);
+        let mut df = DataFrame::new(1, vec![Column::new("t".into(), vec![0.0f64])]).unwrap();
+        let bytes = encode_parquet(&mut df).unwrap();
+        let e = decode_summary(bytes, SummaryFormat::Parquet, "y.parquet")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("y.parquet: column `index` missing"), "{e}");
+    }
 }

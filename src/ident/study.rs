@@ -22,6 +22,12 @@ use super::stats::fit_statistics;
 use super::vehicle_fit::{Experiment, VehicleFitProblem, Weighting};
 use super::IdentError;
 
+/// Most reweightings of the noise weighting (each a refit from the previous solution).
+const NOISE_REWEIGHTS: usize = 5;
+/// The noise weighting stops when no channel's noise level changed by more than this
+/// fraction.
+const NOISE_TOLERANCE: f64 = 1e-3;
+
 /// What to fit and how.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitRequest {
@@ -77,6 +83,11 @@ pub struct ChannelResult {
     pub nrmse: f64,
     /// 100 (1 − nrmse), as MATLAB's `compare`.
     pub fit_percent: f64,
+    /// The channel's weight scale σ (units of the channel; residuals are divided by it): the
+    /// r.m.s. of the measured channel about its mean, or with `--weighting noise` its
+    /// estimated noise level (r.m.s. residual of the first fit). An addition to the contract's
+    /// keys.
+    pub sigma: f64,
 }
 
 /// The correlation matrix block of `fit.json`.
@@ -127,6 +138,9 @@ pub struct FitOutcome {
     pub traces: Vec<Traces>,
     /// Singular values of the weighted, scaled Jacobian at the solution.
     pub singular_values: Vec<f64>,
+    /// The weight scale σ of every channel (`sigma[e][c]`, units of the channel) that the
+    /// final cost and the statistics use.
+    pub sigma: Vec<Vec<f64>>,
 }
 
 /// Measured and modelled responses of one experiment.
@@ -273,17 +287,33 @@ pub fn fit_vehicle(
     evaluations += out.evaluations;
     let mut iterations = out.iterations;
     let mut history = out.history.clone();
+    let mut sigma = sigma;
     if request.weighting == Weighting::Noise {
-        let noise = problem.residual_rms(&out.params)?;
-        let experiments = problem.experiments().to_vec();
-        let base = problem.base().clone();
-        let free = problem.free().clone();
-        problem = VehicleFitProblem::new(&base, free, experiments, &noise)?;
-        let polish = minimize(&problem, &out.params, &request.settings)?;
-        evaluations += polish.evaluations;
-        iterations += polish.iterations;
-        history.extend(polish.history.iter().copied());
-        out = polish;
+        // Iterated feasible generalized least squares: each channel weighted by its noise
+        // level, estimated by its r.m.s. residual at the previous fit (the first one
+        // r.m.s.-weighted), refitted until the levels settle.
+        for _ in 0..NOISE_REWEIGHTS {
+            let noise = problem.residual_rms(&out.params)?;
+            let change = noise
+                .iter()
+                .flatten()
+                .zip(sigma.iter().flatten())
+                .map(|(a, b)| (a / b - 1.0).abs())
+                .fold(0.0, f64::max);
+            let experiments = problem.experiments().to_vec();
+            let base = problem.base().clone();
+            let free = problem.free().clone();
+            problem = VehicleFitProblem::new(&base, free, experiments, &noise)?;
+            sigma = noise;
+            let polish = minimize(&problem, &out.params, &request.settings)?;
+            evaluations += polish.evaluations;
+            iterations += polish.iterations;
+            history.extend(polish.history.iter().copied());
+            out = polish;
+            if change < NOISE_TOLERANCE {
+                break;
+            }
+        }
     }
     if out.status == LmStatus::MaxIterations {
         warnings.push(format!(
@@ -335,8 +365,8 @@ pub fn fit_vehicle(
     let mut traces = Vec::new();
     let mut initial_cost = 0.0;
     for (e, exp) in problem.experiments().iter().enumerate() {
-        let rms = exp.channel_rms();
         for (c, ch) in exp.channels.iter().enumerate() {
+            let w = sigma[e][c];
             let y = &exp.measured[c];
             let nr = nrmse(y, &fitted_pred[e][c]);
             channels.push(ChannelResult {
@@ -344,12 +374,8 @@ pub fn fit_vehicle(
                 experiment: e,
                 nrmse: nr,
                 fit_percent: 100.0 * (1.0 - nr),
+                sigma: w,
             });
-            let w = if request.weighting == Weighting::Rms {
-                rms[c]
-            } else {
-                1.0
-            };
             if w > 0.0 {
                 initial_cost += 0.5
                     * y.iter()
@@ -390,6 +416,7 @@ pub fn fit_vehicle(
         initial_cost,
         traces,
         singular_values: st.singular_values,
+        sigma,
     })
 }
 

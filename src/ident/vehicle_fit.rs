@@ -5,8 +5,8 @@
 //! Residual of channel `c`, sample `k` of experiment `e`: `r = (ŷ − y) / σ_{e,c}`, with `σ`
 //! the channel's weight scale — by default ([`Weighting::Rms`]) the r.m.s. of the measured
 //! channel about its mean, so that channels in different units (m, rad, m/s²) count alike;
-//! with [`Weighting::Noise`] a noise level estimated from the residual of a first fit (see
-//! [`super::study`]). Several experiments (data files) share one cost.
+//! with [`Weighting::Noise`] a noise level estimated from the residual of a previous fit
+//! (iterated, see [`super::study`]). Several experiments (data files) share one cost.
 //!
 //! The parameters are the independent free parameters of a [`FreeSet`]: tied followers move
 //! with their leader (the Jacobian column is the group's sensitivity); everything else stays
@@ -27,8 +27,11 @@ pub enum Weighting {
     /// `σ` = r.m.s. of the measured channel about its mean.
     #[default]
     Rms,
-    /// `σ` = the r.m.s. residual of the channel after a first, r.m.s.-weighted fit (an
-    /// estimate of its noise level); the fit is then polished with these weights.
+    /// `σ` = the channel's noise level, estimated by its r.m.s. residual: after a first,
+    /// r.m.s.-weighted fit the problem is refitted with these weights, and the levels
+    /// re-estimated, until they change by less than 0.1 % (iterated feasible generalized
+    /// least squares — the efficient estimator, with calibrated error bars, when channels
+    /// have different noise-to-signal ratios).
     Noise,
 }
 

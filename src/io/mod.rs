@@ -227,8 +227,9 @@ fn missing_column(path: &Path, name: &str, names: &[String]) -> IoError {
     )
 }
 
-/// Reads a whole file, naming the path when it is missing, a directory or unreadable.
-fn read_bytes(path: &Path) -> Result<Vec<u8>, IoError> {
+/// Reads a whole file, naming the path when it is missing, a directory or unreadable (for
+/// callers that decode a format of their own, e.g. the batch summaries of `ident::batch`).
+pub fn read_bytes(path: &Path) -> Result<Vec<u8>, IoError> {
     let open = |msg: String| IoError::Open {
         path: path.to_path_buf(),
         msg,
