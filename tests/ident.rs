@@ -659,6 +659,81 @@ fn cli_fit_weighting_noise_reports_each_channels_noise_level() {
     assert!(!dir.path().join("never").exists());
 }
 
+/// `roadsim fit --profile`: on the committed M151 record (1 % noise: a nearly linear
+/// problem, since the intervals are ±0.1 % wide) the profile-likelihood intervals of the
+/// chosen parameters equal the Student-t ones within 0.5 % of their half-width (the non-linear
+/// case is checked against scipy in `ident::profile`); the other parameters have no
+/// `profile_ci95`; a name that is not free is a one-line error with no output.
+#[test]
+fn cli_fit_profile_intervals_match_student_t_on_a_near_linear_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let veh = start_vehicle(dir.path());
+    let d = data("ident_m151_acc.csv");
+    let out = dir.path().join("prof");
+    let o = roadsim(&[
+        "fit",
+        "--vehicle",
+        veh.to_str().unwrap(),
+        "--data",
+        d.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--profile",
+        "body.iyy,corner.fl.spring,body.cg_x",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    let mut profiled = 0;
+    for p in json["parameters"].as_array().unwrap() {
+        let name = p["name"].as_str().unwrap();
+        let wanted = ["body.iyy", "corner.fl.spring", "body.cg_x"].contains(&name);
+        assert_eq!(p.get("profile_ci95").is_some(), wanted, "{name}");
+        if !wanted {
+            continue;
+        }
+        profiled += 1;
+        let v = p["value"].as_f64().unwrap();
+        let ci: Vec<f64> = p["ci95"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        let pr: Vec<f64> = p["profile_ci95"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        let half = ci[1] - v;
+        assert!(pr[0] < v && v < pr[1]);
+        for (a, b) in pr.iter().zip(&ci) {
+            assert!(
+                (a - b).abs() < 0.005 * half,
+                "{name}: profile {pr:?} vs t {ci:?}"
+            );
+        }
+    }
+    assert_eq!(profiled, 3);
+    let never = dir.path().join("never");
+    let o = roadsim(&[
+        "fit",
+        "--vehicle",
+        veh.to_str().unwrap(),
+        "--data",
+        d.to_str().unwrap(),
+        "--out",
+        never.to_str().unwrap(),
+        "--free",
+        "corner.*.spring",
+        "--profile",
+        "body.iyy",
+    ]);
+    assert_one_line_failure(&o, "--profile: body.iyy is not a free parameter");
+    assert!(!never.exists());
+}
+
 #[test]
 fn cli_fit_free_override_and_two_experiments_share_one_cost() {
     let dir = tempfile::tempdir().unwrap();

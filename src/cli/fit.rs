@@ -45,6 +45,10 @@ pub struct Args {
     /// Seed of the global start.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Free parameters (comma-separated exact names) that also get a 95 % profile-likelihood
+    /// interval, `profile_ci95` in fit.json (one refit per trial value: slower).
+    #[arg(long, value_delimiter = ',')]
+    pub profile: Vec<String>,
 }
 
 impl Args {
@@ -62,6 +66,7 @@ impl Args {
             },
             starts: self.starts,
             seed: self.seed,
+            profile: self.profile.clone(),
         }
     }
 }

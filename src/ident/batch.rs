@@ -210,6 +210,7 @@ pub fn parse_manifest(text: &str, path: &Path) -> Result<Manifest, IdentError> {
                 weighting,
                 starts: j.starts.or(m.defaults.starts).unwrap_or(0),
                 seed: 1,
+                profile: Vec::new(),
             },
         });
     }

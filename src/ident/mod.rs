@@ -7,7 +7,8 @@
 //! - [`subproblem`]: the box- and trust-region-constrained step (clarabel);
 //! - [`lm`]: the bounded trust-region Levenberg–Marquardt argmin solver;
 //! - [`stats`] and [`tdist`]: standard errors, Student-t intervals, correlations and
-//!   identifiability warnings.
+//!   identifiability warnings;
+//! - [`profile`]: profile-likelihood intervals for chosen parameters.
 
 use thiserror::Error;
 
@@ -16,6 +17,7 @@ pub mod global;
 pub mod linearization;
 pub mod lm;
 pub mod problem;
+pub mod profile;
 pub mod stats;
 pub mod study;
 pub mod subproblem;

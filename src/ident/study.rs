@@ -18,6 +18,7 @@ use super::global::{global_start, GlobalSettings};
 use super::linearization::{Accumulator, Reduction};
 use super::lm::{minimize, IterRecord, LmSettings, LmStatus};
 use super::problem::LeastSquaresProblem;
+use super::profile::{profile_interval, EndKind, ProfileSettings};
 use super::stats::fit_statistics;
 use super::vehicle_fit::{Experiment, VehicleFitProblem, Weighting};
 use super::IdentError;
@@ -41,6 +42,9 @@ pub struct FitRequest {
     pub starts: usize,
     /// Seed of the global start.
     pub seed: u64,
+    /// Free parameters (exact names) that also get a profile-likelihood interval
+    /// (`profile_ci95` in `fit.json`, see [`super::profile`]).
+    pub profile: Vec<String>,
 }
 
 impl Default for FitRequest {
@@ -51,6 +55,7 @@ impl Default for FitRequest {
             weighting: Weighting::Rms,
             starts: 0,
             seed: 1,
+            profile: Vec::new(),
         }
     }
 }
@@ -70,6 +75,11 @@ pub struct ParamResult {
     pub ci95: Option<[f64; 2]>,
     /// True when the value sits on a bound (no error bar; a warning says why).
     pub at_bound: bool,
+    /// 95 % profile-likelihood interval, only for parameters named in the request's
+    /// `profile` list (an addition to the contract's keys; absent otherwise). An end that
+    /// meets a bound is the bound, and a warning says so.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub profile_ci95: Option<[f64; 2]>,
 }
 
 /// One channel of one experiment in `fit.json`.
@@ -232,6 +242,23 @@ pub fn fit_vehicle(
     });
     let free = FreeSet::resolve(vehicle, list.as_deref())
         .map_err(|e| IdentError::Invalid(e.to_string()))?;
+    let mut profile_index = Vec::with_capacity(request.profile.len());
+    for name in request
+        .profile
+        .iter()
+        .map(|s| s.trim())
+        .filter(|s| !s.is_empty())
+    {
+        let j = free.names().iter().position(|n| n == name).ok_or_else(|| {
+            IdentError::Invalid(format!(
+                "--profile: {name} is not a free parameter (free: {})",
+                free.names().join(", ")
+            ))
+        })?;
+        if !profile_index.contains(&j) {
+            profile_index.push(j);
+        }
+    }
     let sigma: Vec<Vec<f64>> = experiments.iter().map(Experiment::channel_rms).collect();
     let mut problem = VehicleFitProblem::new(vehicle, free, experiments, &sigma)?;
     let p_start: Vec<f64> = problem.free().params.iter().map(|p| p.start).collect();
@@ -348,6 +375,52 @@ pub fn fit_vehicle(
         &names,
     );
     warnings.extend(st.warnings.iter().cloned());
+    let mut profile_ci = vec![None; names.len()];
+    for &j in &profile_index {
+        let se = match st.params[j].std_error {
+            Some(se) if !st.params[j].at_bound => se,
+            _ => {
+                warnings.push(format!(
+                    "no profile interval for {}: it is at a bound or has no error bar",
+                    names[j]
+                ));
+                continue;
+            }
+        };
+        let prof = profile_interval(
+            &problem,
+            &out.params,
+            out.cost,
+            j,
+            st.dof,
+            st.t95,
+            se,
+            &ProfileSettings::default(),
+        )?;
+        evaluations += prof.evaluations;
+        for (end, side) in [(prof.lower, "lower"), (prof.upper, "upper")] {
+            match end.kind {
+                EndKind::Crossed => {}
+                EndKind::AtBound => warnings.push(format!(
+                    "the profile interval of {} reaches its {side} bound {}: it is cut there",
+                    names[j], end.value
+                )),
+                EndKind::NotReached => warnings.push(format!(
+                    "the {side} end of the profile interval of {} was not found (the model \
+                     could not be evaluated beyond {}): that end is a lower limit",
+                    names[j], end.value
+                )),
+            }
+        }
+        if prof.lower_cost.is_some() {
+            warnings.push(format!(
+                "profiling {} found a lower cost than the fit's: the fit did not reach the \
+                 minimum, so its error bars are suspect",
+                names[j]
+            ));
+        }
+        profile_ci[j] = Some([prof.lower.value, prof.upper.value]);
+    }
     let parameters: Vec<ParamResult> = (0..names.len())
         .map(|j| ParamResult {
             name: names[j].clone(),
@@ -356,6 +429,7 @@ pub fn fit_vehicle(
             std_error: st.params[j].std_error,
             ci95: st.params[j].ci95,
             at_bound: st.params[j].at_bound,
+            profile_ci95: profile_ci[j],
         })
         .collect();
     let initial_pred = problem.predict(&p_start)?;

@@ -1,0 +1,666 @@
+//! Profile-likelihood confidence intervals (Bates & Watts 1988 §6.1; Venables & Ripley,
+//! MASS §8.4, R's `confint.nls`).
+//!
+//! For parameter `j` the profile t statistic is
+//! `τ(v) = sign(v − θ̂ⱼ) √(S̃(v) − S(θ̂)) / s`, with `S = Σ rᵢ²` (twice the cost), `S̃(v)` the
+//! minimum of `S` with `θⱼ` pinned at `v` and the other parameters refitted (within their
+//! bounds), and `s² = S(θ̂) / (m − k)` the fit's residual variance. The 95 % profile
+//! interval is `{v : |τ(v)| ≤ t₀.₉₇₅(m − k)}`. For a model linear in its parameters `τ` is
+//! linear in `v` and the interval is exactly the Student-t interval `θ̂ⱼ ± t · se`; for a
+//! non-linear model it follows the cost surface itself (asymmetric where the model bends),
+//! without the quadratic approximation behind the standard error.
+//!
+//! Each end is found from the Student-t end by secant steps on `|τ| − t` (exact in one step
+//! for a linear model), bracketing, then Illinois regula falsi; every pinned fit starts from
+//! the nearest solution already found. An end that would pass a parameter bound, or where the
+//! model cannot be evaluated, is reported as such ([`EndKind`]) rather than invented.
+
+use super::lm::{minimize, LmSettings};
+use super::problem::{JacobianSink, LeastSquaresProblem};
+use super::IdentError;
+
+/// A problem with parameter `index` pinned at `value`: the other `n − 1` parameters are free.
+#[derive(Debug)]
+pub struct Pinned<'a, P> {
+    inner: &'a P,
+    index: usize,
+    value: f64,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    scale: Vec<f64>,
+}
+
+/// `v` without entry `index`.
+fn without(v: &[f64], index: usize) -> Vec<f64> {
+    v.iter()
+        .enumerate()
+        .filter(|(i, _)| *i != index)
+        .map(|(_, x)| *x)
+        .collect()
+}
+
+impl<'a, P: LeastSquaresProblem> Pinned<'a, P> {
+    /// Pins parameter `index` of `inner` at `value` (physical units).
+    pub fn new(inner: &'a P, index: usize, value: f64) -> Result<Self, IdentError> {
+        let n = inner.n_params();
+        if index >= n || n < 2 {
+            return Err(IdentError::Invalid(format!(
+                "cannot pin parameter {index} of a problem with {n} parameters"
+            )));
+        }
+        Ok(Self {
+            inner,
+            index,
+            value,
+            lower: without(inner.lower(), index),
+            upper: without(inner.upper(), index),
+            scale: without(inner.scale(), index),
+        })
+    }
+
+    /// The full parameter vector for the free ones `q`.
+    pub fn full(&self, q: &[f64]) -> Vec<f64> {
+        let mut p = Vec::with_capacity(q.len() + 1);
+        p.extend_from_slice(&q[..self.index.min(q.len())]);
+        p.push(self.value);
+        p.extend_from_slice(&q[self.index.min(q.len())..]);
+        p
+    }
+
+    /// The free parameters of a full vector `p`.
+    pub fn reduce(&self, p: &[f64]) -> Vec<f64> {
+        without(p, self.index)
+    }
+}
+
+/// Forwards Jacobian rows without one column.
+struct DropColumn<'s> {
+    sink: &'s mut dyn JacobianSink,
+    index: usize,
+    n: usize,
+    buf: Vec<f64>,
+}
+
+impl JacobianSink for DropColumn<'_> {
+    fn push(&mut self, r: &[f64], jac: &[f64]) {
+        self.buf.clear();
+        for row in jac.chunks(self.n) {
+            for (j, v) in row.iter().enumerate() {
+                if j != self.index {
+                    self.buf.push(*v);
+                }
+            }
+        }
+        self.sink.push(r, &self.buf);
+    }
+
+    fn push_columns(&mut self, r: &[f64], cols: &[&[f64]], weight: f64) {
+        let kept: Vec<&[f64]> = cols
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != self.index)
+            .map(|(_, c)| *c)
+            .collect();
+        self.sink.push_columns(r, &kept, weight);
+    }
+}
+
+impl<P: LeastSquaresProblem> LeastSquaresProblem for Pinned<'_, P> {
+    fn n_params(&self) -> usize {
+        self.inner.n_params() - 1
+    }
+    fn n_residuals(&self) -> usize {
+        self.inner.n_residuals()
+    }
+    fn lower(&self) -> &[f64] {
+        &self.lower
+    }
+    fn upper(&self) -> &[f64] {
+        &self.upper
+    }
+    fn scale(&self) -> &[f64] {
+        &self.scale
+    }
+    fn residuals(&self, q: &[f64], r: &mut [f64]) -> Result<(), IdentError> {
+        self.inner.residuals(&self.full(q), r)
+    }
+    fn linearize(&self, q: &[f64], sink: &mut dyn JacobianSink) -> Result<(), IdentError> {
+        let n = self.inner.n_params();
+        let mut drop = DropColumn {
+            sink,
+            index: self.index,
+            n,
+            buf: Vec::with_capacity(128 * n),
+        };
+        self.inner.linearize(&self.full(q), &mut drop)
+    }
+}
+
+/// Validated settings of [`profile_interval`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProfileSettings {
+    /// An end is accepted when `| |τ| − t | ≤ tolerance · t`.
+    pub tolerance: f64,
+    /// Most pinned fits per end.
+    pub max_fits: usize,
+    /// Solver settings of the pinned fits (tight tolerances: `τ²` is a small difference of
+    /// two costs).
+    pub solver: LmSettings,
+}
+
+impl Default for ProfileSettings {
+    fn default() -> Self {
+        Self {
+            tolerance: 1e-5,
+            max_fits: 30,
+            solver: LmSettings {
+                ftol: 1e-13,
+                xtol: 1e-13,
+                gtol: 1e-15,
+                ..LmSettings::default()
+            },
+        }
+    }
+}
+
+impl ProfileSettings {
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<(), IdentError> {
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0 && self.tolerance < 0.5) {
+            return Err(IdentError::Invalid(format!(
+                "profile tolerance must be in (0, 0.5), got {}",
+                self.tolerance
+            )));
+        }
+        if self.max_fits < 2 {
+            return Err(IdentError::Invalid(
+                "profile max_fits must be at least 2".into(),
+            ));
+        }
+        self.solver.validate()
+    }
+}
+
+/// How one end of a profile interval was found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EndKind {
+    /// `|τ|` reaches `t` at the end (the normal case).
+    Crossed,
+    /// `|τ|` stays below `t` up to the parameter's bound: the interval is cut at the bound.
+    AtBound,
+    /// No crossing was found within the fit budget, or the model could not be evaluated
+    /// beyond the end: the value is the farthest point reached, a lower limit of the end.
+    NotReached,
+}
+
+/// One end of a profile interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProfileEnd {
+    /// Parameter value at the end (physical units).
+    pub value: f64,
+    /// How it was found.
+    pub kind: EndKind,
+}
+
+/// The profile interval of one parameter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProfileInterval {
+    /// Lower end.
+    pub lower: ProfileEnd,
+    /// Upper end.
+    pub upper: ProfileEnd,
+    /// Pinned fits evaluated, with `(v, τ(v))` of each, in order.
+    pub trace: Vec<(f64, f64)>,
+    /// Model evaluations.
+    pub evaluations: u64,
+    /// The smallest cost met by a pinned fit, when below the fit's own: the fit was not at
+    /// the minimum (its intervals are then suspect).
+    pub lower_cost: Option<f64>,
+}
+
+/// The point reached on one side: value, |τ| and the refitted free parameters.
+#[derive(Clone)]
+struct Point {
+    v: f64,
+    tau: f64,
+    q: Vec<f64>,
+}
+
+/// Computes the profile interval of parameter `index` of `problem` at the fit `p_hat`
+/// (cost `cost_hat = ½ S(θ̂)`) with `dof = m − k` degrees of freedom and critical value
+/// `t_crit` (e.g. `t₀.₉₇₅(dof)`); `se` is the parameter's standard error, which sets the
+/// first trial ends `θ̂ ± t · se` (any positive guess works; the scale is used when it is
+/// not finite).
+#[allow(clippy::too_many_arguments)]
+pub fn profile_interval<P: LeastSquaresProblem>(
+    problem: &P,
+    p_hat: &[f64],
+    cost_hat: f64,
+    index: usize,
+    dof: usize,
+    t_crit: f64,
+    se: f64,
+    settings: &ProfileSettings,
+) -> Result<ProfileInterval, IdentError> {
+    settings.validate()?;
+    let n = problem.n_params();
+    if p_hat.len() != n || index >= n {
+        return Err(IdentError::Invalid(format!(
+            "profile of parameter {index}: expected {n} parameter values, got {}",
+            p_hat.len()
+        )));
+    }
+    if dof == 0 || !(cost_hat.is_finite() && cost_hat > 0.0) {
+        return Err(IdentError::Invalid(
+            "profile interval: the fit has no residual degrees of freedom or a zero cost".into(),
+        ));
+    }
+    if !(t_crit.is_finite() && t_crit > 0.0) {
+        return Err(IdentError::Invalid(format!(
+            "profile interval: critical value must be positive, got {t_crit}"
+        )));
+    }
+    let s2 = 2.0 * cost_hat / dof as f64;
+    let first = if se.is_finite() && se > 0.0 {
+        t_crit * se
+    } else {
+        0.1 * problem.scale()[index].abs().max(f64::MIN_POSITIVE)
+    };
+    let mut out = ProfileInterval {
+        lower: ProfileEnd {
+            value: p_hat[index],
+            kind: EndKind::NotReached,
+        },
+        upper: ProfileEnd {
+            value: p_hat[index],
+            kind: EndKind::NotReached,
+        },
+        trace: Vec::new(),
+        evaluations: 0,
+        lower_cost: None,
+    };
+    for side in [-1.0, 1.0] {
+        let end = profile_end(
+            problem,
+            p_hat,
+            cost_hat,
+            index,
+            s2,
+            t_crit,
+            side * first,
+            settings,
+            &mut out,
+        )?;
+        if side < 0.0 {
+            out.lower = end;
+        } else {
+            out.upper = end;
+        }
+    }
+    Ok(out)
+}
+
+/// Walks from `θ̂` by `step` (signed) until `|τ| = t`.
+#[allow(clippy::too_many_arguments)]
+fn profile_end<P: LeastSquaresProblem>(
+    problem: &P,
+    p_hat: &[f64],
+    cost_hat: f64,
+    index: usize,
+    s2: f64,
+    t: f64,
+    step: f64,
+    settings: &ProfileSettings,
+    out: &mut ProfileInterval,
+) -> Result<ProfileEnd, IdentError> {
+    let theta = p_hat[index];
+    let bound = if step > 0.0 {
+        problem.upper()[index]
+    } else {
+        problem.lower()[index]
+    };
+    let q_hat = without(p_hat, index);
+    let mut inner = Point {
+        v: theta,
+        tau: 0.0,
+        q: q_hat,
+    };
+    let mut outer: Option<Point> = None;
+    let mut v = theta + step;
+    let mut fits = 0;
+    // Illinois: halve the retained end's weight when the same end is kept twice.
+    let mut kept_inner = 0usize;
+    let mut kept_outer = 0usize;
+    let past = |v: f64| if step > 0.0 { v > bound } else { v < bound };
+    while fits < settings.max_fits {
+        if past(v) {
+            v = bound;
+        }
+        fits += 1;
+        let start = match &outer {
+            Some(o) if (v - o.v).abs() < (v - inner.v).abs() => o.q.clone(),
+            _ => inner.q.clone(),
+        };
+        let pinned = Pinned::new(problem, index, v)?;
+        let fit = match minimize(&pinned, &start, &settings.solver) {
+            Ok(f) => f,
+            Err(IdentError::ModelFailure(_)) => {
+                // the model cannot be evaluated here: treat as beyond reach, come back
+                match &outer {
+                    Some(o) => v = 0.5 * (inner.v + o.v),
+                    None => v = 0.5 * (inner.v + v),
+                }
+                if (v - inner.v).abs() <= 1e-12 * theta.abs().max(step.abs()) {
+                    break;
+                }
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
+        out.evaluations += fit.evaluations;
+        if fit.cost < cost_hat {
+            out.lower_cost = Some(out.lower_cost.map_or(fit.cost, |c: f64| c.min(fit.cost)));
+        }
+        let tau = (2.0 * (fit.cost - cost_hat)).max(0.0).sqrt() / s2.sqrt();
+        out.trace.push((v, (v - theta).signum() * tau));
+        let here = Point {
+            v,
+            tau,
+            q: fit.params,
+        };
+        if (tau - t).abs() <= settings.tolerance * t {
+            return Ok(ProfileEnd {
+                value: v,
+                kind: EndKind::Crossed,
+            });
+        }
+        if tau < t {
+            if v == bound {
+                return Ok(ProfileEnd {
+                    value: bound,
+                    kind: EndKind::AtBound,
+                });
+            }
+            inner = here;
+            kept_outer += 1;
+            kept_inner = 0;
+        } else {
+            outer = Some(here);
+            kept_inner += 1;
+            kept_outer = 0;
+        }
+        v = match &outer {
+            None => {
+                // secant through (θ̂, 0) and the inner point, aimed slightly past t so the
+                // next point brackets; at least 10 % farther, at most 4 times
+                let grow = if inner.tau > 0.0 {
+                    (1.02 * t / inner.tau).clamp(1.1, 4.0)
+                } else {
+                    4.0
+                };
+                theta + (inner.v - theta) * grow
+            }
+            Some(o) => {
+                let (mut ga, mut gb) = (inner.tau - t, o.tau - t);
+                if kept_inner >= 2 {
+                    ga *= 0.5;
+                }
+                if kept_outer >= 2 {
+                    gb *= 0.5;
+                }
+                let x = inner.v - ga * (o.v - inner.v) / (gb - ga);
+                if (o.v - inner.v).abs() <= 1e-13 * theta.abs().max(step.abs()) {
+                    return Ok(ProfileEnd {
+                        value: x,
+                        kind: EndKind::Crossed,
+                    });
+                }
+                x
+            }
+        };
+    }
+    Ok(ProfileEnd {
+        value: outer.map_or(inner.v, |o| 0.5 * (o.v + inner.v)),
+        kind: EndKind::NotReached,
+    })
+}
+
+#[cfg(test)]
+#[allow(clippy::needless_range_loop)]
+mod tests {
+    use super::*;
+    use crate::ident::linearization::{Accumulator, Reduction};
+    use crate::ident::lm::tests::ExpDecay;
+    use crate::ident::stats::fit_statistics;
+
+    /// y = a + b x + c x² with a fixed pseudo-random perturbation: linear in the
+    /// parameters.
+    struct Quadratic {
+        x: Vec<f64>,
+        y: Vec<f64>,
+        lo: Vec<f64>,
+        hi: Vec<f64>,
+        scale: Vec<f64>,
+    }
+
+    impl LeastSquaresProblem for Quadratic {
+        fn n_params(&self) -> usize {
+            3
+        }
+        fn n_residuals(&self) -> usize {
+            self.x.len()
+        }
+        fn lower(&self) -> &[f64] {
+            &self.lo
+        }
+        fn upper(&self) -> &[f64] {
+            &self.hi
+        }
+        fn scale(&self) -> &[f64] {
+            &self.scale
+        }
+        fn residuals(&self, p: &[f64], r: &mut [f64]) -> Result<(), IdentError> {
+            for i in 0..self.x.len() {
+                let x = self.x[i];
+                r[i] = p[0] + p[1] * x + p[2] * x * x - self.y[i];
+            }
+            Ok(())
+        }
+        fn linearize(&self, p: &[f64], sink: &mut dyn JacobianSink) -> Result<(), IdentError> {
+            for i in 0..self.x.len() {
+                let x = self.x[i];
+                sink.push(
+                    &[p[0] + p[1] * x + p[2] * x * x - self.y[i]],
+                    &[1.0, x, x * x],
+                );
+            }
+            Ok(())
+        }
+    }
+
+    fn fit_and_stats<P: LeastSquaresProblem>(
+        prob: &P,
+        p0: &[f64],
+    ) -> (Vec<f64>, f64, crate::ident::stats::FitStatistics) {
+        let tight = ProfileSettings::default().solver;
+        let out = minimize(prob, p0, &tight).unwrap();
+        let mut acc = Accumulator::new(prob.scale(), Reduction::Qr);
+        prob.linearize(&out.params, &mut acc).unwrap();
+        let lin = acc.finish().unwrap();
+        let names: Vec<String> = (0..prob.n_params()).map(|j| format!("p{j}")).collect();
+        let st = fit_statistics(
+            &lin,
+            prob.scale(),
+            &out.params,
+            prob.lower(),
+            prob.upper(),
+            &names,
+        );
+        (out.params, out.cost, st)
+    }
+
+    /// For a model linear in its parameters the profile interval is the Student-t interval
+    /// (whose standard errors `stats` checks against the textbook formulas), found with one
+    /// pinned fit per end.
+    #[test]
+    fn linear_model_profile_equals_student_t_interval() {
+        let x: Vec<f64> = (0..40).map(|i| i as f64 * 0.25 - 3.0).collect();
+        let y: Vec<f64> = x
+            .iter()
+            .enumerate()
+            .map(|(i, x)| 1.5 - 0.8 * x + 0.3 * x * x + 0.2 * (((i * 37) % 11) as f64 - 5.0) / 5.0)
+            .collect();
+        let inf = f64::INFINITY;
+        let prob = Quadratic {
+            x,
+            y,
+            lo: vec![-inf; 3],
+            hi: vec![inf; 3],
+            scale: vec![1.0, 0.5, 0.1],
+        };
+        let (p, cost, st) = fit_and_stats(&prob, &[0.0, 0.0, 0.0]);
+        for j in 0..3 {
+            let se = st.params[j].std_error.unwrap();
+            let ci = st.params[j].ci95.unwrap();
+            let prof = profile_interval(
+                &prob,
+                &p,
+                cost,
+                j,
+                st.dof,
+                st.t95,
+                se,
+                &ProfileSettings::default(),
+            )
+            .unwrap();
+            assert_eq!(prof.lower.kind, EndKind::Crossed);
+            assert_eq!(prof.upper.kind, EndKind::Crossed);
+            assert_eq!(prof.trace.len(), 2, "{:?}", prof.trace);
+            let half = ci[1] - p[j];
+            assert!(
+                (prof.lower.value - ci[0]).abs() < 1e-6 * half,
+                "{prof:?} vs {ci:?}"
+            );
+            assert!(
+                (prof.upper.value - ci[1]).abs() < 1e-6 * half,
+                "{prof:?} vs {ci:?}"
+            );
+        }
+    }
+
+    /// A non-linear problem with few noisy points (tests/reference/ident_profile.py: scipy
+    /// least_squares on each pinned problem, brentq for |τ| = t): the profile ends agree with
+    /// scipy's to 1e-4 of the half-width, and for the decay rate they are clearly asymmetric
+    /// and unlike the Student-t ends.
+    #[test]
+    fn nonlinear_profile_matches_scipy_reference() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/ident_profile.json");
+        let text = std::fs::read_to_string(path).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let arr = |k: &str| -> Vec<f64> {
+            v[k].as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        };
+        let inf = f64::INFINITY;
+        let mut prob = ExpDecay::new([1.0, 1.0, 0.0], [-inf; 3], [inf; 3]);
+        prob.t = arr("t");
+        prob.y = arr("y");
+        let (p, cost, st) = fit_and_stats(&prob, &[1.0, 1.0, 0.0]);
+        assert!((st.t95 - v["t95"].as_f64().unwrap()).abs() < 1e-10);
+        assert!((2.0 * cost / v["sum_sq"].as_f64().unwrap() - 1.0).abs() < 1e-10);
+        for j in 0..3 {
+            let r = &v["parameters"][j];
+            let want_value = r["value"].as_f64().unwrap();
+            assert!((p[j] - want_value).abs() < 1e-8 * want_value.abs());
+            let want_se = r["std_error"].as_f64().unwrap();
+            let se = st.params[j].std_error.unwrap();
+            assert!((se / want_se - 1.0).abs() < 1e-7);
+            let want: Vec<f64> = r["profile_ci95"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            let prof = profile_interval(
+                &prob,
+                &p,
+                cost,
+                j,
+                st.dof,
+                st.t95,
+                se,
+                &ProfileSettings::default(),
+            )
+            .unwrap();
+            let half = st.t95 * se;
+            for (got, want) in [(prof.lower, want[0]), (prof.upper, want[1])] {
+                assert_eq!(got.kind, EndKind::Crossed);
+                assert!(
+                    (got.value - want).abs() < 1e-4 * half,
+                    "p{j}: {} vs scipy {want}",
+                    got.value
+                );
+            }
+            if j == 1 {
+                let (lo, hi) = (p[1] - prof.lower.value, prof.upper.value - p[1]);
+                assert!(
+                    hi / lo > 1.15,
+                    "decay rate profile not asymmetric: {lo} {hi}"
+                );
+                let ci = st.params[1].ci95.unwrap();
+                assert!((prof.lower.value - ci[0]).abs() > 0.1 * half);
+            }
+        }
+    }
+
+    /// A bound inside the interval cuts it (reported as such), and pinning checks its index.
+    #[test]
+    fn bound_inside_the_interval_cuts_it() {
+        let x: Vec<f64> = (0..40).map(|i| i as f64 * 0.25 - 3.0).collect();
+        let y: Vec<f64> = x
+            .iter()
+            .enumerate()
+            .map(|(i, x)| 1.5 - 0.8 * x + 0.3 * x * x + 0.2 * (((i * 37) % 11) as f64 - 5.0) / 5.0)
+            .collect();
+        let inf = f64::INFINITY;
+        let mut prob = Quadratic {
+            x,
+            y,
+            lo: vec![-inf; 3],
+            hi: vec![inf; 3],
+            scale: vec![1.0, 0.5, 0.1],
+        };
+        let (p, cost, st) = fit_and_stats(&prob, &[0.0, 0.0, 0.0]);
+        let ci = st.params[0].ci95.unwrap();
+        let cut = p[0] + 0.5 * (ci[1] - p[0]);
+        prob.hi[0] = cut;
+        let se = st.params[0].std_error.unwrap();
+        let prof = profile_interval(
+            &prob,
+            &p,
+            cost,
+            0,
+            st.dof,
+            st.t95,
+            se,
+            &ProfileSettings::default(),
+        )
+        .unwrap();
+        assert_eq!(
+            prof.upper,
+            ProfileEnd {
+                value: cut,
+                kind: EndKind::AtBound
+            }
+        );
+        assert_eq!(prof.lower.kind, EndKind::Crossed);
+        assert!(Pinned::new(&prob, 3, 0.0).is_err());
+        let pin = Pinned::new(&prob, 1, 7.0).unwrap();
+        assert_eq!(pin.full(&[1.0, 2.0]), vec![1.0, 7.0, 2.0]);
+        assert_eq!(pin.reduce(&[1.0, 7.0, 2.0]), vec![1.0, 2.0]);
+    }
+}
