@@ -1,6 +1,7 @@
 //! Fit benchmarks: the M151 (10 free parameters, 30 s at 500 Hz, 4 channels) and the M656
 //! (18 free parameters, 60 s at 500 Hz, 3 channels), each from a start 30 % off the truth.
 //! Records are made by the crate's simulator from multisine spindle inputs plus 1 % noise.
+//! Also the M151 fit with the noise weighting and with two profile-likelihood intervals.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::SeedableRng;
@@ -8,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use roadsim::ident::study::{fit_vehicle, FitRequest};
-use roadsim::ident::vehicle_fit::Experiment;
+use roadsim::ident::vehicle_fit::{Experiment, Weighting};
 use roadsim::vehicle::model::{simulate, Channel};
 use roadsim::vehicle::params::FreeSet;
 use roadsim::vehicle::Vehicle;
@@ -93,6 +94,22 @@ fn bench(c: &mut Criterion) {
     let req = FitRequest::default();
     g.bench_function("m151_10_free_30s_4ch", |b| {
         b.iter(|| fit_vehicle(&v151, vec![e151.clone()], &req).expect("fit"))
+    });
+    // the same fit with the (iterated) noise weighting, and with profile-likelihood
+    // intervals for two parameters
+    let noise = FitRequest {
+        weighting: Weighting::Noise,
+        ..FitRequest::default()
+    };
+    g.bench_function("m151_10_free_30s_4ch_noise_weighting", |b| {
+        b.iter(|| fit_vehicle(&v151, vec![e151.clone()], &noise).expect("fit"))
+    });
+    let profile = FitRequest {
+        profile: vec!["body.iyy".into(), "corner.fl.spring".into()],
+        ..FitRequest::default()
+    };
+    g.bench_function("m151_10_free_30s_4ch_profile_2", |b| {
+        b.iter(|| fit_vehicle(&v151, vec![e151.clone()], &profile).expect("fit"))
     });
     let (v656, e656) = setup(
         "ident_m656_acc_truth.toml",

@@ -369,6 +369,18 @@ fn noise_weighting_estimates_channel_noise_and_calibrates_intervals() {
         let rms = fit_vehicle(&rec.start, vec![exp.clone()], &FitRequest::default()).unwrap();
         assert_eq!(noise.json.status.as_str(), "converged");
         assert_eq!(rms.sigma[0], rms_measured);
+        // the reported costs are all in the final (noise) weights: ½ Σ (r/σ)² = ½ m at the
+        // solution (σ is the residual r.m.s.), and the convergence history ends at the fit's
+        // cost (to the last reweighting's 0.1 % change of σ)
+        let m = 4.0 * rec.clean[0].len() as f64;
+        assert!(
+            (noise.json.cost / (0.5 * m) - 1.0).abs() < 1e-3,
+            "{}",
+            noise.json.cost
+        );
+        let last = noise.history.last().unwrap().cost;
+        assert!((last / noise.json.cost - 1.0).abs() < 2e-3, "{last}");
+        assert!(noise.initial_cost > noise.json.cost);
         for c in 0..4 {
             let injected = levels[c] * rms0(&rec.clean[c]);
             let realized: Vec<f64> = exp.measured[c]

@@ -139,7 +139,8 @@ pub struct FitOutcome {
     pub json: FitJson,
     /// The vehicle with the fitted values.
     pub fitted: Vehicle,
-    /// Accepted iterations (cost and step size).
+    /// Accepted iterations (cost and step size); with the noise weighting, those of the
+    /// noise-weighted refits (the costs of the first, r.m.s.-weighted fit are in other units).
     pub history: Vec<IterRecord>,
     /// Cost at the start.
     pub initial_cost: f64,
@@ -318,7 +319,9 @@ pub fn fit_vehicle(
     if request.weighting == Weighting::Noise {
         // Iterated feasible generalized least squares: each channel weighted by its noise
         // level, estimated by its r.m.s. residual at the previous fit (the first one
-        // r.m.s.-weighted), refitted until the levels settle.
+        // r.m.s.-weighted), refitted until the levels settle. The history keeps the refits
+        // only, so that every cost in it (and the initial cost) is in the final weights' units.
+        history.clear();
         for _ in 0..NOISE_REWEIGHTS {
             let noise = problem.residual_rms(&out.params)?;
             let change = noise
