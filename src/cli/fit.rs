@@ -11,8 +11,9 @@ use roadsim::ident::vehicle_fit::Weighting;
 pub enum WeightingArg {
     /// Each channel divided by its measured r.m.s.
     Rms,
-    /// Each channel divided by its residual r.m.s. after a first fit (noise estimate), then
-    /// polished.
+    /// Each channel divided by its estimated noise level (its r.m.s. residual, re-estimated
+    /// and refitted until it settles); use when channels have different noise-to-signal
+    /// ratios.
     Noise,
 }
 
@@ -44,6 +45,10 @@ pub struct Args {
     /// Seed of the global start.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Free parameters (comma-separated exact names) that also get a 95 % profile-likelihood
+    /// interval, `profile_ci95` in fit.json (one refit per trial value: slower).
+    #[arg(long, value_delimiter = ',')]
+    pub profile: Vec<String>,
 }
 
 impl Args {
@@ -61,6 +66,7 @@ impl Args {
             },
             starts: self.starts,
             seed: self.seed,
+            profile: self.profile.clone(),
         }
     }
 }

@@ -18,9 +18,16 @@ use super::global::{global_start, GlobalSettings};
 use super::linearization::{Accumulator, Reduction};
 use super::lm::{minimize, IterRecord, LmSettings, LmStatus};
 use super::problem::LeastSquaresProblem;
+use super::profile::{profile_interval, EndKind, ProfileSettings};
 use super::stats::fit_statistics;
 use super::vehicle_fit::{Experiment, VehicleFitProblem, Weighting};
 use super::IdentError;
+
+/// Most reweightings of the noise weighting (each a refit from the previous solution).
+const NOISE_REWEIGHTS: usize = 5;
+/// The noise weighting stops when no channel's noise level changed by more than this
+/// fraction.
+const NOISE_TOLERANCE: f64 = 1e-3;
 
 /// What to fit and how.
 #[derive(Debug, Clone, PartialEq)]
@@ -35,6 +42,9 @@ pub struct FitRequest {
     pub starts: usize,
     /// Seed of the global start.
     pub seed: u64,
+    /// Free parameters (exact names) that also get a profile-likelihood interval
+    /// (`profile_ci95` in `fit.json`, see [`super::profile`]).
+    pub profile: Vec<String>,
 }
 
 impl Default for FitRequest {
@@ -45,6 +55,7 @@ impl Default for FitRequest {
             weighting: Weighting::Rms,
             starts: 0,
             seed: 1,
+            profile: Vec::new(),
         }
     }
 }
@@ -64,6 +75,11 @@ pub struct ParamResult {
     pub ci95: Option<[f64; 2]>,
     /// True when the value sits on a bound (no error bar; a warning says why).
     pub at_bound: bool,
+    /// 95 % profile-likelihood interval, only for parameters named in the request's
+    /// `profile` list (an addition to the contract's keys; absent otherwise). An end that
+    /// meets a bound is the bound, and a warning says so.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub profile_ci95: Option<[f64; 2]>,
 }
 
 /// One channel of one experiment in `fit.json`.
@@ -77,6 +93,11 @@ pub struct ChannelResult {
     pub nrmse: f64,
     /// 100 (1 − nrmse), as MATLAB's `compare`.
     pub fit_percent: f64,
+    /// The channel's weight scale σ (units of the channel; residuals are divided by it): the
+    /// r.m.s. of the measured channel about its mean, or with `--weighting noise` its
+    /// estimated noise level (r.m.s. residual of the first fit). An addition to the contract's
+    /// keys.
+    pub sigma: f64,
 }
 
 /// The correlation matrix block of `fit.json`.
@@ -118,7 +139,8 @@ pub struct FitOutcome {
     pub json: FitJson,
     /// The vehicle with the fitted values.
     pub fitted: Vehicle,
-    /// Accepted iterations (cost and step size).
+    /// Accepted iterations (cost and step size); with the noise weighting, those of the
+    /// noise-weighted refits (the costs of the first, r.m.s.-weighted fit are in other units).
     pub history: Vec<IterRecord>,
     /// Cost at the start.
     pub initial_cost: f64,
@@ -127,6 +149,9 @@ pub struct FitOutcome {
     pub traces: Vec<Traces>,
     /// Singular values of the weighted, scaled Jacobian at the solution.
     pub singular_values: Vec<f64>,
+    /// The weight scale σ of every channel (`sigma[e][c]`, units of the channel) that the
+    /// final cost and the statistics use.
+    pub sigma: Vec<Vec<f64>>,
 }
 
 /// Measured and modelled responses of one experiment.
@@ -218,6 +243,23 @@ pub fn fit_vehicle(
     });
     let free = FreeSet::resolve(vehicle, list.as_deref())
         .map_err(|e| IdentError::Invalid(e.to_string()))?;
+    let mut profile_index = Vec::with_capacity(request.profile.len());
+    for name in request
+        .profile
+        .iter()
+        .map(|s| s.trim())
+        .filter(|s| !s.is_empty())
+    {
+        let j = free.names().iter().position(|n| n == name).ok_or_else(|| {
+            IdentError::Invalid(format!(
+                "--profile: {name} is not a free parameter (free: {})",
+                free.names().join(", ")
+            ))
+        })?;
+        if !profile_index.contains(&j) {
+            profile_index.push(j);
+        }
+    }
     let sigma: Vec<Vec<f64>> = experiments.iter().map(Experiment::channel_rms).collect();
     let mut problem = VehicleFitProblem::new(vehicle, free, experiments, &sigma)?;
     let p_start: Vec<f64> = problem.free().params.iter().map(|p| p.start).collect();
@@ -273,17 +315,35 @@ pub fn fit_vehicle(
     evaluations += out.evaluations;
     let mut iterations = out.iterations;
     let mut history = out.history.clone();
+    let mut sigma = sigma;
     if request.weighting == Weighting::Noise {
-        let noise = problem.residual_rms(&out.params)?;
-        let experiments = problem.experiments().to_vec();
-        let base = problem.base().clone();
-        let free = problem.free().clone();
-        problem = VehicleFitProblem::new(&base, free, experiments, &noise)?;
-        let polish = minimize(&problem, &out.params, &request.settings)?;
-        evaluations += polish.evaluations;
-        iterations += polish.iterations;
-        history.extend(polish.history.iter().copied());
-        out = polish;
+        // Iterated feasible generalized least squares: each channel weighted by its noise
+        // level, estimated by its r.m.s. residual at the previous fit (the first one
+        // r.m.s.-weighted), refitted until the levels settle. The history keeps the refits
+        // only, so that every cost in it (and the initial cost) is in the final weights' units.
+        history.clear();
+        for _ in 0..NOISE_REWEIGHTS {
+            let noise = problem.residual_rms(&out.params)?;
+            let change = noise
+                .iter()
+                .flatten()
+                .zip(sigma.iter().flatten())
+                .map(|(a, b)| (a / b - 1.0).abs())
+                .fold(0.0, f64::max);
+            let experiments = problem.experiments().to_vec();
+            let base = problem.base().clone();
+            let free = problem.free().clone();
+            problem = VehicleFitProblem::new(&base, free, experiments, &noise)?;
+            sigma = noise;
+            let polish = minimize(&problem, &out.params, &request.settings)?;
+            evaluations += polish.evaluations;
+            iterations += polish.iterations;
+            history.extend(polish.history.iter().copied());
+            out = polish;
+            if change < NOISE_TOLERANCE {
+                break;
+            }
+        }
     }
     if out.status == LmStatus::MaxIterations {
         warnings.push(format!(
@@ -318,6 +378,52 @@ pub fn fit_vehicle(
         &names,
     );
     warnings.extend(st.warnings.iter().cloned());
+    let mut profile_ci = vec![None; names.len()];
+    for &j in &profile_index {
+        let se = match st.params[j].std_error {
+            Some(se) if !st.params[j].at_bound => se,
+            _ => {
+                warnings.push(format!(
+                    "no profile interval for {}: it is at a bound or has no error bar",
+                    names[j]
+                ));
+                continue;
+            }
+        };
+        let prof = profile_interval(
+            &problem,
+            &out.params,
+            out.cost,
+            j,
+            st.dof,
+            st.t95,
+            se,
+            &ProfileSettings::default(),
+        )?;
+        evaluations += prof.evaluations;
+        for (end, side) in [(prof.lower, "lower"), (prof.upper, "upper")] {
+            match end.kind {
+                EndKind::Crossed => {}
+                EndKind::AtBound => warnings.push(format!(
+                    "the profile interval of {} reaches its {side} bound {}: it is cut there",
+                    names[j], end.value
+                )),
+                EndKind::NotReached => warnings.push(format!(
+                    "the {side} end of the profile interval of {} was not found (the model \
+                     could not be evaluated beyond {}): that end is a lower limit",
+                    names[j], end.value
+                )),
+            }
+        }
+        if prof.lower_cost.is_some() {
+            warnings.push(format!(
+                "profiling {} found a lower cost than the fit's: the fit did not reach the \
+                 minimum, so its error bars are suspect",
+                names[j]
+            ));
+        }
+        profile_ci[j] = Some([prof.lower.value, prof.upper.value]);
+    }
     let parameters: Vec<ParamResult> = (0..names.len())
         .map(|j| ParamResult {
             name: names[j].clone(),
@@ -326,6 +432,7 @@ pub fn fit_vehicle(
             std_error: st.params[j].std_error,
             ci95: st.params[j].ci95,
             at_bound: st.params[j].at_bound,
+            profile_ci95: profile_ci[j],
         })
         .collect();
     let initial_pred = problem.predict(&p_start)?;
@@ -335,8 +442,8 @@ pub fn fit_vehicle(
     let mut traces = Vec::new();
     let mut initial_cost = 0.0;
     for (e, exp) in problem.experiments().iter().enumerate() {
-        let rms = exp.channel_rms();
         for (c, ch) in exp.channels.iter().enumerate() {
+            let w = sigma[e][c];
             let y = &exp.measured[c];
             let nr = nrmse(y, &fitted_pred[e][c]);
             channels.push(ChannelResult {
@@ -344,12 +451,8 @@ pub fn fit_vehicle(
                 experiment: e,
                 nrmse: nr,
                 fit_percent: 100.0 * (1.0 - nr),
+                sigma: w,
             });
-            let w = if request.weighting == Weighting::Rms {
-                rms[c]
-            } else {
-                1.0
-            };
             if w > 0.0 {
                 initial_cost += 0.5
                     * y.iter()
@@ -390,6 +493,7 @@ pub fn fit_vehicle(
         initial_cost,
         traces,
         singular_values: st.singular_values,
+        sigma,
     })
 }
 
