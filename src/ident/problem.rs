@@ -53,7 +53,9 @@ pub trait LeastSquaresProblem {
     fn scale(&self) -> &[f64];
     /// Writes the residuals at `p` into `r` (length `m`).
     fn residuals(&self, p: &[f64], r: &mut [f64]) -> Result<(), IdentError>;
-    /// Streams the residuals and the Jacobian at `p` into `sink`, `m` rows in total.
+    /// Streams the residuals and the Jacobian at `p` into `sink`, `m` rows in total, in an
+    /// order the problem documents (sinks that accumulate normal equations or a QR
+    /// factorisation do not depend on it).
     fn linearize(&self, p: &[f64], sink: &mut dyn JacobianSink) -> Result<(), IdentError>;
 }
 

@@ -75,7 +75,6 @@ impl Experiment {
 struct Workspace {
     sim: Simulator,
     outputs: Vec<f64>,
-    jacobian: Vec<f64>,
 }
 
 /// The vehicle fit problem (see the module documentation).
@@ -174,12 +173,7 @@ impl VehicleFitProblem {
             let sim = Simulator::new(vehicle, exp.dt, len, &exp.channels, &groups)
                 .map_err(vehicle_err)?;
             let outputs = vec![0.0; sim.outputs_len()];
-            let jacobian = vec![0.0; sim.jacobian_len()];
-            work.push(Mutex::new(Workspace {
-                sim,
-                outputs,
-                jacobian,
-            }));
+            work.push(Mutex::new(Workspace { sim, outputs }));
             n_res += len * exp.channels.len();
         }
         let mut lower = Vec::with_capacity(free.len());
@@ -354,6 +348,10 @@ impl LeastSquaresProblem for VehicleFitProblem {
         Ok(())
     }
 
+    /// Rows stream experiment by experiment, and within one in blocks of
+    /// [`crate::vehicle::model::STREAM_BLOCK`] samples, channel by channel: the Jacobian is
+    /// never held for the whole record (memory: groups × channels × block, whatever the
+    /// record length).
     fn linearize(&self, p: &[f64], sink: &mut dyn JacobianSink) -> Result<(), IdentError> {
         let v = self.vehicle_at(p)?;
         let n = self.free.len();
@@ -365,21 +363,20 @@ impl LeastSquaresProblem for VehicleFitProblem {
             let ws = &mut *w;
             let u: Vec<&[f64]> = exp.u.iter().map(Vec::as_slice).collect();
             ws.sim
-                .run(&v, &u, &mut ws.outputs, Some(&mut ws.jacobian))
+                .run_streaming(&v, &u, &mut ws.outputs, &mut |b| {
+                    rbuf.resize(b.len, 0.0);
+                    let mut cols: Vec<&[f64]> = Vec::with_capacity(n);
+                    for (c, y) in exp.measured.iter().enumerate() {
+                        let yb = &y[b.start..b.start + b.len];
+                        for ((rk, a), m) in rbuf.iter_mut().zip(b.output(c)).zip(yb) {
+                            *rk = (a - m) * inv[c];
+                        }
+                        cols.clear();
+                        cols.extend((0..n).map(|j| b.column(j, c)));
+                        sink.push_columns(&rbuf, &cols, inv[c]);
+                    }
+                })
                 .map_err(|e| IdentError::ModelFailure(e.to_string()))?;
-            let len = exp.len();
-            let nch = exp.channels.len();
-            rbuf.resize(len, 0.0);
-            for (c, y) in exp.measured.iter().enumerate() {
-                for (k, rk) in rbuf.iter_mut().enumerate() {
-                    *rk = (ws.outputs[c * len + k] - y[k]) * inv[c];
-                }
-                // The simulator's Jacobian is column-major: column j of channel c is contiguous.
-                let cols: Vec<&[f64]> = (0..n)
-                    .map(|j| &ws.jacobian[(j * nch + c) * len..(j * nch + c + 1) * len])
-                    .collect();
-                sink.push_columns(&rbuf, &cols, inv[c]);
-            }
         }
         Ok(())
     }
@@ -459,7 +456,19 @@ mod tests {
         assert_eq!(dense.r.len(), m);
         let mut r0 = vec![0.0; m];
         prob.residuals(&p, &mut r0).unwrap();
-        for (a, b) in r0.iter().zip(&dense.r) {
+        // Streamed rows come block by block, channel by channel: map them to the residual
+        // vector's channel-major order.
+        let block = crate::vehicle::model::STREAM_BLOCK;
+        assert!(len > block, "the test must span several blocks");
+        let mut perm = Vec::with_capacity(m);
+        for b0 in (0..len).step_by(block) {
+            for c in 0..3 {
+                perm.extend((b0..(b0 + block).min(len)).map(|k| c * len + k));
+            }
+        }
+        assert_eq!(perm.len(), m);
+        for (i, b) in dense.r.iter().enumerate() {
+            let a = r0[perm[i]];
             assert!((a - b).abs() <= 1e-12 * a.abs().max(1.0));
         }
         for j in 0..n {
@@ -473,7 +482,7 @@ mod tests {
             let mut err = 0.0f64;
             let mut norm = 0.0f64;
             for i in 0..m {
-                let fd = (rp[i] - rm[i]) / (2.0 * h);
+                let fd = (rp[perm[i]] - rm[perm[i]]) / (2.0 * h);
                 err = err.max((fd - dense.jac[i * n + j]).abs());
                 norm = norm.max(fd.abs());
             }

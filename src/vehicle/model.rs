@@ -1146,7 +1146,9 @@ impl Simulator {
                             start: b0,
                             len: b1 - b0,
                             channels: nch,
+                            record: len,
                             data: &self.jblock,
+                            outputs,
                         });
                     }
                     Jac::None => {}
@@ -1173,10 +1175,19 @@ pub struct JacobianBlock<'a> {
     /// Number of samples.
     pub len: usize,
     channels: usize,
+    record: usize,
     data: &'a [f64],
+    outputs: &'a [f64],
 }
 
 impl JacobianBlock<'_> {
+    /// The simulated channel `channel` at the block's samples (already final when the block
+    /// is handed over).
+    pub fn output(&self, channel: usize) -> &[f64] {
+        let o = channel * self.record + self.start;
+        &self.outputs[o..o + self.len]
+    }
+
     /// ∂ channel `channel` (index in the simulator's channel list) / ∂ group `group` at the
     /// block's samples (`len` values; channel unit per parameter unit).
     pub fn column(&self, group: usize, channel: usize) -> &[f64] {
@@ -1238,6 +1249,9 @@ const CHUNK: usize = 128;
 /// Samples per block: the state pass and then every group's pass run block by block, so
 /// trajectories and a streamed Jacobian block take `BLOCK` samples of memory, not `len`.
 const BLOCK: usize = 4 * CHUNK;
+
+/// Samples per block of [`Simulator::run_streaming`] (the last block may be shorter).
+pub const STREAM_BLOCK: usize = BLOCK;
 
 /// The matrices of one group's sensitivity pass.
 #[derive(Debug, Clone, Default)]
