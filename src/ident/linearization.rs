@@ -21,6 +21,7 @@ use faer::{Accum, Mat, Par};
 
 use super::problem::JacobianSink;
 use super::IdentError;
+use crate::vehicle::kernels::{madd, Isa};
 
 /// Rows gathered before each block reduction.
 const BLOCK_ROWS: usize = 256;
@@ -261,20 +262,65 @@ impl Accumulator {
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    // Four independent accumulators let the compiler vectorise.
-    let mut acc = [0.0; 4];
-    let (ca, ra) = a.split_at(a.len() - a.len() % 4);
-    let (cb, rb) = b.split_at(ca.len());
-    for (x, y) in ca.chunks_exact(4).zip(cb.chunks_exact(4)) {
-        for k in 0..4 {
-            acc[k] += x[k] * y[k];
+    dot4(a, [b, b, b, b])[0]
+}
+
+/// The four dot products `a · b_q` (equal lengths), vectorised for the CPU at run time.
+fn dot4(a: &[f64], b: [&[f64]; 4]) -> [f64; 4] {
+    match Isa::detect() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Isa::Avx512` is only detected on CPUs with AVX-512F, AVX2 and FMA.
+        Isa::Avx512 => unsafe { dot4_avx512(a, b) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Isa::Avx2` is only detected on CPUs with AVX2 and FMA.
+        Isa::Avx2 => unsafe { dot4_avx2(a, b) },
+        _ => dot4_k::<false, 4>(a, b),
+    }
+}
+
+/// # Safety
+/// The CPU must support AVX-512F, AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn dot4_avx512(a: &[f64], b: [&[f64]; 4]) -> [f64; 4] {
+    dot4_k::<true, 16>(a, b)
+}
+
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn dot4_avx2(a: &[f64], b: [&[f64]; 4]) -> [f64; 4] {
+    dot4_k::<true, 8>(a, b)
+}
+
+#[inline(always)]
+fn dot4_k<const FMA: bool, const L: usize>(a: &[f64], b: [&[f64]; 4]) -> [f64; 4] {
+    let m = a.len();
+    let b: [&[f64]; 4] = b.map(|x| &x[..m.min(x.len())]);
+    let m = b.iter().map(|x| x.len()).min().unwrap_or(0).min(m);
+    let mut acc = [[0.0f64; L]; 4];
+    let mut i = 0;
+    while i + L <= m {
+        let x = &a[i..i + L];
+        for (q, bq) in b.iter().enumerate() {
+            let y = &bq[i..i + L];
+            for l in 0..L {
+                acc[q][l] = madd::<FMA>(x[l], y[l], acc[q][l]);
+            }
         }
+        i += L;
     }
-    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for (x, y) in ra.iter().zip(rb) {
-        s += x * y;
-    }
-    s
+    std::array::from_fn(|q| {
+        let mut s = 0.0;
+        for v in acc[q] {
+            s += v;
+        }
+        for k in i..m {
+            s += a[k] * b[q][k];
+        }
+        s
+    })
 }
 
 impl JacobianSink for Accumulator {
@@ -298,21 +344,36 @@ impl JacobianSink for Accumulator {
             }
             return;
         }
-        // Normal equations from contiguous columns.
+        // Normal equations from contiguous columns, four dot products per pass over column i
+        // (the residual is column n).
         let w = weight;
+        let col = |j: usize| if j < n { cols[j] } else { r };
         for i in 0..n {
             let si = self.scale[i] * w;
-            for j in i..n {
-                let v = si * self.scale[j] * w * dot(cols[i], cols[j]);
-                self.gram[(i, j)] += v;
-                if j != i {
-                    self.gram[(j, i)] += v;
+            let mut j = i;
+            while j <= n {
+                let js: [usize; 4] = std::array::from_fn(|q| (j + q).min(n));
+                let d = dot4(cols[i], js.map(col));
+                for (q, &jq) in js.iter().enumerate() {
+                    if jq != j + q {
+                        continue;
+                    }
+                    if jq == n {
+                        let g = si * d[q];
+                        self.gram[(i, n)] += g;
+                        self.gram[(n, i)] += g;
+                    } else {
+                        let v = si * self.scale[jq] * w * d[q];
+                        self.gram[(i, jq)] += v;
+                        if jq != i {
+                            self.gram[(jq, i)] += v;
+                        } else {
+                            self.col_sq[i] += v;
+                        }
+                    }
                 }
+                j += 4;
             }
-            let g = si * dot(cols[i], r);
-            self.gram[(i, n)] += g;
-            self.gram[(n, i)] += g;
-            self.col_sq[i] += si * si * dot(cols[i], cols[i]);
         }
         let rr = dot(r, r);
         self.gram[(n, n)] += rr;

@@ -39,7 +39,7 @@ use thiserror::Error;
 use crate::signal::SignalError;
 
 pub mod file;
-mod kernels;
+pub(crate) mod kernels;
 mod modal;
 pub mod model;
 pub mod nonlinear;
