@@ -348,12 +348,12 @@ impl JacobianSink for Accumulator {
         // (the residual is column n).
         let w = weight;
         let col = |j: usize| if j < n { cols[j] } else { r };
-        for i in 0..n {
+        for (i, ci) in cols.iter().enumerate() {
             let si = self.scale[i] * w;
             let mut j = i;
             while j <= n {
                 let js: [usize; 4] = std::array::from_fn(|q| (j + q).min(n));
-                let d = dot4(cols[i], js.map(col));
+                let d = dot4(ci, js.map(col));
                 for (q, &jq) in js.iter().enumerate() {
                     if jq != j + q {
                         continue;
