@@ -2,18 +2,20 @@
 //! 4-corner M151 and an 8-corner truck, without and with forward sensitivities for 10
 //! parameters. Run: `cargo bench --bench vehicle`.
 //!
-//! Cost model (4 corners, all 8 channels of the M151): per sample the state step is a 6 × 22
-//! product (132 multiply-adds), the accelerations 3 × 14 (42), the outputs 24 — about 400
-//! flops, 24 MFLOP per 60 000 samples; each sensitivity group adds about 270 multiply-adds
-//! per sample (its own 6 × 22 forcing, Φ s, the acceleration sensitivities and 8 Jacobian
-//! entries). Measured on the shared 2-core build machine (process CPU time, baseline x86-64
-//! code without FMA, one rayon thread): 3.8 ms per 60 s record, 42 ms with 10 sensitivities
-//! (≈ 6–8 GFLOP/s); criterion's wall-clock figures there were 3–4× higher because of
-//! the machine's load. With the run-time AVX2 + FMA kernels specialised for 4 corners
-//! (`RAYON_NUM_THREADS=1`, old and new binaries alternated under the same load): plain
-//! 3.9–4.1 → 3.1–3.2 ms, with 10 sensitivities 40–47 → 29–39 ms; 8 corners gain less
-//! (6.3 → 6.0 ms, 81 → 75 ms). The aims (< 1 ms, < 10 ms) need fewer operations
-//! per sample, not faster ones: the kernels already run close to the core's throughput.
+//! Implementation (see `Simulator`'s docs): everything that does not carry a state from
+//! sample to sample — the input-window forcing, u̇, the accelerations, the outputs, the
+//! sensitivity forcing and output sensitivities — runs time-vectorised (AVX-512 or AVX2 with
+//! FMA, chosen at run time) over chunks of 128 samples; only the 6-state recursion is serial,
+//! and the sensitivity recursions run in the body's modal basis (three 2 × 2 blocks).
+//! Per sample the 4-corner state pass is about 190 multiply-adds; each sensitivity group
+//! about 250 (132 for its exact forcing `[W_p | Φ_p]`).
+//!
+//! Measured on the shared 2-core build machine with `RAYON_NUM_THREADS=1` (one core; the
+//! machine was loaded by other builds, so these are upper bounds; minimum of 20 runs):
+//! 60 s @ 1 kHz, M151: 1.2 ms (before this implementation 3.1–3.5 ms); with 10 sensitivities
+//! 12 ms streamed block by block ([`Simulator::run_streaming`], what the fit uses) and 16 ms
+//! into a full 38 MB Jacobian buffer (its memory traffic alone is about 4 ms), against
+//! 29–39 ms before. The aims are 1 ms and 10 ms on one core.
 
 use std::hint::black_box;
 use std::path::Path;
@@ -112,6 +114,24 @@ fn bench_vehicle(c: &mut Criterion) {
                     sim.run(black_box(&v), &u, &mut out, Some(&mut jac))
                         .expect("run");
                     black_box(&jac);
+                })
+            },
+        );
+        c.bench_function(
+            &format!("rig-mode 60 s @ 1 kHz, {label}, 10 sensitivities streamed"),
+            |b| {
+                b.iter(|| {
+                    let mut sum = 0.0;
+                    sim.run_streaming(black_box(&v), &u, &mut out, &mut |blk| {
+                        // Touch every value, as a consumer accumulating normal equations would.
+                        for g in 0..10 {
+                            for ch in 0..channels.len() {
+                                sum += blk.column(g, ch).iter().sum::<f64>();
+                            }
+                        }
+                    })
+                    .expect("run");
+                    black_box(sum);
                 })
             },
         );
