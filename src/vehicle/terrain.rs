@@ -899,7 +899,14 @@ mod tests {
     }
 
     /// The committed SciPy solution (tests/reference/terrain_bump.py: DOP853, rtol 1e-10)
-    /// of the same model over two bumps that throw the wheels off the ground.
+    /// of the same model over two bumps that throw the wheels off the ground, sampled at
+    /// 1 kHz; every other and every fourth reference sample check 500 Hz and 250 Hz output.
+    /// Measured relative r.m.s. errors of the spindle displacements through lift-off and
+    /// landing: 2e-6 to 1.2e-5 with the default 0.25 ms sub-step at every output rate (the
+    /// sub-step, not the output rate, sets the accuracy); 1.6e-5 to 1.9e-4 with a 1 ms step
+    /// and 2.4e-5 to 2.1e-4 with a 2 ms step (the kinks at lift-off and landing make the
+    /// step error first order there). Lift-off samples agree exactly in all five cases
+    /// (asserted to within one sample at each edge).
     #[test]
     fn terrain_matches_scipy_reference() {
         let mut v = m151();
@@ -918,35 +925,49 @@ mod tests {
         let zr = x.iter().map(|&x| cos_bump(x, 5.0, 0.5, 0.06)).collect();
         let profile = Profile::new("bumps", x, zl, zr).unwrap();
         let model = TerrainModel::new(&v).unwrap();
-        let rec = model
-            .traverse(&profile, &TerrainSettings::new(8.0, 1000.0).unwrap())
-            .unwrap();
         let text = include_str!("../../tests/data/terrain_bump.csv");
-        let rows: Vec<Vec<f64>> = text
+        let all: Vec<Vec<f64>> = text
             .lines()
             .skip(1)
             .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
             .collect();
-        assert_eq!(rows.len(), rec.t.len());
-        for (c, col) in [(0, 1), (1, 2), (2, 3), (3, 4)] {
-            let (mut e2, mut r2) = (0.0, 0.0);
-            for (k, row) in rows.iter().enumerate() {
-                e2 += (rec.u[c][k] - row[col]).powi(2);
-                r2 += row[col].powi(2);
+        for (stride, max_step, tol) in [
+            (1usize, 2.5e-4, 3e-5),
+            (2, 2.5e-4, 3e-5),
+            (4, 2.5e-4, 3e-5),
+            (1, 1e-3, 5e-4),
+            (2, 2e-3, 5e-4),
+        ] {
+            let rate = 1000.0 / stride as f64;
+            let mut settings = TerrainSettings::new(8.0, rate).unwrap();
+            settings.max_step = max_step;
+            let rec = model.traverse(&profile, &settings).unwrap();
+            let rows: Vec<&Vec<f64>> = all.iter().step_by(stride).take(rec.t.len()).collect();
+            assert_eq!(rows.len(), rec.t.len(), "{rate} Hz");
+            for (c, col) in [(0, 1), (1, 2), (2, 3), (3, 4)] {
+                let (mut e2, mut r2) = (0.0, 0.0);
+                for (k, row) in rows.iter().enumerate() {
+                    assert!((rec.t[k] - row[0]).abs() < 1e-9);
+                    e2 += (rec.u[c][k] - row[col]).powi(2);
+                    r2 += row[col].powi(2);
+                }
+                let rel = (e2 / r2).sqrt();
+                assert!(rel < tol, "{rate} Hz, corner {c}: relative rms error {rel}");
             }
-            let rel = (e2 / r2).sqrt();
-            assert!(rel < 1e-4, "corner {c}: relative rms error {rel}");
-        }
-        // Lift-off happens, and at the same samples (to within one sample at each edge).
-        for (c, col) in [(0, 5), (2, 6)] {
-            let lifted: f64 = rows.iter().map(|r| r[col]).sum();
-            assert!(lifted > 50.0);
-            let mismatch = rows
-                .iter()
-                .enumerate()
-                .filter(|(k, r)| rec.lift[c][*k] != r[col])
-                .count();
-            assert!(mismatch <= 4, "corner {c}: {mismatch} lift samples differ");
+            // Lift-off happens, and at the same samples (to within one sample at each edge).
+            for (c, col) in [(0, 5), (2, 6)] {
+                let lifted: f64 = rows.iter().map(|r| r[col]).sum();
+                assert!(lifted > 50.0 / stride as f64);
+                let mismatch = rows
+                    .iter()
+                    .enumerate()
+                    .filter(|(k, r)| rec.lift[c][*k] != r[col])
+                    .count();
+                assert!(
+                    mismatch <= 4,
+                    "{rate} Hz, corner {c}: {mismatch} lift samples differ"
+                );
+            }
         }
     }
 
