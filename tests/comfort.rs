@@ -542,3 +542,362 @@ fn comfort_study_library_entry_returns_data_figures_and_summary() {
     assert!(s.figures.iter().all(|(_, svg)| svg.contains("<svg")));
     assert!(s.summary.len() >= 4 && s.design.is_some());
 }
+
+// ---------------------------------------------------------------------------------------
+// Design optimisation against independent references.
+
+/// The quarter car of `tests/reference/design_quarter_car.py`: stationary r.m.s. values
+/// under white-noise road velocity from the Lyapunov equation A P + P Aᵀ + q B Bᵀ = 0,
+/// solved here as the Kronecker system (I⊗A + A⊗I) vec P = −q vec(B Bᵀ) (scipy uses
+/// Bartels–Stewart; the reference optimum is from the closed forms).
+struct QuarterCar {
+    names: Vec<String>,
+    corners: Vec<String>,
+    ms: f64,
+    mu: f64,
+    kt: f64,
+    g: f64,
+    q: f64,
+}
+
+impl QuarterCar {
+    fn from_reference(r: &serde_json::Value) -> Self {
+        Self {
+            names: vec!["ks".into(), "cs".into()],
+            corners: vec!["qc".into()],
+            ms: r["ms"].as_f64().unwrap(),
+            mu: r["mu"].as_f64().unwrap(),
+            kt: r["kt"].as_f64().unwrap(),
+            g: r["g"].as_f64().unwrap(),
+            q: r["q"].as_f64().unwrap(),
+        }
+    }
+    /// (r.m.s. body acceleration, r.m.s. deflection, r.m.s. tire load / static load).
+    fn rms(&self, ks: f64, cs: f64) -> (f64, f64, f64) {
+        use nalgebra::{DMatrix, DVector, Matrix4};
+        let (ms, mu, kt) = (self.ms, self.mu, self.kt);
+        #[rustfmt::skip]
+        let a = Matrix4::new(
+            0.0, 0.0, 1.0, -1.0,
+            0.0, 0.0, 0.0, 1.0,
+            -ks / ms, 0.0, -cs / ms, cs / ms,
+            ks / mu, -kt / mu, cs / mu, -cs / mu,
+        );
+        let b = [0.0, -1.0, 0.0, 0.0];
+        // Column-major vec: vec(A P + P Aᵀ) = (I⊗A + A⊗I) vec P.
+        let mut k = DMatrix::<f64>::zeros(16, 16);
+        let mut rhs = DVector::<f64>::zeros(16);
+        for i in 0..4 {
+            for j in 0..4 {
+                let row = i + 4 * j;
+                rhs[row] = -self.q * b[i] * b[j];
+                for l in 0..4 {
+                    k[(row, l + 4 * j)] += a[(i, l)];
+                    k[(row, i + 4 * l)] += a[(j, l)];
+                }
+            }
+        }
+        let p = k.lu().solve(&rhs).unwrap();
+        let pm = |i: usize, j: usize| p[i + 4 * j];
+        let c = [a[(2, 0)], a[(2, 1)], a[(2, 2)], a[(2, 3)]];
+        let mut acc2 = 0.0;
+        for i in 0..4 {
+            for j in 0..4 {
+                acc2 += c[i] * pm(i, j) * c[j];
+            }
+        }
+        (
+            acc2.sqrt(),
+            pm(0, 0).sqrt(),
+            kt * pm(1, 1).sqrt() / ((ms + mu) * self.g),
+        )
+    }
+}
+
+impl roadsim::sensitivity::design::DesignModel for QuarterCar {
+    fn names(&self) -> &[String] {
+        &self.names
+    }
+    fn corners(&self) -> &[String] {
+        &self.corners
+    }
+    fn respond(
+        &self,
+        p: &[f64],
+    ) -> Result<roadsim::sensitivity::design::DesignResponse, roadsim::sensitivity::SensitivityError>
+    {
+        let (acc, travel, tire) = self.rms(p[0], p[1]);
+        Ok(roadsim::sensitivity::design::DesignResponse {
+            index: acc,
+            travel_peak: Vec::new(),
+            travel_rms: vec![travel],
+            tire_load_ratio: vec![tire],
+            travel_samples: Vec::new(),
+        })
+    }
+}
+
+/// The SQP optimum of the quarter car (minimum r.m.s. body acceleration under an r.m.s.
+/// travel limit and road holding) against the closed-form optimum (confirmed by scipy
+/// SLSQP): spring on its lower bound, damper where the travel limit is active, the travel
+/// multiplier of the closed form, road holding inactive.
+#[test]
+fn sqp_matches_the_quarter_car_reference_optimum() {
+    use roadsim::sensitivity::design::{
+        optimize, DesignLimits, DesignStatus, SqpSettings, TravelMeasure,
+    };
+    use roadsim::sensitivity::{Bounds, NoProgress};
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/design_quarter_car.json");
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
+    let qc = QuarterCar::from_reference(&r);
+    // The model itself against scipy's Lyapunov solution.
+    for c in r["checks"].as_array().unwrap() {
+        let (acc, travel, tire) = qc.rms(c["ks"].as_f64().unwrap(), c["cs"].as_f64().unwrap());
+        for (got, key) in [(acc, "acc"), (travel, "travel"), (tire, "tire")] {
+            let want = c[key].as_f64().unwrap();
+            assert!((got / want - 1.0).abs() < 1e-9, "{key}: {got} vs {want}");
+        }
+    }
+    let b = &r["bounds"];
+    let range = |k: &str| [b[k][0].as_f64().unwrap(), b[k][1].as_f64().unwrap()];
+    let (ks_r, cs_r) = (range("ks"), range("cs"));
+    let bounds = Bounds::new(&qc.names, vec![ks_r[0], cs_r[0]], vec![ks_r[1], cs_r[1]]).unwrap();
+    let limit = r["travel_limit"].as_f64().unwrap();
+    let limits = DesignLimits {
+        travel: limit,
+        measure: TravelMeasure::Rms,
+        tire_load_fraction: r["tire_load_fraction"].as_f64().unwrap(),
+    };
+    let p0: Vec<f64> = r["p0"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let settings = SqpSettings::default();
+    let res = optimize(&qc, &p0, &bounds, &limits, &settings, &NoProgress).unwrap();
+    assert_eq!(res.status, DesignStatus::Converged, "{res:?}");
+    assert!((res.index_initial / r["index_initial"].as_f64().unwrap() - 1.0).abs() < 1e-9);
+    let opt = res.optimum();
+    let (ks, cs) = (
+        r["optimum"]["ks"].as_f64().unwrap(),
+        r["optimum"]["cs"].as_f64().unwrap(),
+    );
+    // Tolerances: the KKT tolerance 1e-6 bounds the error in the damper (a smooth
+    // minimum on the constraint, where the error is first order in the violation ≤ 1e-6).
+    assert!(
+        res.parameters[0].at_bound && (opt[0] - ks).abs() < 1e-6 * ks,
+        "{opt:?}"
+    );
+    assert!((opt[1] / cs - 1.0).abs() < 1e-5, "{} vs {cs}", opt[1]);
+    assert!((res.index / r["index"].as_f64().unwrap() - 1.0).abs() < 1e-6);
+    let travel = &res.constraints[0];
+    let tire = &res.constraints[1];
+    assert_eq!(travel.name, "travel_rms.qc");
+    assert!(travel.active && travel.value <= limit * (1.0 + settings.feasibility));
+    let lam = r["travel_multiplier"].as_f64().unwrap();
+    assert!(
+        (travel.multiplier / lam - 1.0).abs() < 1e-4,
+        "{} vs {lam}",
+        travel.multiplier
+    );
+    assert!(!tire.active && tire.multiplier < 1e-6, "{tire:?}");
+    assert!((tire.value / r["tire_load"].as_f64().unwrap() - 1.0).abs() < 1e-5);
+}
+
+/// The M151 rig run (fixtures) as a design problem: the springs and dampers of the nominal
+/// vehicle, peak-travel limit = the nominal design's travel (as `roadsim demo` does).
+fn m151_rig_design() -> (
+    roadsim::vehicle::Vehicle,
+    roadsim::sensitivity::vehicle::Excitation,
+    Vec<roadsim::vehicle::params::ParamId>,
+) {
+    use roadsim::sensitivity::vehicle::Excitation;
+    use roadsim::vehicle::Vehicle;
+    let text = std::fs::read_to_string(fixture()).unwrap();
+    let vehicle = Vehicle::from_toml(&text, &fixture()).unwrap();
+    let run = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/m151_rig_run.csv");
+    let names = ["u_fl", "u_fr", "u_rl", "u_rr"];
+    let ts = roadsim::io::read_timeseries(&run, &names).unwrap();
+    let u = names
+        .iter()
+        .map(|n| ts.column(n).unwrap().to_vec())
+        .collect();
+    let mut params = vehicle.expand("corner.*.spring", "test").unwrap();
+    params.extend(vehicle.expand("corner.*.damper", "test").unwrap());
+    (vehicle, Excitation { dt: ts.dt, u }, params)
+}
+
+/// Peak |body over corner − spindle| per corner, computed here from the model's CG
+/// channels and the corner geometry (independently of the design code).
+fn peak_deflections(
+    vehicle: &roadsim::vehicle::Vehicle,
+    exc: &roadsim::sensitivity::vehicle::Excitation,
+) -> Vec<f64> {
+    use roadsim::vehicle::model::{simulate, Channel};
+    let u: Vec<&[f64]> = exc.u.iter().map(Vec::as_slice).collect();
+    let out = simulate(
+        vehicle,
+        exc.dt,
+        &u,
+        &[Channel::Bounce, Channel::Pitch, Channel::Roll],
+    )
+    .unwrap();
+    let body = vehicle.body();
+    vehicle
+        .corners()
+        .iter()
+        .zip(&exc.u)
+        .map(|(c, uc)| {
+            (0..uc.len())
+                .map(|k| {
+                    let z =
+                        out[0][k] - (c.x - body.cg_x) * out[1][k] + (c.y - body.cg_y) * out[2][k];
+                    (z - (uc[k] - uc[0])).abs()
+                })
+                .fold(0.0, f64::max)
+        })
+        .collect()
+}
+
+/// The M151 rig-mode design ends converged and feasible, and its optimum satisfies the KKT
+/// conditions checked here independently: multipliers ≥ 0, complementary slackness, every
+/// sample carrying a multiplier at the limit, and stationarity of the Lagrangian with the
+/// gradients of J and of the active samples' deflections recomputed by central differences
+/// of the model (relative step 1e-6 in physical units, not the optimiser's 1e-4 of the
+/// range). The Pareto front of the same study is monotone and every feasible point holds
+/// under an independent evaluation of its design.
+#[test]
+fn m151_rig_design_converges_feasible_with_kkt_and_monotone_front() {
+    use roadsim::sensitivity::design::{
+        DesignLimits, DesignModel, DesignStatus, SqpSettings, TravelMeasure,
+    };
+    use roadsim::sensitivity::vehicle::{design_study, DesignSource, RigDesign};
+    use roadsim::sensitivity::NoProgress;
+    let (vehicle, exc, params) = m151_rig_design();
+    let settings = SqpSettings::default();
+    let limits = DesignLimits {
+        travel: f64::NAN,
+        measure: TravelMeasure::Peak,
+        tire_load_fraction: 0.3,
+    };
+    let study = design_study(
+        &vehicle,
+        &params,
+        "seat",
+        DesignSource::Rig(&exc),
+        &limits,
+        4,
+        &settings,
+        &NoProgress,
+    )
+    .unwrap();
+    let res = &study.result;
+    assert_eq!(res.status, DesignStatus::Converged, "{res:?}");
+    assert!(res.kkt_residual <= settings.tolerance);
+    assert!(res.index < res.index_initial);
+    let limit = study.travel_limit;
+    // The nominal design's travel, independently: the default limit.
+    let nominal = peak_deflections(&vehicle, &exc);
+    assert!((nominal.iter().fold(0.0_f64, |a, &b| a.max(b)) / limit - 1.0).abs() < 1e-12);
+    // Feasibility of the optimum, independently.
+    let model = RigDesign::new(&vehicle, &params, "seat", &exc).unwrap();
+    let index = model.comfort_index();
+    let p = res.optimum();
+    let at_opt = index.vehicle_at(&p).unwrap();
+    let peaks = peak_deflections(&at_opt, &exc);
+    for (c, pk) in res.constraints.iter().zip(&peaks) {
+        assert!((c.value / pk - 1.0).abs() < 1e-12, "{c:?} vs {pk}");
+        assert!(*pk <= limit * (1.0 + settings.feasibility), "{c:?}");
+        // Multipliers ≥ 0 and complementary slackness.
+        assert!(c.multiplier >= 0.0);
+        assert!(
+            c.multiplier * (1.0 - pk / limit) <= settings.tolerance,
+            "{c:?}"
+        );
+        let sum: f64 = c.samples.iter().map(|s| s.multiplier).sum();
+        assert!(
+            (sum - c.multiplier).abs() <= 1e-6 * (1.0 + c.multiplier),
+            "{c:?}"
+        );
+        for s in &c.samples {
+            assert!(s.multiplier > 0.0);
+            assert!(
+                s.deflection.abs() / limit > 1.0 - 1e-6,
+                "{s:?} of {}",
+                c.name
+            );
+        }
+    }
+    assert!(res
+        .constraints
+        .iter()
+        .any(|c| c.active && c.multiplier > 1e-3));
+    // Stationarity on the unit box: ∂f/∂z + Σ λ_s ∂(±d_s/T)/∂z, f = J/J0.
+    let bounds = index.ranges().unwrap();
+    let j0 = res.index_initial;
+    let mut grad_f = Vec::new();
+    let mut grad_l = Vec::new();
+    for i in 0..p.len() {
+        let h = 1e-6 * p[i];
+        let (mut pp, mut pm) = (p.clone(), p.clone());
+        pp[i] += h;
+        pm[i] -= h;
+        let (rp, rm) = (model.respond(&pp).unwrap(), model.respond(&pm).unwrap());
+        let width = bounds.hi[i] - bounds.lo[i];
+        let df = (rp.index - rm.index) / (2.0 * h) * width / j0;
+        let mut dl = df;
+        for (j, c) in res.constraints.iter().enumerate() {
+            for s in &c.samples {
+                let sign = s.deflection.signum();
+                let dd =
+                    (rp.travel_samples[j][s.sample] - rm.travel_samples[j][s.sample]) / (2.0 * h);
+                dl += s.multiplier * sign * dd * width / limit;
+            }
+        }
+        grad_f.push(df);
+        grad_l.push(dl);
+    }
+    let scale = 1.0 + grad_f.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+    for (i, &gl) in grad_l.iter().enumerate() {
+        let z = (p[i] - bounds.lo[i]) / (bounds.hi[i] - bounds.lo[i]);
+        // A positive component may push against the lower bound, a negative one against
+        // the upper bound (bound multiplier); otherwise it must vanish. The bound on the
+        // residual: the solver's tolerance plus the error of these differences (~1e-6 of
+        // the gradient).
+        let distance = if gl > 0.0 { z } else { 1.0 - z };
+        assert!(
+            gl.abs() * distance.min(1.0) / scale < 1e-5,
+            "{}: ∂L/∂z = {gl} (∂f/∂z = {}, z = {z})",
+            res.parameters[i].name,
+            grad_f[i]
+        );
+    }
+    // The Pareto front: monotone over the feasible points, each verified independently.
+    let front = &study.pareto;
+    assert_eq!(front.len(), 4);
+    let mut last: Option<f64> = None;
+    let mut feasible = 0;
+    for pt in front {
+        if pt.status == DesignStatus::Infeasible {
+            assert!(pt.max_violation > settings.feasibility, "{pt:?}");
+            continue;
+        }
+        assert_eq!(pt.status, DesignStatus::Converged, "{pt:?}");
+        let v = index.vehicle_at(&pt.parameters).unwrap();
+        let worst = peak_deflections(&v, &exc)
+            .into_iter()
+            .fold(0.0_f64, f64::max);
+        assert!(
+            worst <= pt.travel_limit * (1.0 + settings.feasibility),
+            "{pt:?}"
+        );
+        assert!((worst / pt.travel - 1.0).abs() < 1e-12);
+        if let Some(prev) = last {
+            assert!(pt.index <= prev, "front not monotone at {pt:?}");
+        }
+        last = Some(pt.index);
+        feasible += 1;
+    }
+    assert!(feasible >= 3, "{front:?}");
+}

@@ -6,34 +6,48 @@
 //! The problem ([`DesignModel`]: parameters → index, travel and tire loads) is separate from
 //! the solver ([`optimize`]), a sequential quadratic programming method:
 //!
-//! - variables scaled to the unit box, z = (p − lo)/(hi − lo); objective J/J(p0),
+//! - variables scaled to the unit box, z = (p − lo)/(hi − lo); objective f = J/J(p0),
 //!   constraints g_j = value_j / limit_j − 1 ≤ 0;
-//! - gradients by central differences (2n model runs per iteration, in parallel);
-//! - each step solves the QP `min ½ dᵀBd + ∇fᵀd + ρ t  s.t.  g + ∇g d ≤ t, t ≥ 0,
-//!   box and trust region on d` with clarabel (the elastic variable t keeps the QP feasible
-//!   when the linearised constraints are not);
-//! - B is a damped (Powell) BFGS approximation of the Lagrangian Hessian, steps are accepted
-//!   by an Armijo line search on the ℓ1 merit function f + μ Σ max(0, g_j);
-//! - peak deflections are maxima over samples (non-smooth): the QP also carries, for each
-//!   near-active constraint, its linearisation at the previous iterate when that lies within
-//!   0.1 of the unit box (a cutting plane), so the step can land on a kink and the multipliers combine the gradients of both sides;
-//! - convergence: constraints within `feasibility` and the step or the scaled KKT residual
-//!   under `tolerance`; a first-order point that misses the feasibility tolerance gets a
-//!   feasibility-restoration step (minimum-norm correction onto the linearised constraints
-//!   with a margin of half the tolerance) and the iteration continues from there.
+//! - a peak deflection is a maximum over samples, max_k |d_k(z)| — not differentiable where
+//!   the maximising sample changes. It is treated as the semi-infinite constraint it is:
+//!   every sample is its own smooth constraint ±d_k/limit − 1 ≤ 0, and at each iterate the
+//!   QP carries the near-peak ones (the largest local maxima of |d| within [`LOBE_BAND`] of
+//!   the peak, each with its two neighbours, plus every sample that carried a multiplier in
+//!   the last QP). So the step sees every piece of the max it can land on, the multipliers
+//!   of the pieces combine their gradients (an element of the generalised gradient of the
+//!   peak), and the exact peak over all samples is what the merit function and the
+//!   feasibility test use;
+//! - gradients by finite differences of the model's responses (central, or second-order
+//!   one-sided next to a bound), 2n model runs per iteration, in parallel; the sample
+//!   pieces are differentiated at their fixed sample index, where they are smooth;
+//! - each step solves the QP `min ½ dᵀBd + ∇fᵀd + ρ t  s.t.  c + A d ≤ t, t ≥ 0, box and
+//!   trust region on d` with clarabel ([`qp`]; the elastic variable t keeps it feasible);
+//!   B is a damped (Powell) BFGS approximation of the Lagrangian Hessian; steps are
+//!   accepted by an Armijo line search on the ℓ1 merit function f + μ Σ max(0, g_j), with a
+//!   second-order correction (minimum-norm projection onto the constraints linearised with
+//!   the trial point's values) before backtracking;
+//! - convergence: the scaled KKT residual (projected Lagrangian gradient and
+//!   complementarity, relative to 1 + ‖∇f‖∞) under `tolerance` *and* every exact constraint
+//!   within `feasibility` of its limit. A first-order point that misses the feasibility
+//!   tolerance gets a feasibility polish (minimum-norm step onto the linearised constraints
+//!   with a small margin) and is checked again.
 //!
-//! [`pareto_front`] repeats the optimisation over a range of travel limits (warm-started)
-//! to give the comfort–travel trade-off curve.
+//! [`pareto_front`] repeats the optimisation over a range of travel limits to give the
+//! comfort–travel trade-off curve, monotone by construction ([`pareto`]).
 
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT,
-};
+use std::collections::BTreeSet;
+
 use rayon::prelude::*;
 use serde::Serialize;
 
 use super::problem::{describe, Bounds};
 use super::{Progress, SensitivityError};
+
+mod pareto;
+mod qp;
+
+pub use pareto::{pareto_front, ParetoPoint};
+use qp::{identity, Qp, QpSolution};
 
 /// What a design evaluation returns.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,6 +61,11 @@ pub struct DesignResponse {
     /// R.m.s. dynamic tire load over static load, per corner (empty if the model has no
     /// tires, e.g. rig mode).
     pub tire_load_ratio: Vec<f64>,
+    /// The signed suspension deflection of every corner at every sample, m, whose largest
+    /// magnitude is `travel_peak`. The optimiser then treats each sample as a smooth
+    /// constraint of its own; empty when the model gives only the peaks, which are then
+    /// taken as smooth functions of the parameters.
+    pub travel_samples: Vec<Vec<f64>>,
 }
 
 /// A design problem: the model evaluated at a parameter vector.
@@ -101,17 +120,19 @@ impl DesignLimits {
 /// Solver settings (validated by [`optimize`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SqpSettings {
-    /// Iteration limit.
+    /// Iteration limit (SQP steps, including feasibility polishes).
     pub max_iterations: usize,
-    /// Converged when the constraints hold to `feasibility` and either the step's ∞-norm
-    /// (unit-box scale) or the scaled KKT residual (projected Lagrangian gradient and
-    /// complementarity of J/J(p0) on the unit box, relative to 1 + ‖∇f‖∞) is below this.
+    /// Converged when the scaled KKT residual — the ∞-norm of the Lagrangian gradient
+    /// projected on the unit box and of the complementarity λ_r·max(0, −g_r), relative to
+    /// 1 + ‖∇f‖∞ for f = J/J(p0) on the unit box — is below this (and the constraints hold
+    /// to `feasibility`). In (0, 0.1).
     pub tolerance: f64,
-    /// Allowed constraint violation at convergence (relative to the limits).
+    /// Largest constraint violation accepted at convergence, relative to the limits:
+    /// value ≤ limit·(1 + feasibility), exact (the peak over all samples). In (0, 0.1).
     pub feasibility: f64,
-    /// Initial trust-region radius (unit-box scale).
+    /// Initial trust-region radius (unit-box scale), in (0, 1].
     pub trust_radius: f64,
-    /// Central-difference step (unit-box scale).
+    /// Finite-difference step (unit-box scale), in (0, 0.01].
     pub fd_step: f64,
 }
 
@@ -119,11 +140,37 @@ impl Default for SqpSettings {
     fn default() -> Self {
         Self {
             max_iterations: 40,
-            tolerance: 1e-4,
-            feasibility: 1e-4,
+            tolerance: 1e-6,
+            feasibility: 1e-6,
             trust_radius: 0.3,
             fd_step: 1e-4,
         }
+    }
+}
+
+impl SqpSettings {
+    fn validate(&self) -> Result<(), SensitivityError> {
+        let bad = |what: &str, v: f64, range: &str| {
+            Err(SensitivityError::Invalid(format!(
+                "SQP setting {what} = {v} is out of range {range}"
+            )))
+        };
+        if self.max_iterations == 0 {
+            return bad("max_iterations", 0.0, "(≥ 1)");
+        }
+        if !(self.tolerance > 0.0 && self.tolerance < 0.1) {
+            return bad("tolerance", self.tolerance, "(0, 0.1)");
+        }
+        if !(self.feasibility > 0.0 && self.feasibility < 0.1) {
+            return bad("feasibility", self.feasibility, "(0, 0.1)");
+        }
+        if !(self.trust_radius > 0.0 && self.trust_radius <= 1.0) {
+            return bad("trust_radius", self.trust_radius, "(0, 1]");
+        }
+        if !(self.fd_step > 0.0 && self.fd_step <= 0.01) {
+            return bad("fd_step", self.fd_step, "(0, 0.01]");
+        }
+        Ok(())
     }
 }
 
@@ -131,16 +178,18 @@ impl Default for SqpSettings {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DesignStatus {
-    /// First-order conditions (step or KKT residual) and constraint violation under the
-    /// tolerances.
+    /// The KKT residual is under the tolerance and every constraint holds to the
+    /// feasibility tolerance (exactly evaluated).
     Converged,
-    /// The iteration limit was reached.
+    /// The iteration limit was reached before convergence (the last iterate is reported;
+    /// `max_violation` says whether it is feasible).
     MaxIterations,
-    /// The line search could not improve the merit function (the trust region shrank
-    /// below the tolerance) at a feasible point that is not first-order optimal.
+    /// No further progress (the trust region collapsed) at a feasible point that is not
+    /// first-order optimal.
     Stalled,
-    /// No point within the feasibility tolerance was found, even after feasibility
-    /// restoration (the best compromise is reported).
+    /// No point within the feasibility tolerance was found: the linearised constraints
+    /// cannot be met within the bounds, or progress stopped at an infeasible point (the
+    /// best compromise is reported).
     Infeasible,
 }
 
@@ -159,6 +208,18 @@ pub struct DesignParameter {
     pub at_bound: bool,
 }
 
+/// One sample of a peak constraint that carries a multiplier at the optimum (a piece of
+/// the max the optimum rests on).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PeakSample {
+    /// Sample index in the response.
+    pub sample: usize,
+    /// The signed deflection there, m.
+    pub deflection: f64,
+    /// Its Lagrange multiplier (of ±d_k/limit − 1 ≤ 0).
+    pub multiplier: f64,
+}
+
 /// One constraint at the optimum.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ConstraintValue {
@@ -170,8 +231,12 @@ pub struct ConstraintValue {
     pub limit: f64,
     /// Active: within 0.1 % of the limit or with a positive multiplier.
     pub active: bool,
-    /// Lagrange multiplier of the normalised constraint.
+    /// Lagrange multiplier of the normalised constraint value/limit − 1 ≤ 0 (for a peak:
+    /// the sum over its samples).
     pub multiplier: f64,
+    /// For a peak constraint, the samples carrying a multiplier (empty for smooth
+    /// constraints).
+    pub samples: Vec<PeakSample>,
 }
 
 /// The result of [`optimize`].
@@ -179,7 +244,7 @@ pub struct ConstraintValue {
 pub struct DesignResult {
     /// How it ended.
     pub status: DesignStatus,
-    /// SQP iterations.
+    /// SQP iterations (steps, including feasibility polishes).
     pub iterations: usize,
     /// Model evaluations.
     pub evaluations: usize,
@@ -187,6 +252,10 @@ pub struct DesignResult {
     pub index_initial: f64,
     /// J at the optimum, m/s².
     pub index: f64,
+    /// Scaled KKT residual at the returned point (see [`SqpSettings::tolerance`]).
+    pub kkt_residual: f64,
+    /// Largest relative constraint violation max(0, value/limit − 1) at the returned point.
+    pub max_violation: f64,
     /// The parameters.
     pub parameters: Vec<DesignParameter>,
     /// Every constraint at the optimum.
@@ -200,11 +269,91 @@ impl DesignResult {
     }
 }
 
+/// Near-peak local maxima of |d| within this fraction of the limit below the peak are
+/// carried as constraint pieces.
+pub const LOBE_BAND: f64 = 0.05;
+
+/// At most this many local maxima (the largest) per peak constraint.
+const MAX_LOBES: usize = 12;
+
+/// Penalty on the elastic variable of the step QP (the objective is O(1)).
+const RHO: f64 = 1e4;
+
+/// Row multipliers above this are carried to the next iterate's piece set and reported.
+const LAMBDA_CARRY: f64 = 1e-7;
+
+/// Feasibility polishes allowed per optimisation.
+const MAX_POLISHES: usize = 8;
+
+/// A constraint piece: a smooth function whose maximum (over the pieces of a constraint)
+/// is the constraint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Piece {
+    /// Constraint j as a whole (smooth).
+    Whole(usize),
+    /// Sample k of peak constraint j, with the sign of the deflection there.
+    Sample {
+        /// Constraint (= corner).
+        j: usize,
+        /// Sample.
+        k: usize,
+        /// The deflection is negative (the piece is −d_k).
+        negative: bool,
+    },
+}
+
+impl Piece {
+    fn constraint(self) -> usize {
+        match self {
+            Piece::Whole(j) | Piece::Sample { j, .. } => j,
+        }
+    }
+}
+
+/// One evaluated point.
+#[derive(Debug, Clone)]
+struct Point {
+    z: Vec<f64>,
+    f: f64,
+    g: Vec<f64>,
+    resp: DesignResponse,
+}
+
+impl Point {
+    fn violation(&self) -> f64 {
+        self.g.iter().fold(0.0_f64, |a, v| a.max(*v))
+    }
+    fn merit(&self, mu: f64) -> f64 {
+        self.f + mu * self.g.iter().map(|v| v.max(0.0)).sum::<f64>()
+    }
+}
+
+/// One finite-difference column: the derivative of a value v along z_i is
+/// (ca·v(a) + cb·v(b) + c0·v(base)) / h.
+#[derive(Debug, Clone)]
+struct FdColumn {
+    a: Point,
+    b: Point,
+    ca: f64,
+    cb: f64,
+    c0: f64,
+}
+
+/// The finite-difference responses around a point.
+#[derive(Debug, Clone)]
+struct Derivatives {
+    h: f64,
+    cols: Vec<FdColumn>,
+    gf: Vec<f64>,
+}
+
 struct Scaled<'a, M: DesignModel + ?Sized> {
     model: &'a M,
     bounds: &'a Bounds,
     limits: DesignLimits,
     j0: f64,
+    /// Number of constraints (fixed by the start point).
+    m: usize,
 }
 
 impl<M: DesignModel + ?Sized> Scaled<'_, M> {
@@ -213,12 +362,18 @@ impl<M: DesignModel + ?Sized> Scaled<'_, M> {
         self.bounds.from_unit(z, &mut p);
         p
     }
-    fn constraint_values(&self, r: &DesignResponse) -> Vec<(f64, f64)> {
-        let travel = match self.limits.measure {
+    fn travel<'r>(&self, r: &'r DesignResponse) -> &'r [f64] {
+        match self.limits.measure {
             TravelMeasure::Peak => &r.travel_peak,
             TravelMeasure::Rms => &r.travel_rms,
-        };
-        let mut v: Vec<(f64, f64)> = travel.iter().map(|&t| (t, self.limits.travel)).collect();
+        }
+    }
+    fn constraint_values(&self, r: &DesignResponse) -> Vec<(f64, f64)> {
+        let mut v: Vec<(f64, f64)> = self
+            .travel(r)
+            .iter()
+            .map(|&t| (t, self.limits.travel))
+            .collect();
         v.extend(
             r.tire_load_ratio
                 .iter()
@@ -232,7 +387,7 @@ impl<M: DesignModel + ?Sized> Scaled<'_, M> {
             TravelMeasure::Rms => "travel_rms",
         };
         let c = self.model.corners();
-        let mut v: Vec<String> = (0..r.travel_peak.len())
+        let mut v: Vec<String> = (0..self.travel(r).len())
             .map(|i| format!("{prefix}.{}", c.get(i).map_or("?", String::as_str)))
             .collect();
         v.extend(
@@ -241,13 +396,19 @@ impl<M: DesignModel + ?Sized> Scaled<'_, M> {
         );
         v
     }
-    /// (f, g) at z.
-    fn eval(&self, z: &[f64]) -> Result<(f64, Vec<f64>, DesignResponse), SensitivityError> {
+    /// Whether the peak constraints are handled sample by sample.
+    fn sampled(&self, r: &DesignResponse) -> bool {
+        self.limits.measure == TravelMeasure::Peak
+            && !r.travel_samples.is_empty()
+            && r.travel_samples.len() == r.travel_peak.len()
+            && r.travel_samples.iter().all(|s| !s.is_empty())
+    }
+    fn eval(&self, z: &[f64]) -> Result<Point, SensitivityError> {
         let p = self.physical(z);
-        let r = self.model.respond(&p)?;
-        let f = r.index / self.j0;
+        let resp = self.model.respond(&p)?;
+        let f = resp.index / self.j0;
         let g: Vec<f64> = self
-            .constraint_values(&r)
+            .constraint_values(&resp)
             .iter()
             .map(|(v, l)| v / l - 1.0)
             .collect();
@@ -256,278 +417,254 @@ impl<M: DesignModel + ?Sized> Scaled<'_, M> {
                 at: describe(self.model.names(), &p),
             });
         }
-        Ok((f, g, r))
+        if self.m != usize::MAX && g.len() != self.m {
+            return Err(SensitivityError::Invalid(format!(
+                "the design model returned {} constraints at {}, {} at the start",
+                g.len(),
+                describe(self.model.names(), &p),
+                self.m
+            )));
+        }
+        Ok(Point {
+            z: z.to_vec(),
+            f,
+            g,
+            resp,
+        })
     }
-    /// Central-difference gradients of f and every g, in parallel.
-    fn gradients(&self, z: &[f64], h: f64) -> Result<(Vec<f64>, Vec<Vec<f64>>), SensitivityError> {
-        let n = z.len();
-        let cols: Vec<(f64, Vec<f64>)> = (0..n)
+    /// The normalised value of a piece at a point.
+    fn piece_value(&self, x: &Point, piece: Piece) -> Result<f64, SensitivityError> {
+        match piece {
+            Piece::Whole(j) => x.g.get(j).copied(),
+            Piece::Sample { j, k, negative } => x
+                .resp
+                .travel_samples
+                .get(j)
+                .and_then(|s| s.get(k))
+                .map(|&d| (if negative { -d } else { d }) / self.limits.travel - 1.0),
+        }
+        .ok_or_else(|| {
+            SensitivityError::Invalid(
+                "the design model returned deflection records of varying length".into(),
+            )
+        })
+    }
+    /// Finite-difference responses around `x`, in parallel: central where the step fits in
+    /// the unit box, else second-order one-sided into the box.
+    fn derivatives(&self, x: &Point, h: f64) -> Result<Derivatives, SensitivityError> {
+        let n = x.z.len();
+        let cols: Vec<FdColumn> = (0..n)
             .into_par_iter()
             .map(|i| {
-                let mut zp = z.to_vec();
-                let mut zm = z.to_vec();
-                zp[i] = (z[i] + h).min(1.0);
-                zm[i] = (z[i] - h).max(0.0);
-                let step = zp[i] - zm[i];
-                let (fp, gp, _) = self.eval(&zp)?;
-                let (fm, gm, _) = self.eval(&zm)?;
-                let dg = gp.iter().zip(&gm).map(|(a, b)| (a - b) / step).collect();
-                Ok(((fp - fm) / step, dg))
+                let zi = x.z[i];
+                let at = |offset: f64| {
+                    let mut z = x.z.clone();
+                    z[i] = (zi + offset).clamp(0.0, 1.0);
+                    self.eval(&z)
+                };
+                if zi - h >= 0.0 && zi + h <= 1.0 {
+                    Ok(FdColumn {
+                        a: at(h)?,
+                        b: at(-h)?,
+                        ca: 0.5,
+                        cb: -0.5,
+                        c0: 0.0,
+                    })
+                } else if zi - h < 0.0 {
+                    Ok(FdColumn {
+                        a: at(h)?,
+                        b: at(2.0 * h)?,
+                        ca: 2.0,
+                        cb: -0.5,
+                        c0: -1.5,
+                    })
+                } else {
+                    Ok(FdColumn {
+                        a: at(-h)?,
+                        b: at(-2.0 * h)?,
+                        ca: -2.0,
+                        cb: 0.5,
+                        c0: 1.5,
+                    })
+                }
             })
             .collect::<Result<_, SensitivityError>>()?;
-        let gf: Vec<f64> = cols.iter().map(|(df, _)| *df).collect();
-        let m = cols.first().map_or(0, |(_, dg)| dg.len());
-        let jg: Vec<Vec<f64>> = (0..m)
-            .map(|j| cols.iter().map(|(_, dg)| dg[j]).collect())
-            .collect();
-        Ok((gf, jg))
-    }
-}
-
-/// Solves the elastic QP sub-problem; returns (d, multipliers of the m constraints).
-#[allow(clippy::needless_range_loop)] // dense matrix assembly reads best with indices
-fn qp_step(
-    b: &[Vec<f64>],
-    gf: &[f64],
-    g: &[f64],
-    jg: &[Vec<f64>],
-    z: &[f64],
-    radius: f64,
-    rho: f64,
-) -> Result<(Vec<f64>, Vec<f64>), SensitivityError> {
-    let n = z.len();
-    let m = g.len();
-    let nv = n + 1; // d, t
-                    // P: upper triangle of blockdiag(B, 0).
-    let (mut pi, mut pj, mut pv) = (Vec::new(), Vec::new(), Vec::new());
-    for c in 0..n {
-        for r in 0..=c {
-            if b[r][c] != 0.0 {
-                pi.push(r);
-                pj.push(c);
-                pv.push(b[r][c]);
-            }
-        }
-    }
-    let p = CscMatrix::new_from_triplets(nv, nv, pi, pj, pv);
-    let mut q = gf.to_vec();
-    q.push(rho);
-    // Rows: m linearised constraints, n upper box, n lower box, t ≥ 0.
-    let rows = m + 2 * n + 1;
-    let (mut ai, mut aj, mut av) = (Vec::new(), Vec::new(), Vec::new());
-    let mut rhs = Vec::with_capacity(rows);
-    for j in 0..m {
-        for i in 0..n {
-            if jg[j][i] != 0.0 {
-                ai.push(j);
-                aj.push(i);
-                av.push(jg[j][i]);
-            }
-        }
-        ai.push(j);
-        aj.push(n);
-        av.push(-1.0);
-        rhs.push(-g[j]);
-    }
-    for i in 0..n {
-        ai.push(m + i);
-        aj.push(i);
-        av.push(1.0);
-        rhs.push((1.0 - z[i]).min(radius).max(0.0));
-    }
-    for i in 0..n {
-        ai.push(m + n + i);
-        aj.push(i);
-        av.push(-1.0);
-        rhs.push(z[i].min(radius).max(0.0));
-    }
-    ai.push(m + 2 * n);
-    aj.push(n);
-    av.push(-1.0);
-    rhs.push(0.0);
-    let a = CscMatrix::new_from_triplets(rows, nv, ai, aj, av);
-    let cones: [SupportedConeT<f64>; 1] = [NonnegativeConeT(rows)];
-    let settings = DefaultSettings {
-        verbose: false,
-        ..DefaultSettings::default()
-    };
-    let mut solver = DefaultSolver::new(&p, &q, &a, &rhs, &cones, settings)
-        .map_err(|e| SensitivityError::Optimization(format!("QP set-up: {e}")))?;
-    solver.solve();
-    match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-        s => {
-            return Err(SensitivityError::Optimization(format!(
-                "QP sub-problem not solved: {s:?}"
-            )))
-        }
-    }
-    let d = solver.solution.x[..n].to_vec();
-    let lambda = solver.solution.z[..m].to_vec();
-    Ok((d, lambda))
-}
-
-fn merit(f: f64, g: &[f64], mu: f64) -> f64 {
-    f + mu * g.iter().map(|v| v.max(0.0)).sum::<f64>()
-}
-
-/// A past iterate's (z, g, ∇g), kept for its cutting planes.
-type Linearisation = (Vec<f64>, Vec<f64>, Vec<Vec<f64>>);
-
-/// Feasibility restorations allowed per optimisation.
-const MAX_RESTORATIONS: usize = 5;
-
-/// A constraint is "near-active" (its cutting planes are kept) above this normalised value.
-const CUT_ACTIVITY: f64 = -0.05;
-
-/// The QP constraint rows at `z`: every constraint linearised at `z`, plus, for each
-/// near-active constraint, its linearisations at the last [`CUT_HISTORY`] iterates within
-/// [`CUT_RADIUS`] (cutting planes),
-/// lowered where needed so that it does not exceed the constraint's value at `z`.
-///
-/// Peak deflections are maxima over samples, so their gradient jumps when the peak moves to
-/// another sample; at a kink one linearisation describes only one piece and the SQP
-/// zig-zags. Two linearisations from either side of the kink let the QP step onto the kink
-/// and give multipliers whose combination of gradients (an element of the generalised
-/// gradient) satisfies the first-order conditions. For smooth constraints the extra row is
-/// nearly parallel to the current one and changes little. Returns (values, gradients,
-/// owning constraint of each row).
-fn cut_rows(
-    z: &[f64],
-    g: &[f64],
-    jg: &[Vec<f64>],
-    previous: &[Linearisation],
-) -> (Vec<f64>, Vec<Vec<f64>>, Vec<usize>) {
-    let mut rows_g = g.to_vec();
-    let mut rows_jg = jg.to_vec();
-    let mut owner: Vec<usize> = (0..g.len()).collect();
-    for (zp, gp, jgp) in previous {
-        // Only nearby linearisations approximate the generalised gradient at z; a distant
-        // one could combine with ∇f into a spurious first-order point.
-        let distance = z
+        let gf = cols
             .iter()
-            .zip(zp)
-            .fold(0.0_f64, |a, (x, y)| a.max((x - y).abs()));
-        if distance > CUT_RADIUS {
-            continue;
-        }
-        for j in 0..g.len().min(gp.len()).min(jgp.len()) {
-            if g[j] < CUT_ACTIVITY {
-                continue;
-            }
-            let pred = gp[j]
-                + jgp[j]
-                    .iter()
-                    .zip(z.iter().zip(zp))
-                    .map(|(a, (x, y))| a * (x - y))
-                    .sum::<f64>();
-            rows_g.push(pred.min(g[j]));
-            rows_jg.push(jgp[j].clone());
-            owner.push(j);
-        }
+            .map(|c| (c.ca * c.a.f + c.cb * c.b.f + c.c0 * x.f) / h)
+            .collect();
+        Ok(Derivatives { h, cols, gf })
     }
-    (rows_g, rows_jg, owner)
+    /// The gradient of a piece at the point `x` the derivatives were taken around.
+    fn piece_gradient(
+        &self,
+        x: &Point,
+        d: &Derivatives,
+        piece: Piece,
+    ) -> Result<Vec<f64>, SensitivityError> {
+        let v0 = self.piece_value(x, piece)?;
+        d.cols
+            .iter()
+            .map(|c| {
+                let va = self.piece_value(&c.a, piece)?;
+                let vb = self.piece_value(&c.b, piece)?;
+                Ok((c.ca * va + c.cb * vb + c.c0 * v0) / d.h)
+            })
+            .collect()
+    }
+    /// The pieces the QP carries at `x`: every smooth constraint whole; for each sampled
+    /// peak, its largest local maxima within [`LOBE_BAND`] of the peak with their
+    /// neighbours; and `carry` (pieces with a multiplier at the previous iterate).
+    fn pieces(&self, x: &Point, carry: &[Piece]) -> Vec<Piece> {
+        let mut set = BTreeSet::new();
+        let sampled = self.sampled(&x.resp);
+        let nt = self.travel(&x.resp).len();
+        for j in 0..x.g.len() {
+            match x.resp.travel_samples.get(j) {
+                Some(s) if sampled && j < nt => lobes(s, j, self.limits.travel, &mut set),
+                _ => {
+                    set.insert(Piece::Whole(j));
+                }
+            }
+        }
+        set.extend(carry.iter().copied());
+        set.into_iter().collect()
+    }
 }
 
-/// Largest distance (∞-norm, unit-box scale) of an iterate whose linearisations are kept.
-const CUT_RADIUS: f64 = 0.1;
-
-/// Iterates whose linearisations are kept as cutting planes.
-const CUT_HISTORY: usize = 1;
-
-/// Keeps the last [`CUT_HISTORY`] (z, g, ∇g).
-fn remember(previous: &mut Vec<Linearisation>, point: Linearisation) {
-    if previous.len() >= CUT_HISTORY {
-        previous.remove(0);
+/// Inserts the largest local maxima of |s| within [`LOBE_BAND`]·limit of the peak (at most
+/// [`MAX_LOBES`]), each with its neighbours, as pieces of constraint j.
+fn lobes(s: &[f64], j: usize, limit: f64, out: &mut BTreeSet<Piece>) {
+    let peak = s.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+    let floor = peak - LOBE_BAND * limit;
+    let last = s.len().saturating_sub(1);
+    let mut maxima: Vec<(f64, usize)> = (0..s.len())
+        .filter(|&k| {
+            let v = s[k].abs();
+            v >= floor && (k == 0 || v >= s[k - 1].abs()) && (k == last || v >= s[k + 1].abs())
+        })
+        .map(|k| (s[k].abs(), k))
+        .collect();
+    maxima.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    maxima.truncate(MAX_LOBES);
+    for (_, k) in maxima {
+        let negative = s[k] < 0.0;
+        for kk in k.saturating_sub(1)..=(k + 1).min(last) {
+            out.insert(Piece::Sample { j, k: kk, negative });
+        }
     }
-    previous.push(point);
 }
 
 /// Sums the row multipliers of each constraint.
-fn per_constraint(lam_rows: &[f64], owner: &[usize], m: usize) -> Vec<f64> {
-    let mut lam = vec![0.0; m];
-    for (l, &j) in lam_rows.iter().zip(owner) {
-        if let Some(v) = lam.get_mut(j) {
+fn per_constraint(lambda: &[f64], pieces: &[Piece], m: usize) -> Vec<f64> {
+    let mut out = vec![0.0; m];
+    for (l, p) in lambda.iter().zip(pieces) {
+        if let Some(v) = out.get_mut(p.constraint()) {
             *v += l.max(0.0);
         }
     }
-    lam
+    out
 }
 
-/// The scaled first-order (KKT) residual at `z` with row multipliers `lam`: the ∞-norm of
-/// the gradient of the Lagrangian projected on the unit box (components pushing against an
-/// active bound do not count), and the complementarity λ_r·max(0, −g_r), relative to
-/// 1 + ‖∇f‖∞ (the objective is J/J(p0), so this is a relative tolerance on J over the
-/// parameter ranges).
-fn kkt_residual(z: &[f64], gf: &[f64], rows_g: &[f64], rows_jg: &[Vec<f64>], lam: &[f64]) -> f64 {
-    const AT_BOUND: f64 = 1e-9;
-    let scale = 1.0 + gf.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+/// The scaled first-order (KKT) residual at `z` for row values `c`, gradients `a` and
+/// multipliers `lambda` (≥ 0), over 1 + ‖∇f‖∞: the largest of
+/// - per parameter, the Lagrangian gradient r_i = ∂f/∂z_i + Σ λ_r ∂c_r/∂z_i less the best
+///   bound multiplier: r_i > 0 is balanced by the lower bound z_i ≥ 0 with complementarity
+///   r_i·z_i, r_i < 0 by the upper bound with |r_i|·(1 − z_i), so the residual is
+///   |r_i|·min(1, distance to that bound);
+/// - the complementarity λ_r·max(0, −c_r) of every row.
+fn kkt_residual(z: &[f64], gf: &[f64], c: &[f64], a: &[Vec<f64>], lambda: &[f64]) -> f64 {
+    let scale = 1.0 + gf.iter().fold(0.0_f64, |acc, v| acc.max(v.abs()));
     let mut r = 0.0_f64;
     for (i, (&zi, &gfi)) in z.iter().zip(gf).enumerate() {
         let gl = gfi
-            + lam
+            + lambda
                 .iter()
-                .zip(rows_jg)
-                .map(|(l, row)| l.max(0.0) * row.get(i).copied().unwrap_or(0.0))
+                .zip(a)
+                .map(|(l, row)| l * row.get(i).copied().unwrap_or(0.0))
                 .sum::<f64>();
-        let projected = if zi <= AT_BOUND {
-            gl.min(0.0)
-        } else if zi >= 1.0 - AT_BOUND {
-            gl.max(0.0)
-        } else {
-            gl
-        };
-        r = r.max(projected.abs());
+        let distance = if gl > 0.0 { zi } else { 1.0 - zi };
+        r = r.max(gl.abs() * distance.clamp(0.0, 1.0));
     }
-    for (l, gr) in lam.iter().zip(rows_g) {
-        r = r.max(l.max(0.0) * (-gr).max(0.0));
+    for (l, cr) in lambda.iter().zip(c) {
+        r = r.max(l * (-cr).max(0.0));
     }
     r / scale
 }
 
-type Trial<R> = (Vec<f64>, f64, Vec<f64>, R);
+/// The linearisation of the pieces at a point.
+struct Linear {
+    pieces: Vec<Piece>,
+    c: Vec<f64>,
+    a: Vec<Vec<f64>>,
+}
 
-/// Feasibility restoration: the minimum-norm step onto the linearised constraints
-/// tightened by half the feasibility tolerance. Returns the restored point if it reduced
-/// the largest violation.
-fn restore<M: DesignModel + ?Sized>(
-    prob: &Scaled<'_, M>,
-    z: &[f64],
-    rows_g: &[f64],
-    rows_jg: &[Vec<f64>],
-    settings: &SqpSettings,
-    evaluations: &mut usize,
-) -> Result<Option<Trial<DesignResponse>>, SensitivityError> {
-    let n = z.len();
-    let eye: Vec<Vec<f64>> = (0..n)
-        .map(|i| (0..n).map(|j| if i == j { 1.0 } else { 0.0 }).collect())
-        .collect();
-    let before = rows_g.iter().fold(0.0_f64, |a, v| a.max(*v));
-    // Margins of 1/2, 2 and 8 times the tolerance: the linearisation of a peak is only
-    // accurate on one side of a kink, so a larger margin is tried if the first misses.
-    for margin in [0.5, 2.0, 8.0] {
-        let target: Vec<f64> = rows_g
+impl<M: DesignModel + ?Sized> Scaled<'_, M> {
+    fn linearise(
+        &self,
+        x: &Point,
+        d: &Derivatives,
+        pieces: Vec<Piece>,
+    ) -> Result<Linear, SensitivityError> {
+        let c = pieces
             .iter()
-            .map(|v| v + margin * settings.feasibility)
-            .collect();
-        let (d, _) = qp_step(&eye, &vec![0.0; n], &target, rows_jg, z, 1.0, 1e6)?;
-        let zr: Vec<f64> = z
+            .map(|&p| self.piece_value(x, p))
+            .collect::<Result<_, _>>()?;
+        let a = pieces
             .iter()
-            .zip(&d)
+            .map(|&p| self.piece_gradient(x, d, p))
+            .collect::<Result<_, _>>()?;
+        Ok(Linear { pieces, c, a })
+    }
+
+    /// The minimum-norm step from `base` (within the unit box) onto the linearised pieces
+    /// `c + A d ≤ −margin`, evaluated.
+    fn project(
+        &self,
+        base: &[f64],
+        c: &[f64],
+        a: &[Vec<f64>],
+        margin: f64,
+    ) -> Result<Option<Point>, SensitivityError> {
+        let n = base.len();
+        let target: Vec<f64> = c.iter().map(|v| v + margin).collect();
+        let lower: Vec<f64> = base.iter().map(|z| -z).collect();
+        let upper: Vec<f64> = base.iter().map(|z| 1.0 - z).collect();
+        let eye = identity(n);
+        let zero = vec![0.0; n];
+        let qp = Qp {
+            hessian: &eye,
+            gradient: &zero,
+            values: &target,
+            jacobian: a,
+            lower: &lower,
+            upper: &upper,
+            rho: 1e6,
+        };
+        let Some(s) = qp.solve()? else {
+            return Ok(None);
+        };
+        let z: Vec<f64> = base
+            .iter()
+            .zip(&s.d)
             .map(|(a, b)| (a + b).clamp(0.0, 1.0))
             .collect();
-        let (fr, gr, rr) = prob.eval(&zr)?;
-        *evaluations += 1;
-        let after = gr.iter().fold(0.0_f64, |a, v| a.max(*v));
-        if after < before {
-            return Ok(Some((zr, fr, gr, rr)));
-        }
+        Ok(Some(self.eval(&z)?))
     }
-    Ok(None)
+}
+
+/// What one optimisation run keeps between iterations.
+struct State {
+    x: Point,
+    d: Derivatives,
+    b: Vec<Vec<f64>>,
+    mu: f64,
+    radius: f64,
+    carry: Vec<Piece>,
+    evaluations: usize,
 }
 
 /// Minimises the index of `model` from `p0` within `bounds` under `limits`.
-#[allow(clippy::needless_range_loop)] // the BFGS update reads best with indices
 pub fn optimize<M: DesignModel + ?Sized>(
     model: &M,
     p0: &[f64],
@@ -537,6 +674,7 @@ pub fn optimize<M: DesignModel + ?Sized>(
     progress: &dyn Progress,
 ) -> Result<DesignResult, SensitivityError> {
     limits.validate()?;
+    settings.validate()?;
     let n = p0.len();
     if n == 0 || bounds.len() != n || model.names().len() != n {
         return Err(SensitivityError::Invalid(format!(
@@ -544,11 +682,6 @@ pub fn optimize<M: DesignModel + ?Sized>(
             bounds.len(),
             model.names().len()
         )));
-    }
-    if settings.max_iterations == 0
-        || !(settings.tolerance > 0.0 && settings.fd_step > 0.0 && settings.trust_radius > 0.0)
-    {
-        return Err(SensitivityError::Invalid("invalid SQP settings".into()));
     }
     for (i, &v) in p0.iter().enumerate() {
         if !(v >= bounds.lo[i] && v <= bounds.hi[i]) {
@@ -566,256 +699,356 @@ pub fn optimize<M: DesignModel + ?Sized>(
             at: describe(model.names(), p0),
         });
     }
-    let prob = Scaled {
+    let mut prob = Scaled {
         model,
         bounds,
         limits: *limits,
         j0: r0.index,
+        m: usize::MAX,
     };
-    let mut z: Vec<f64> = (0..n)
-        .map(|i| (p0[i] - bounds.lo[i]) / (bounds.hi[i] - bounds.lo[i]))
+    let z0: Vec<f64> = (0..n)
+        .map(|i| ((p0[i] - bounds.lo[i]) / (bounds.hi[i] - bounds.lo[i])).clamp(0.0, 1.0))
         .collect();
-    let (mut f, mut g, mut resp) = prob.eval(&z)?;
-    let mut evaluations = 2;
-    let mut bmat: Vec<Vec<f64>> = (0..n)
-        .map(|i| (0..n).map(|j| if i == j { 1.0 } else { 0.0 }).collect())
-        .collect();
-    let mut mu: f64 = 1.0;
-    let mut radius = settings.trust_radius;
-    let mut lambda = vec![0.0; g.len()];
-    let mut status = DesignStatus::MaxIterations;
-    let mut iterations = 0;
-    let (mut gf, mut jg) = prob.gradients(&z, settings.fd_step)?;
-    evaluations += 2 * n;
-    // Cutting planes: the linearisations of the near-active constraints at the previous
-    // iterate (see `cut_rows`).
-    let mut previous: Vec<Linearisation> = Vec::new();
-    let mut restorations = 0;
+    let x = prob.eval(&z0)?;
+    prob.m = x.g.len();
+    let d = prob.derivatives(&x, settings.fd_step)?;
+    let mut st = State {
+        x,
+        d,
+        b: identity(n),
+        mu: 1.0,
+        radius: settings.trust_radius,
+        carry: Vec::new(),
+        evaluations: 2 + 2 * n,
+    };
     progress.start("design optimisation (SQP)", settings.max_iterations as u64);
-    let rho = 1e3;
-    while iterations < settings.max_iterations {
+    let (status, iterations, lin, lambda, kkt) = sqp_loop(&prob, &mut st, settings, progress)?;
+    progress.finish();
+    Ok(assemble(
+        &prob, p0, &st, status, iterations, &lin, &lambda, kkt,
+    ))
+}
+
+/// The SQP iteration; returns (status, iterations, the final linearisation, its row
+/// multipliers, the KKT residual) with `st.x` the final point.
+type LoopOutcome = (DesignStatus, usize, Linear, Vec<f64>, f64);
+
+#[allow(clippy::needless_range_loop)] // the BFGS update reads best with indices
+fn sqp_loop<M: DesignModel + ?Sized>(
+    prob: &Scaled<'_, M>,
+    st: &mut State,
+    settings: &SqpSettings,
+    progress: &dyn Progress,
+) -> Result<LoopOutcome, SensitivityError> {
+    let n = st.x.z.len();
+    let mut iterations = 0;
+    let mut polishes = 0;
+    loop {
+        let lin = prob.linearise(&st.x, &st.d, prob.pieces(&st.x, &st.carry))?;
+        let lower: Vec<f64> = st.x.z.iter().map(|z| (-z).max(-st.radius)).collect();
+        let upper: Vec<f64> = st.x.z.iter().map(|z| (1.0 - z).min(st.radius)).collect();
+        let qp = Qp {
+            hessian: &st.b,
+            gradient: &st.d.gf,
+            values: &lin.c,
+            jacobian: &lin.a,
+            lower: &lower,
+            upper: &upper,
+            rho: RHO,
+        }
+        .solve()?;
+        let violation = st.x.violation();
+        let Some(QpSolution { d, lambda, elastic }) = qp else {
+            // Numerical trouble in the QP: retry in a smaller trust region.
+            let kkt = f64::INFINITY;
+            if st.radius < 1e-10 || iterations >= settings.max_iterations {
+                let s = if iterations >= settings.max_iterations {
+                    DesignStatus::MaxIterations
+                } else if violation <= settings.feasibility {
+                    DesignStatus::Stalled
+                } else {
+                    DesignStatus::Infeasible
+                };
+                let m = lin.c.len();
+                return Ok((s, iterations, lin, vec![0.0; m], kkt));
+            }
+            st.radius *= 0.25;
+            iterations += 1;
+            progress.advance(1);
+            continue;
+        };
+        let kkt = kkt_residual(&st.x.z, &st.d.gf, &lin.c, &lin.a, &lambda);
+        if kkt <= settings.tolerance && violation <= settings.feasibility {
+            return Ok((DesignStatus::Converged, iterations, lin, lambda, kkt));
+        }
+        if iterations >= settings.max_iterations {
+            return Ok((DesignStatus::MaxIterations, iterations, lin, lambda, kkt));
+        }
+        let step_norm = d.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+        // Locally infeasible: the linearised constraints cannot be met within the box
+        // and the step has vanished.
+        if elastic > 0.5 * settings.feasibility
+            && step_norm < settings.tolerance
+            && violation > settings.feasibility
+        {
+            return Ok((DesignStatus::Infeasible, iterations, lin, lambda, kkt));
+        }
+        if st.radius < 1e-10 {
+            let s = if violation <= settings.feasibility {
+                DesignStatus::Stalled
+            } else {
+                DesignStatus::Infeasible
+            };
+            return Ok((s, iterations, lin, lambda, kkt));
+        }
         iterations += 1;
         progress.advance(1);
-        let (rows_g, rows_jg, owner) = cut_rows(&z, &g, &jg, &previous);
-        let (d, lam_rows) = qp_step(&bmat, &gf, &rows_g, &rows_jg, &z, radius, rho)?;
-        let lam = per_constraint(&lam_rows, &owner, g.len());
-        let step_norm = d.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
-        let violation = g.iter().fold(0.0_f64, |a, v| a.max(*v));
-        let kkt = kkt_residual(&z, &gf, &rows_g, &rows_jg, &lam_rows);
-        let small_step = step_norm < settings.tolerance;
-        if violation <= settings.feasibility && (small_step || kkt <= settings.tolerance) {
-            lambda = lam;
-            status = DesignStatus::Converged;
-            break;
-        }
-        if small_step || radius < settings.tolerance {
-            lambda = lam;
-            if violation <= settings.feasibility {
-                status = DesignStatus::Stalled;
-                break;
-            }
-            // A first-order point that misses the feasibility tolerance: restore
-            // feasibility (minimum-norm correction onto the linearised constraints with a
-            // margin), then carry on from the restored point.
-            if restorations >= MAX_RESTORATIONS {
-                status = DesignStatus::Infeasible;
-                break;
-            }
-            restorations += 1;
-            match restore(&prob, &z, &rows_g, &rows_jg, settings, &mut evaluations)? {
-                Some((zr, fr, gr, rr)) => {
-                    let (gf_new, jg_new) = prob.gradients(&zr, settings.fd_step)?;
-                    evaluations += 2 * n;
-                    remember(&mut previous, (z, g, jg));
-                    z = zr;
-                    f = fr;
-                    g = gr;
-                    resp = rr;
-                    gf = gf_new;
-                    jg = jg_new;
-                    radius = radius.max(settings.trust_radius * 0.1);
+        // Feasibility polish: first-order optimal but a constraint misses the tolerance.
+        if kkt <= settings.tolerance && polishes < MAX_POLISHES {
+            polishes += 1;
+            let mut polished = None;
+            for margin in [0.25, 1.0, 4.0] {
+                let Some(xp) =
+                    prob.project(&st.x.z, &lin.c, &lin.a, margin * settings.feasibility)?
+                else {
                     continue;
-                }
-                None => {
-                    status = DesignStatus::Infeasible;
+                };
+                st.evaluations += 1;
+                if xp.violation() < violation {
+                    polished = Some(xp);
                     break;
                 }
             }
-        }
-        mu = mu
-            .max(1.5 * lam.iter().fold(0.0_f64, |a, v| a.max(*v)))
-            .min(1e6);
-        // Directional derivative of the merit function along d (upper estimate).
-        let lin: f64 = g
-            .iter()
-            .zip(&jg)
-            .map(|(gj, row)| {
-                let gd: f64 = gj + row.iter().zip(&d).map(|(a, b)| a * b).sum::<f64>();
-                gd.max(0.0) - gj.max(0.0)
-            })
-            .sum();
-        let dir = gf.iter().zip(&d).map(|(a, b)| a * b).sum::<f64>() + mu * lin;
-        let phi0 = merit(f, &g, mu);
-        let mut alpha = 1.0;
-        let mut accepted = None;
-        while alpha >= 1e-3 {
-            let zt: Vec<f64> = z
-                .iter()
-                .zip(&d)
-                .map(|(a, b)| (a + alpha * b).clamp(0.0, 1.0))
-                .collect();
-            let (ft, gt, rt) = prob.eval(&zt)?;
-            evaluations += 1;
-            if merit(ft, &gt, mu) <= phi0 + 1e-4 * alpha * dir.min(0.0) {
-                accepted = Some((zt, ft, gt, rt));
-                break;
+            if let Some(xp) = polished {
+                st.d = prob.derivatives(&xp, settings.fd_step)?;
+                st.evaluations += 2 * n;
+                st.x = xp;
+                st.carry = carried(&lin.pieces, &lambda);
+                continue;
             }
-            alpha *= 0.5;
         }
-        let Some((zt, ft, gt, rt)) = accepted else {
-            radius *= 0.25;
-            lambda = lam;
+        let lam_j = per_constraint(&lambda, &lin.pieces, st.x.g.len());
+        st.mu = st
+            .mu
+            .max(2.0 * lam_j.iter().fold(0.0_f64, |a, v| a.max(*v)))
+            .min(1e8);
+        let (found, used) = line_search(prob, &st.x, &st.d.gf, st.mu, &lin, &d)?;
+        st.evaluations += used;
+        let Some((xn, full)) = found else {
+            st.radius = 0.25 * step_norm.min(st.radius);
             continue;
         };
-        radius = if alpha == 1.0 {
-            (2.0 * radius).min(1.0)
-        } else {
-            radius.max(settings.tolerance)
-        };
-        let (gf_new, jg_new) = prob.gradients(&zt, settings.fd_step)?;
-        evaluations += 2 * n;
-        // Damped BFGS update of the Lagrangian Hessian.
-        let s: Vec<f64> = zt.iter().zip(&z).map(|(a, b)| a - b).collect();
-        let grad_l = |gf: &[f64], jg: &[Vec<f64>]| -> Vec<f64> {
-            (0..n)
-                .map(|i| gf[i] + lam.iter().zip(jg).map(|(l, row)| l * row[i]).sum::<f64>())
-                .collect()
-        };
-        let gl_old = grad_l(&gf, &jg);
-        let gl_new = grad_l(&gf_new, &jg_new);
-        let y: Vec<f64> = gl_new.iter().zip(&gl_old).map(|(a, b)| a - b).collect();
-        let bs: Vec<f64> = (0..n)
-            .map(|i| (0..n).map(|j| bmat[i][j] * s[j]).sum())
-            .collect();
-        let sbs: f64 = s.iter().zip(&bs).map(|(a, b)| a * b).sum();
-        let sy: f64 = s.iter().zip(&y).map(|(a, b)| a * b).sum();
-        if sbs > 1e-16 {
-            let theta = if sy >= 0.2 * sbs {
-                1.0
-            } else {
-                0.8 * sbs / (sbs - sy)
-            };
-            let r: Vec<f64> = (0..n)
-                .map(|i| theta * y[i] + (1.0 - theta) * bs[i])
-                .collect();
-            let sr: f64 = s.iter().zip(&r).map(|(a, b)| a * b).sum();
-            if sr > 1e-16 {
-                for i in 0..n {
-                    for j in 0..n {
-                        bmat[i][j] += r[i] * r[j] / sr - bs[i] * bs[j] / sbs;
+        if full && step_norm >= 0.5 * st.radius {
+            st.radius = (2.0 * st.radius).min(1.0);
+        }
+        let dn = prob.derivatives(&xn, settings.fd_step)?;
+        st.evaluations += 2 * n;
+        // Damped BFGS update of the Lagrangian Hessian, with the pieces (fixed samples) of
+        // this QP differentiated at both points.
+        let grad_l = |x: &Point, dv: &Derivatives| -> Result<Vec<f64>, SensitivityError> {
+            let mut gl = dv.gf.clone();
+            for (&l, &p) in lambda.iter().zip(&lin.pieces) {
+                if l > 0.0 {
+                    let gp = prob.piece_gradient(x, dv, p)?;
+                    for i in 0..n {
+                        gl[i] += l * gp[i];
                     }
                 }
             }
-        }
-        remember(&mut previous, (z, g, jg));
-        z = zt;
-        f = ft;
-        g = gt;
-        resp = rt;
-        gf = gf_new;
-        jg = jg_new;
-        lambda = lam;
+            Ok(gl)
+        };
+        let gl_old = grad_l(&st.x, &st.d)?;
+        let gl_new = grad_l(&xn, &dn)?;
+        let s: Vec<f64> = xn.z.iter().zip(&st.x.z).map(|(a, b)| a - b).collect();
+        let y: Vec<f64> = gl_new.iter().zip(&gl_old).map(|(a, b)| a - b).collect();
+        bfgs_update(&mut st.b, &s, &y);
+        st.carry = carried(&lin.pieces, &lambda);
+        st.x = xn;
+        st.d = dn;
     }
-    progress.finish();
-    let p = prob.physical(&z);
-    let names = prob.names(&resp);
+}
+
+/// The pieces with a multiplier (carried to the next iterate's QP).
+fn carried(pieces: &[Piece], lambda: &[f64]) -> Vec<Piece> {
+    pieces
+        .iter()
+        .zip(lambda)
+        .filter(|(_, &l)| l > LAMBDA_CARRY)
+        .map(|(&p, _)| p)
+        .collect()
+}
+
+/// Armijo line search on the ℓ1 merit function (weight `mu`) from `x` along `d`: the full
+/// step, then the full step with a second-order correction, then halved steps. Returns the
+/// accepted point, whether it is a full step, and the model evaluations used.
+fn line_search<M: DesignModel + ?Sized>(
+    prob: &Scaled<'_, M>,
+    x: &Point,
+    gf: &[f64],
+    mu: f64,
+    lin: &Linear,
+    d: &[f64],
+) -> Result<(Option<(Point, bool)>, usize), SensitivityError> {
+    let m = x.g.len();
+    // Directional derivative of the merit function along d (from the linearisation).
+    let mut lin_j = vec![f64::NEG_INFINITY; m];
+    for ((&p, &c), row) in lin.pieces.iter().zip(&lin.c).zip(&lin.a) {
+        let v = c + row.iter().zip(d).map(|(a, b)| a * b).sum::<f64>();
+        if let Some(l) = lin_j.get_mut(p.constraint()) {
+            *l = l.max(v);
+        }
+    }
+    let dir = gf.iter().zip(d).map(|(a, b)| a * b).sum::<f64>()
+        + mu * lin_j
+            .iter()
+            .zip(&x.g)
+            .map(|(l, g)| l.max(0.0) - g.max(0.0))
+            .sum::<f64>();
+    let dir = dir.min(0.0);
+    let phi0 = x.merit(mu);
+    let at = |alpha: f64| -> Vec<f64> {
+        x.z.iter()
+            .zip(d)
+            .map(|(a, b)| (a + alpha * b).clamp(0.0, 1.0))
+            .collect()
+    };
+    let mut evaluations = 1;
+    let full = prob.eval(&at(1.0))?;
+    if full.merit(mu) <= phi0 + 1e-4 * dir {
+        return Ok((Some((full, true)), evaluations));
+    }
+    // Second-order correction: the constraints linearised with the trial point's values
+    // (and the current gradients), projected onto from the trial point.
+    let ct: Vec<f64> = lin
+        .pieces
+        .iter()
+        .map(|&p| prob.piece_value(&full, p))
+        .collect::<Result<_, _>>()?;
+    if let Some(soc) = prob.project(&full.z, &ct, &lin.a, 0.0)? {
+        evaluations += 1;
+        if soc.merit(mu) <= phi0 + 1e-4 * dir {
+            return Ok((Some((soc, true)), evaluations));
+        }
+    }
+    let mut alpha = 0.5;
+    while alpha >= 1e-3 {
+        let xt = prob.eval(&at(alpha))?;
+        evaluations += 1;
+        if xt.merit(mu) <= phi0 + 1e-4 * alpha * dir {
+            return Ok((Some((xt, false)), evaluations));
+        }
+        alpha *= 0.5;
+    }
+    Ok((None, evaluations))
+}
+
+/// Damped (Powell) BFGS update of `b` with step `s` and gradient change `y`.
+#[allow(clippy::needless_range_loop)] // dense rank-two update reads best with indices
+fn bfgs_update(b: &mut [Vec<f64>], s: &[f64], y: &[f64]) {
+    let n = s.len();
+    let bs: Vec<f64> = (0..n)
+        .map(|i| (0..n).map(|j| b[i][j] * s[j]).sum())
+        .collect();
+    let sbs: f64 = s.iter().zip(&bs).map(|(a, b)| a * b).sum();
+    let sy: f64 = s.iter().zip(y).map(|(a, b)| a * b).sum();
+    if sbs <= 1e-16 {
+        return;
+    }
+    let theta = if sy >= 0.2 * sbs {
+        1.0
+    } else {
+        0.8 * sbs / (sbs - sy)
+    };
+    let r: Vec<f64> = (0..n)
+        .map(|i| theta * y[i] + (1.0 - theta) * bs[i])
+        .collect();
+    let sr: f64 = s.iter().zip(&r).map(|(a, b)| a * b).sum();
+    if sr <= 1e-16 {
+        return;
+    }
+    for i in 0..n {
+        for j in 0..n {
+            b[i][j] += r[i] * r[j] / sr - bs[i] * bs[j] / sbs;
+        }
+    }
+}
+
+/// The result at the final point.
+#[allow(clippy::too_many_arguments)]
+fn assemble<M: DesignModel + ?Sized>(
+    prob: &Scaled<'_, M>,
+    p0: &[f64],
+    st: &State,
+    status: DesignStatus,
+    iterations: usize,
+    lin: &Linear,
+    lambda: &[f64],
+    kkt: f64,
+) -> DesignResult {
+    let x = &st.x;
+    let n = x.z.len();
+    let p = prob.physical(&x.z);
+    let lam_j = per_constraint(lambda, &lin.pieces, x.g.len());
+    let names = prob.names(&x.resp);
     let constraints = prob
-        .constraint_values(&resp)
+        .constraint_values(&x.resp)
         .into_iter()
         .zip(names)
-        .zip(&g)
+        .zip(&x.g)
         .enumerate()
         .map(|(j, (((value, limit), name), gj))| {
-            let multiplier = lambda.get(j).copied().unwrap_or(0.0);
+            let multiplier = lam_j.get(j).copied().unwrap_or(0.0);
+            let samples = lin
+                .pieces
+                .iter()
+                .zip(lambda)
+                .filter_map(|(&piece, &l)| match piece {
+                    Piece::Sample { j: pj, k, .. } if pj == j && l > LAMBDA_CARRY => {
+                        Some(PeakSample {
+                            sample: k,
+                            deflection: x
+                                .resp
+                                .travel_samples
+                                .get(j)
+                                .and_then(|s| s.get(k))
+                                .copied()
+                                .unwrap_or(f64::NAN),
+                            multiplier: l,
+                        })
+                    }
+                    _ => None,
+                })
+                .collect();
             ConstraintValue {
                 name,
                 value,
                 limit,
                 active: *gj > -1e-3 || multiplier > 1e-6,
                 multiplier,
+                samples,
             }
         })
         .collect();
     let parameters = (0..n)
         .map(|i| DesignParameter {
-            name: model.names()[i].clone(),
+            name: prob.model.names()[i].clone(),
             initial: p0[i],
             value: p[i],
-            bounds: [bounds.lo[i], bounds.hi[i]],
-            at_bound: z[i] < 1e-3 || z[i] > 1.0 - 1e-3,
+            bounds: [prob.bounds.lo[i], prob.bounds.hi[i]],
+            at_bound: x.z[i] < 1e-3 || x.z[i] > 1.0 - 1e-3,
         })
         .collect();
-    Ok(DesignResult {
+    DesignResult {
         status,
         iterations,
-        evaluations,
-        index_initial: r0.index,
-        index: resp.index,
+        evaluations: st.evaluations,
+        index_initial: prob.j0,
+        index: x.resp.index,
+        kkt_residual: kkt,
+        max_violation: x.violation(),
         parameters,
         constraints,
-    })
-}
-
-/// One point of the comfort–travel trade-off.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct ParetoPoint {
-    /// The travel limit, m.
-    pub travel_limit: f64,
-    /// The optimal index under it, m/s².
-    pub index: f64,
-    /// The largest travel measure at that optimum, m.
-    pub travel: f64,
-    /// How that optimisation ended.
-    pub status: DesignStatus,
-}
-
-/// The comfort–travel Pareto front: the optimum index for each travel limit in
-/// `travel_limits` (other limits as in `limits`), each optimisation warm-started from the
-/// previous optimum (limits are visited from the loosest to the tightest).
-pub fn pareto_front<M: DesignModel + ?Sized>(
-    model: &M,
-    p0: &[f64],
-    bounds: &Bounds,
-    limits: &DesignLimits,
-    travel_limits: &[f64],
-    settings: &SqpSettings,
-    progress: &dyn Progress,
-) -> Result<Vec<ParetoPoint>, SensitivityError> {
-    let mut order: Vec<f64> = travel_limits.to_vec();
-    order.sort_by(|a, b| b.total_cmp(a));
-    let mut start = p0.to_vec();
-    let mut out = Vec::with_capacity(order.len());
-    for &t in &order {
-        let lim = DesignLimits {
-            travel: t,
-            ..*limits
-        };
-        let r = optimize(model, &start, bounds, &lim, settings, progress)?;
-        let travel = r
-            .constraints
-            .iter()
-            .filter(|c| c.name.starts_with("travel"))
-            .fold(0.0_f64, |a, c| a.max(c.value));
-        start = r.optimum();
-        out.push(ParetoPoint {
-            travel_limit: t,
-            index: r.index,
-            travel,
-            status: r.status,
-        });
     }
-    out.sort_by(|a, b| a.travel_limit.total_cmp(&b.travel_limit));
-    Ok(out)
 }
 
 #[cfg(test)]
@@ -840,6 +1073,7 @@ mod tests {
                 travel_peak: vec![x + y],
                 travel_rms: vec![0.5 * (x + y)],
                 tire_load_ratio: vec![0.1 * x],
+                travel_samples: Vec::new(),
             })
         }
     }
@@ -909,7 +1143,7 @@ mod tests {
     /// A non-smooth "peak" constraint: c = max(x + y/2, x/5 + y) ≤ 1.5 with
     /// J = 1 + (x − 2)² + (y − 2)². The optimum is the kink of the max, x = 5/6, y = 4/3,
     /// J = 1 + 65/36, where both pieces are active with positive multipliers.
-    struct Kink(Vec<String>, Vec<String>);
+    struct Kink(Vec<String>, Vec<String>, bool);
     impl DesignModel for Kink {
         fn names(&self) -> &[String] {
             &self.0
@@ -925,36 +1159,81 @@ mod tests {
                 travel_peak: vec![peak],
                 travel_rms: vec![0.5 * peak],
                 tire_load_ratio: vec![],
+                travel_samples: if self.2 {
+                    vec![vec![x + 0.5 * y, 0.2 * x + y]]
+                } else {
+                    Vec::new()
+                },
             })
         }
     }
 
+    /// The kink of a sampled peak: converged to the default (tight) tolerances, the exact
+    /// peak within 1e-6 of the limit, and both samples active with the multipliers of the
+    /// hand solution: ∇J + μ₁∇c₁ + μ₂∇c₂ = 0 gives μ₁ = 62/27, μ₂ = 5/27 (physical), i.e.
+    /// λ = μ·1.5/J(p0) for the normalised problem.
     #[test]
     fn sqp_converges_onto_the_kink_of_a_peak_constraint() {
-        let m = Kink(vec!["x".into(), "y".into()], vec!["c".into()]);
+        let m = Kink(vec!["x".into(), "y".into()], vec!["c".into()], true);
         let bounds = Bounds::new(&m.0, vec![0.0, 0.0], vec![3.0, 3.0]).unwrap();
         let limits = DesignLimits {
             travel: 1.5,
             measure: TravelMeasure::Peak,
             tire_load_fraction: 1.0,
         };
-        let r = optimize(
-            &m,
-            &[0.2, 0.2],
-            &bounds,
-            &limits,
-            &SqpSettings::default(),
-            &NoProgress,
-        )
-        .unwrap();
+        let settings = SqpSettings::default();
+        let r = optimize(&m, &[0.2, 0.2], &bounds, &limits, &settings, &NoProgress).unwrap();
         assert_eq!(r.status, DesignStatus::Converged, "{r:?}");
+        assert!(r.kkt_residual <= settings.tolerance);
         let p = r.optimum();
         assert!(
-            (p[0] - 5.0 / 6.0).abs() < 1e-3 && (p[1] - 4.0 / 3.0).abs() < 1e-3,
+            (p[0] - 5.0 / 6.0).abs() < 1e-5 && (p[1] - 4.0 / 3.0).abs() < 1e-5,
             "{p:?}"
         );
-        assert!((r.index - (1.0 + 65.0 / 36.0)).abs() < 1e-3, "{}", r.index);
-        assert!(r.constraints[0].value <= 1.5 * (1.0 + 1e-4));
-        assert!(r.constraints[0].active);
+        assert!((r.index - (1.0 + 65.0 / 36.0)).abs() < 1e-5, "{}", r.index);
+        let c = &r.constraints[0];
+        assert!(c.value <= 1.5 * (1.0 + settings.feasibility), "{c:?}");
+        assert!(c.active);
+        let j0 = r.index_initial;
+        let expect = [62.0 / 27.0 * 1.5 / j0, 5.0 / 27.0 * 1.5 / j0];
+        assert_eq!(c.samples.len(), 2, "{c:?}");
+        for s in &c.samples {
+            assert!(
+                (s.multiplier - expect[s.sample]).abs() < 1e-4 * expect[s.sample].max(1.0),
+                "{s:?} vs {expect:?}"
+            );
+        }
+        assert!((c.multiplier - expect[0] - expect[1]).abs() < 1e-4);
+    }
+
+    /// The piece set of a sampled record: the largest local maxima within the band, with
+    /// their neighbours, signed.
+    #[test]
+    fn lobes_are_the_near_peak_local_maxima_with_neighbours() {
+        let s = [0.0, 0.5, 0.98, 0.6, -0.2, -0.99, -1.0, -0.3, 0.7, 0.2];
+        let mut set = BTreeSet::new();
+        lobes(&s, 3, 1.0, &mut set);
+        let got: Vec<(usize, bool)> = set
+            .iter()
+            .map(|p| match p {
+                Piece::Sample { j, k, negative } => {
+                    assert_eq!(*j, 3);
+                    (*k, *negative)
+                }
+                Piece::Whole(_) => panic!("whole piece"),
+            })
+            .collect();
+        // Peak 1.0 at k = 6 (negative), the maximum 0.98 at k = 2 is within 0.05; 0.7 is not.
+        assert_eq!(
+            got,
+            vec![
+                (1, false),
+                (2, false),
+                (3, false),
+                (5, true),
+                (6, true),
+                (7, true)
+            ]
+        );
     }
 }

@@ -376,32 +376,34 @@ impl RigDesign {
     }
 }
 
-/// Deflections `z_body(corner) − u_corner` from the body motion at the CG.
+/// Deflections `z_body(corner) − u_corner` from the body motion at the CG: per corner the
+/// peak |deflection|, the r.m.s. deflection and the signed record, m.
+type Deflections = (Vec<f64>, Vec<f64>, Vec<Vec<f64>>);
+
 fn deflections(
     v: &Vehicle,
     u: &[Vec<f64>],
     bounce: &[f64],
     pitch: &[f64],
     roll: &[f64],
-) -> (Vec<f64>, Vec<f64>) {
+) -> Deflections {
     let b = v.body();
     let mut peak = Vec::with_capacity(u.len());
     let mut rms = Vec::with_capacity(u.len());
+    let mut records = Vec::with_capacity(u.len());
     for (c, uc) in v.corners().iter().zip(u) {
         let (lx, ly) = (c.x - b.cg_x, c.y - b.cg_y);
         let u0 = uc.first().copied().unwrap_or(0.0);
-        let mut pk: f64 = 0.0;
-        let mut ss = 0.0;
-        for k in 0..uc.len() {
-            let z = bounce[k] - lx * pitch[k] + ly * roll[k];
-            let d = z - (uc[k] - u0);
-            pk = pk.max(d.abs());
-            ss += d * d;
-        }
-        peak.push(pk);
-        rms.push((ss / uc.len().max(1) as f64).sqrt());
+        let rec: Vec<f64> = uc
+            .iter()
+            .zip(bounce.iter().zip(pitch.iter().zip(roll)))
+            .map(|(uk, (bk, (pk, rk)))| bk - lx * pk + ly * rk - (uk - u0))
+            .collect();
+        peak.push(rec.iter().fold(0.0_f64, |a, d| a.max(d.abs())));
+        rms.push((rec.iter().map(|d| d * d).sum::<f64>() / rec.len().max(1) as f64).sqrt());
+        records.push(rec);
     }
-    (peak, rms)
+    (peak, rms, records)
 }
 
 impl super::design::DesignModel for RigDesign {
@@ -435,12 +437,14 @@ impl super::design::DesignModel for RigDesign {
             }
         };
         let aw = self.weighting.apply(az)?;
-        let (travel_peak, travel_rms) = deflections(&v, &self.raw, bounce, pitch, roll);
+        let (travel_peak, travel_rms, travel_samples) =
+            deflections(&v, &self.raw, bounce, pitch, roll);
         Ok(super::design::DesignResponse {
             index: mean_square(&aw).sqrt(),
             travel_peak,
             travel_rms,
             tire_load_ratio: Vec::new(),
+            travel_samples,
         })
     }
 }
@@ -710,7 +714,8 @@ impl super::design::DesignModel for TerrainDesign {
             }
         })?;
         let aw = self.weighting.apply(&az.pop().unwrap_or_default())?;
-        let (travel_peak, travel_rms) = deflections(&v, &rec.u, &rec.bounce, &rec.pitch, &rec.roll);
+        let (travel_peak, travel_rms, travel_samples) =
+            deflections(&v, &rec.u, &rec.bounce, &rec.pitch, &rec.roll);
         let tire_load_ratio = rec
             .tire_force
             .iter()
@@ -725,6 +730,7 @@ impl super::design::DesignModel for TerrainDesign {
             travel_peak,
             travel_rms,
             tire_load_ratio,
+            travel_samples,
         })
     }
 }
