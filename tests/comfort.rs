@@ -344,10 +344,11 @@ fn optimize_reports_optimum_active_constraints_and_pareto_front() {
         r["index"].as_f64().unwrap(),
     );
     assert!(j <= j0 * (1.0 + 1e-9), "{j} > {j0}");
-    // Every constraint holds at the optimum (to the solver's feasibility tolerance).
+    // Every constraint holds at the optimum (to the solver's feasibility tolerance 1e-6).
+    assert_eq!(r["status"], "converged", "{r}");
     for c in r["constraints"].as_array().unwrap() {
         let (val, lim) = (c["value"].as_f64().unwrap(), c["limit"].as_f64().unwrap());
-        assert!(val <= lim * (1.0 + 1e-3), "{c}");
+        assert!(val <= lim * (1.0 + 1e-6), "{c}");
     }
     assert!(v["active_constraints"].is_array());
     assert_eq!(v["pareto"].as_array().unwrap().len(), 3);
@@ -369,6 +370,21 @@ fn optimize_reports_optimum_active_constraints_and_pareto_front() {
         "--travel-limit",
     );
     assert!(!dir.path().join("x").exists());
+    assert_one_line_error(
+        &roadsim(&[
+            "optimize",
+            "--vehicle",
+            fixture().to_str().unwrap(),
+            "--excitation",
+            exc.to_str().unwrap(),
+            "--out",
+            dir.path().join("y").to_str().unwrap(),
+            "--fd-step",
+            "0.5",
+        ]),
+        "fd_step",
+    );
+    assert!(!dir.path().join("y").exists());
 }
 
 #[test]
@@ -879,8 +895,9 @@ fn m151_rig_design_converges_feasible_with_kkt_and_monotone_front() {
     let mut last: Option<f64> = None;
     let mut feasible = 0;
     for pt in front {
-        if pt.status == DesignStatus::Infeasible {
+        if !pt.feasible {
             assert!(pt.max_violation > settings.feasibility, "{pt:?}");
+            assert_ne!(pt.status, DesignStatus::Converged, "{pt:?}");
             continue;
         }
         assert_eq!(pt.status, DesignStatus::Converged, "{pt:?}");

@@ -47,6 +47,16 @@ pub struct Args {
     /// SQP iteration limit.
     #[arg(long, default_value_t = 40, value_name = "N")]
     max_iterations: usize,
+    /// KKT tolerance (scaled Lagrangian gradient and complementarity, relative).
+    #[arg(long, default_value_t = 1e-6, value_name = "TOL")]
+    tolerance: f64,
+    /// Feasibility tolerance: every constraint value ≤ limit·(1 + this) at convergence.
+    #[arg(long, default_value_t = 1e-6, value_name = "TOL")]
+    feasibility: f64,
+    /// Finite-difference step of the gradients, as a fraction of each parameter's range
+    /// (raise it for models whose response is not smooth at that scale).
+    #[arg(long, default_value_t = 1e-4, value_name = "H")]
+    fd_step: f64,
 }
 
 /// Runs `roadsim optimize`.
@@ -74,6 +84,9 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     };
     let settings = SqpSettings {
         max_iterations: args.max_iterations,
+        tolerance: args.tolerance,
+        feasibility: args.feasibility,
+        fd_step: args.fd_step,
         ..SqpSettings::default()
     };
     let limits = DesignLimits {

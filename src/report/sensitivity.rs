@@ -101,17 +101,31 @@ pub fn morris_svg(report: &StudyReport) -> Result<String, ReportError> {
     chart_svg(&c, 640, 420)
 }
 
-/// The comfort–travel trade-off: optimal a_w over the travel limit.
+/// The comfort–travel trade-off: optimal a_w over the travel limit. Points whose
+/// optimisation found no design within the feasibility tolerance are drawn apart as "no feasible design" and not joined to the front.
 pub fn pareto_svg(front: &[ParetoPoint], measure: &str) -> Result<String, ReportError> {
-    let x: Vec<f64> = front.iter().map(|p| p.travel_limit * 1000.0).collect();
-    let y: Vec<f64> = front.iter().map(|p| p.index).collect();
-    let c = Chart::new(
+    let (ok, bad): (Vec<&ParetoPoint>, Vec<&ParetoPoint>) = front.iter().partition(|p| p.feasible);
+    let xy = |pts: &[&ParetoPoint]| -> (Vec<f64>, Vec<f64>) {
+        (
+            pts.iter().map(|p| p.travel_limit * 1000.0).collect(),
+            pts.iter().map(|p| p.index).collect(),
+        )
+    };
+    let (x, y) = xy(&ok);
+    let mut c = Chart::new(
         "Comfort–travel Pareto front (optimal a_w per travel limit)",
         format!("suspension travel limit ({measure}) [mm]"),
         "optimal a_w (Wk) [m/s²]",
     )
     .with(Series::line("optimum", &x, &y))
     .with(Series::line("", &x, &y).with_style(Style::Points));
+    if !bad.is_empty() {
+        let (xb, yb) = xy(&bad);
+        c = c.with(
+            Series::line("no feasible design (best compromise)", &xb, &yb)
+                .with_style(Style::Points),
+        );
+    }
     chart_svg(&c, 640, 420)
 }
 

@@ -25,8 +25,10 @@ pub struct ParetoPoint {
     pub travel: f64,
     /// How that optimisation ended.
     pub status: DesignStatus,
-    /// Its largest relative constraint violation (0 when feasible).
+    /// Its largest relative constraint violation max(0, value/limit − 1).
     pub max_violation: f64,
+    /// Whether every constraint holds to the solver's feasibility tolerance.
+    pub feasible: bool,
     /// The optimum parameter vector (physical units).
     pub parameters: Vec<f64>,
 }
@@ -127,6 +129,7 @@ pub fn pareto_front<M: DesignModel + ?Sized>(
                 .fold(0.0_f64, |a, c| a.max(c.value)),
             status: r.status,
             max_violation: r.max_violation,
+            feasible: r.max_violation <= settings.feasibility,
             parameters: r.optimum(),
         })
         .collect())
