@@ -69,6 +69,11 @@ pub struct DesignResponse {
 }
 
 /// A design problem: the model evaluated at a parameter vector.
+///
+/// The optimiser differentiates the responses by finite differences, so they should be
+/// continuous in the parameters at the scale of [`SqpSettings::fd_step`]: a response with
+/// small jumps (e.g. a fixed-step integration across a contact discontinuity) limits the
+/// KKT residual that can be reached to about jump / step.
 pub trait DesignModel: Sync {
     /// Parameter names.
     fn names(&self) -> &[String];
@@ -1235,5 +1240,59 @@ mod tests {
                 (7, true)
             ]
         );
+    }
+
+    /// Statuses tell the truth: an impossible limit (x + y ≤ −1 with x, y ≥ 0) ends
+    /// `infeasible` with the violation reported; one iteration on the kink ends
+    /// `max_iterations`; a zero feasibility tolerance is rejected.
+    #[test]
+    fn statuses_report_infeasibility_and_the_iteration_limit() {
+        let m = Quadratic(vec!["x".into(), "y".into()], vec!["c".into()]);
+        let bounds = Bounds::new(&m.0, vec![0.0, 0.0], vec![3.0, 3.0]).unwrap();
+        let settings = SqpSettings::default();
+        let tight = DesignLimits {
+            travel: 0.5,
+            measure: TravelMeasure::Peak,
+            tire_load_fraction: 1.0,
+        };
+        // x + y ≤ 0.5 cannot hold for x, y ∈ [1, 3].
+        let high = Bounds::new(&m.0, vec![1.0, 1.0], vec![3.0, 3.0]).unwrap();
+        let r = optimize(&m, &[2.0, 2.0], &high, &tight, &settings, &NoProgress).unwrap();
+        assert_eq!(r.status, DesignStatus::Infeasible, "{r:?}");
+        // The least violation within the box: x = y = 1, x + y = 2 against 0.5.
+        assert!((r.max_violation - 3.0).abs() < 1e-6, "{r:?}");
+        let short = SqpSettings {
+            max_iterations: 1,
+            ..settings
+        };
+        let kink = Kink(vec!["x".into(), "y".into()], vec!["c".into()], true);
+        let kink_limits = DesignLimits {
+            travel: 1.5,
+            ..tight
+        };
+        let r = optimize(
+            &kink,
+            &[0.2, 0.2],
+            &bounds,
+            &kink_limits,
+            &short,
+            &NoProgress,
+        )
+        .unwrap();
+        assert_eq!(r.status, DesignStatus::MaxIterations, "{r:?}");
+        assert!(r.kkt_residual > settings.tolerance);
+        assert_eq!(r.iterations, 1);
+        assert!(optimize(
+            &m,
+            &[0.2, 0.2],
+            &bounds,
+            &tight,
+            &SqpSettings {
+                feasibility: 0.0,
+                ..settings
+            },
+            &NoProgress
+        )
+        .is_err());
     }
 }
