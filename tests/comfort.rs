@@ -780,8 +780,8 @@ fn peak_deflections(
 /// conditions checked here independently: multipliers ≥ 0, complementary slackness, every
 /// sample carrying a multiplier at the limit, and stationarity of the Lagrangian with the
 /// gradients of J and of the active samples' deflections recomputed by central differences
-/// of the model (relative step 1e-6 in physical units, not the optimiser's 1e-4 of the
-/// range). The Pareto front of the same study is monotone and every feasible point holds
+/// of the model (relative step 1e-6 in physical units, not the optimiser's step of a few
+/// 1e-5 of each range). The Pareto front of the same study is monotone and every feasible point holds
 /// under an independent evaluation of its design.
 #[test]
 fn m151_rig_design_converges_feasible_with_kkt_and_monotone_front() {
@@ -917,4 +917,89 @@ fn m151_rig_design_converges_feasible_with_kkt_and_monotone_front() {
         feasible += 1;
     }
     assert!(feasible >= 3, "{front:?}");
+}
+
+/// The terrain-path design of the M151 (fixtures: Belgian block at 10 m/s, 200 Hz; peak
+/// travel and r.m.s. dynamic tire load ≤ 0.8 of static at every corner). The traverse is a
+/// fixed-step RK4 integration across the tire's touch-down discontinuity (the damping force
+/// c·δ̇ appears at contact), so its responses jump slightly with the parameters: the solver
+/// must find that noise and end either first-order optimal to the floor it sets or, at the
+/// iteration limit, say so — feasible to 1e-6 in either case under an independent
+/// evaluation of travel and tire loads from the traverse.
+#[test]
+fn m151_terrain_design_is_feasible_and_first_order_to_the_noise_floor() {
+    use roadsim::sensitivity::design::{
+        optimize, DesignLimits, DesignStatus, SqpSettings, TravelMeasure,
+    };
+    use roadsim::sensitivity::vehicle::TerrainDesign;
+    use roadsim::sensitivity::NoProgress;
+    use roadsim::vehicle::terrain::{Profile, TerrainModel, TerrainSettings};
+    let (vehicle, _, params) = m151_rig_design();
+    let table = roadsim::io::read_table(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/belgian_block.csv"),
+        &["x"],
+    )
+    .unwrap();
+    let profile = Profile::from_table(&table).unwrap();
+    let ts = TerrainSettings::new(10.0, 200.0).unwrap();
+    let model = TerrainDesign::new(&vehicle, &params, "seat", &profile, &ts).unwrap();
+    let index = model.comfort_index();
+    // The independent evaluation: peak deflection and tire-load ratio per corner.
+    let evaluate = |v: &roadsim::vehicle::Vehicle| -> (Vec<f64>, Vec<f64>) {
+        let tm = TerrainModel::new(v.file()).unwrap();
+        let statics: Vec<f64> = tm.tires().map(|t| t.static_force).collect();
+        let rec = tm.traverse(&profile, &ts).unwrap();
+        let body = v.body();
+        let mut peaks = Vec::new();
+        let mut tire = Vec::new();
+        for (i, c) in v.corners().iter().enumerate() {
+            let mut pk = 0.0_f64;
+            for k in 0..rec.t.len() {
+                let z = rec.bounce[k] - (c.x - body.cg_x) * rec.pitch[k]
+                    + (c.y - body.cg_y) * rec.roll[k];
+                pk = pk.max((z - (rec.u[i][k] - rec.u[i][0])).abs());
+            }
+            peaks.push(pk);
+            let f = &rec.tire_force[i];
+            let ms = f.iter().map(|x| (x - statics[i]).powi(2)).sum::<f64>() / f.len() as f64;
+            tire.push(ms.sqrt() / statics[i]);
+        }
+        (peaks, tire)
+    };
+    let p0 = index.nominal();
+    let travel = evaluate(&vehicle).0.into_iter().fold(0.0_f64, f64::max);
+    let limits = DesignLimits {
+        travel,
+        measure: TravelMeasure::Peak,
+        tire_load_fraction: 0.8,
+    };
+    let settings = SqpSettings::default();
+    let bounds = index.ranges().unwrap();
+    let r = optimize(&model, &p0, &bounds, &limits, &settings, &NoProgress).unwrap();
+    // The discontinuity is seen (a smooth model gives ~1e-14).
+    assert!(r.noise > 1e-8, "{}", r.noise);
+    match r.status {
+        DesignStatus::NoiseLimited | DesignStatus::Converged => {
+            assert!(r.kkt_residual <= r.kkt_floor.max(settings.tolerance))
+        }
+        // Truthful: not first-order optimal to the floor within the iterations, but the
+        // returned point must still be feasible (final polish).
+        DesignStatus::MaxIterations => assert!(r.kkt_residual > r.kkt_floor),
+        _ => panic!("{r:?}"),
+    }
+    assert!(r.max_violation <= settings.feasibility, "{r:?}");
+    assert!(r.index < r.index_initial);
+    let (peaks, tire) = evaluate(&index.vehicle_at(&r.optimum()).unwrap());
+    let values: Vec<f64> = peaks.iter().chain(&tire).copied().collect();
+    assert_eq!(values.len(), r.constraints.len());
+    for (c, v) in r.constraints.iter().zip(&values) {
+        assert!((c.value / v - 1.0).abs() < 1e-12, "{c:?} vs {v}");
+        assert!(*v <= c.limit * (1.0 + settings.feasibility), "{c:?}");
+        assert!(c.multiplier >= 0.0);
+    }
+    // Road holding binds somewhere (the limit is what keeps the dampers up).
+    assert!(r
+        .constraints
+        .iter()
+        .any(|c| c.name.starts_with("tire_load") && c.active));
 }

@@ -55,7 +55,7 @@ pub struct Args {
     feasibility: f64,
     /// Finite-difference step of the gradients, as a fraction of each parameter's range
     /// (raise it for models whose response is not smooth at that scale).
-    #[arg(long, default_value_t = 1e-4, value_name = "H")]
+    #[arg(long, default_value_t = 1e-6, value_name = "H")]
     fd_step: f64,
 }
 

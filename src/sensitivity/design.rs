@@ -19,7 +19,10 @@
 //!   feasibility test use;
 //! - gradients by finite differences of the model's responses (central, or second-order
 //!   one-sided next to a bound), 2n model runs per iteration, in parallel; the sample
-//!   pieces are differentiated at their fixed sample index, where they are smooth;
+//!   pieces are differentiated at their fixed sample index, where they are smooth. The
+//!   model's noise is estimated once at the start (Moré & Wild's difference table); a noisy
+//!   model gets the step that balances noise and truncation error, and a KKT floor below
+//!   which it ends `noise_limited` rather than iterating on noise;
 //! - each step solves the QP `min ½ dᵀBd + ∇fᵀd + ρ t  s.t.  c + A d ≤ t, t ≥ 0, box and
 //!   trust region on d` with clarabel ([`qp`]; the elastic variable t keeps it feasible);
 //!   B is a damped (Powell) BFGS approximation of the Lagrangian Hessian; steps are
@@ -137,7 +140,8 @@ pub struct SqpSettings {
     pub feasibility: f64,
     /// Initial trust-region radius (unit-box scale), in (0, 1].
     pub trust_radius: f64,
-    /// Finite-difference step (unit-box scale), in (0, 0.01].
+    /// Finite-difference step (unit-box scale), in (0, 0.01]; raised for a model whose
+    /// responses are noisy at this scale (see [`optimize`]).
     pub fd_step: f64,
 }
 
@@ -148,7 +152,7 @@ impl Default for SqpSettings {
             tolerance: 1e-6,
             feasibility: 1e-6,
             trust_radius: 0.3,
-            fd_step: 1e-4,
+            fd_step: 1e-6,
         }
     }
 }
@@ -186,6 +190,11 @@ pub enum DesignStatus {
     /// The KKT residual is under the tolerance and every constraint holds to the
     /// feasibility tolerance (exactly evaluated).
     Converged,
+    /// Feasible, and the KKT residual is under the floor the model's noise allows
+    /// (`kkt_floor`, from the estimated `noise`) but not under `tolerance`: first-order
+    /// optimal as far as the model's responses resolve (e.g. a fixed-step simulation
+    /// across a discontinuity, whose responses jump slightly with the parameters).
+    NoiseLimited,
     /// The iteration limit was reached before convergence (the last iterate is reported;
     /// `max_violation` says whether it is feasible).
     MaxIterations,
@@ -261,6 +270,13 @@ pub struct DesignResult {
     pub kkt_residual: f64,
     /// Largest relative constraint violation max(0, value/limit − 1) at the returned point.
     pub max_violation: f64,
+    /// Estimated relative noise of the model's responses (non-smoothness at the scale of
+    /// the finite differences; about 1e-15 for a smooth model), see [`optimize`].
+    pub noise: f64,
+    /// The finite-difference step used (unit-box scale).
+    pub fd_step: f64,
+    /// The KKT residual the noise allows (status `noise_limited` below it).
+    pub kkt_floor: f64,
     /// The parameters.
     pub parameters: Vec<DesignParameter>,
     /// Every constraint at the optimum.
@@ -662,6 +678,10 @@ impl<M: DesignModel + ?Sized> Scaled<'_, M> {
 struct State {
     x: Point,
     d: Derivatives,
+    /// Finite-difference step in use (unit-box scale).
+    h: f64,
+    /// KKT residual the model's noise allows (see [`noise_floor`]).
+    floor: f64,
     b: Vec<Vec<f64>>,
     mu: f64,
     radius: f64,
@@ -716,22 +736,28 @@ pub fn optimize<M: DesignModel + ?Sized>(
         .collect();
     let x = prob.eval(&z0)?;
     prob.m = x.g.len();
-    let d = prob.derivatives(&x, settings.fd_step)?;
+    let noise = prob.noise(&x)?;
+    let (h, floor) = noise_floor(noise, settings);
+    let d = prob.derivatives(&x, h)?;
     let mut st = State {
         x,
         d,
+        h,
+        floor,
         b: identity(n),
         mu: 1.0,
         radius: settings.trust_radius,
         carry: Vec::new(),
-        evaluations: 2 + 2 * n,
+        evaluations: 2 + NOISE_POINTS + 2 * n,
     };
     progress.start("design optimisation (SQP)", settings.max_iterations as u64);
     let (status, iterations, lin, lambda, kkt) = sqp_loop(&prob, &mut st, settings, progress)?;
     progress.finish();
-    Ok(assemble(
-        &prob, p0, &st, status, iterations, &lin, &lambda, kkt,
-    ))
+    let mut result = assemble(&prob, p0, &st, status, iterations, &lin, &lambda, kkt);
+    result.noise = noise;
+    result.fd_step = st.h;
+    result.kkt_floor = st.floor;
+    Ok(result)
 }
 
 /// The SQP iteration; returns (status, iterations, the final linearisation, its row
@@ -786,7 +812,20 @@ fn sqp_loop<M: DesignModel + ?Sized>(
         if kkt <= settings.tolerance && violation <= settings.feasibility {
             return Ok((DesignStatus::Converged, iterations, lin, lambda, kkt));
         }
+        if kkt <= st.floor && violation <= settings.feasibility {
+            return Ok((DesignStatus::NoiseLimited, iterations, lin, lambda, kkt));
+        }
         if iterations >= settings.max_iterations {
+            if violation > settings.feasibility {
+                // Final feasibility polish: end on a feasible point if a minimum-norm
+                // correction onto the linearised constraints reaches one.
+                if let Some(lin) = final_polish(prob, st, &lin, settings)? {
+                    let (lambda, kkt) = full_box_multipliers(st, &lin)
+                        .unwrap_or_else(|| (vec![0.0; lin.c.len()], f64::INFINITY));
+                    return Ok((DesignStatus::MaxIterations, iterations, lin, lambda, kkt));
+                }
+            }
+            let (lambda, kkt) = full_box_multipliers(st, &lin).unwrap_or((lambda, kkt));
             return Ok((DesignStatus::MaxIterations, iterations, lin, lambda, kkt));
         }
         let step_norm = d.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
@@ -804,12 +843,13 @@ fn sqp_loop<M: DesignModel + ?Sized>(
             } else {
                 DesignStatus::Infeasible
             };
+            let (lambda, kkt) = full_box_multipliers(st, &lin).unwrap_or((lambda, kkt));
             return Ok((s, iterations, lin, lambda, kkt));
         }
         iterations += 1;
         progress.advance(1);
         // Feasibility polish: first-order optimal but a constraint misses the tolerance.
-        if kkt <= settings.tolerance && polishes < MAX_POLISHES {
+        if kkt <= settings.tolerance.max(st.floor) && polishes < MAX_POLISHES {
             polishes += 1;
             let mut polished = None;
             for margin in [0.25, 1.0, 4.0] {
@@ -825,7 +865,7 @@ fn sqp_loop<M: DesignModel + ?Sized>(
                 }
             }
             if let Some(xp) = polished {
-                st.d = prob.derivatives(&xp, settings.fd_step)?;
+                st.d = prob.derivatives(&xp, st.h)?;
                 st.evaluations += 2 * n;
                 st.x = xp;
                 st.carry = carried(&lin.pieces, &lambda);
@@ -846,7 +886,7 @@ fn sqp_loop<M: DesignModel + ?Sized>(
         if full && step_norm >= 0.5 * st.radius {
             st.radius = (2.0 * st.radius).min(1.0);
         }
-        let dn = prob.derivatives(&xn, settings.fd_step)?;
+        let dn = prob.derivatives(&xn, st.h)?;
         st.evaluations += 2 * n;
         // Damped BFGS update of the Lagrangian Hessian, with the pieces (fixed samples) of
         // this QP differentiated at both points.
@@ -870,6 +910,150 @@ fn sqp_loop<M: DesignModel + ?Sized>(
         st.carry = carried(&lin.pieces, &lambda);
         st.x = xn;
         st.d = dn;
+    }
+}
+
+/// Projects `st.x` onto the linearised constraints (margins of ¼, 1 and 4 times the
+/// feasibility tolerance); on reaching a feasible point, moves there and returns its
+/// linearisation.
+fn final_polish<M: DesignModel + ?Sized>(
+    prob: &Scaled<'_, M>,
+    st: &mut State,
+    lin: &Linear,
+    settings: &SqpSettings,
+) -> Result<Option<Linear>, SensitivityError> {
+    for margin in [0.25, 1.0, 4.0] {
+        let Some(xp) = prob.project(&st.x.z, &lin.c, &lin.a, margin * settings.feasibility)? else {
+            continue;
+        };
+        st.evaluations += 1;
+        if xp.violation() <= settings.feasibility {
+            let d = prob.derivatives(&xp, st.h)?;
+            st.evaluations += 2 * xp.z.len();
+            let pieces = prob.pieces(&xp, &lin.pieces);
+            let new = prob.linearise(&xp, &d, pieces)?;
+            st.x = xp;
+            st.d = d;
+            return Ok(Some(new));
+        }
+    }
+    Ok(None)
+}
+
+/// The multipliers and KKT residual at the current point from the step QP over the whole
+/// unit box (no trust region), for a run that ends while the trust region binds (whose
+/// QP multipliers then include the trust region's). `None` if that QP fails.
+fn full_box_multipliers(st: &State, lin: &Linear) -> Option<(Vec<f64>, f64)> {
+    let lower: Vec<f64> = st.x.z.iter().map(|z| -z).collect();
+    let upper: Vec<f64> = st.x.z.iter().map(|z| 1.0 - z).collect();
+    let s = Qp {
+        hessian: &st.b,
+        gradient: &st.d.gf,
+        values: &lin.c,
+        jacobian: &lin.a,
+        lower: &lower,
+        upper: &upper,
+        rho: RHO,
+    }
+    .solve()
+    .ok()??;
+    let kkt = kkt_residual(&st.x.z, &st.d.gf, &lin.c, &lin.a, &s.lambda);
+    Some((s.lambda, kkt))
+}
+
+/// Model evaluations of the noise estimate.
+const NOISE_POINTS: usize = 7;
+
+/// Spacing of the noise estimate's points (unit-box scale).
+const NOISE_SPACING: f64 = 1e-5;
+
+/// The finite-difference step and the KKT floor for a model with relative noise `noise`.
+///
+/// Central differences of a function with noise ε have error ≈ ε/h + h²M/6; with the
+/// third derivative M of the normalised problem taken as 1 on the unit box, the step
+/// (3ε)^⅓ balances the two (for a smooth model ε is rounding, ~1e-14, and the step the
+/// classic ~3e-5). The step is never below `settings.fd_step` nor above 0.05. The floor is 3ε/h: the noise part of the gradient
+/// error (ε/h for noise of standard deviation ε) at three standard deviations, the KKT
+/// residual below which the noise makes further progress meaningless (for a smooth model
+/// it is far below any tolerance).
+fn noise_floor(noise: f64, settings: &SqpSettings) -> (f64, f64) {
+    let h = (3.0 * noise)
+        .cbrt()
+        .clamp(settings.fd_step, 0.05_f64.max(settings.fd_step));
+    (h, 3.0 * noise / h)
+}
+
+impl<M: DesignModel + ?Sized> Scaled<'_, M> {
+    /// The relative noise of the model's responses at `x`, estimated as in Moré & Wild
+    /// (2011, "Estimating computational noise"): the objective and every constraint at
+    /// [`NOISE_POINTS`] equally spaced points along a diagonal from `x` (into the box), and
+    /// from their k-th differences Δᵏ the level σ_k = (γ_k · mean (Δᵏ)²)^½ with
+    /// γ_k = (k!)²/(2k)!; per response the mean of σ_k for k = 4…6 (for a smooth function
+    /// at this spacing they are at rounding level, for noise they settle at its standard
+    /// deviation), the largest over the responses. f is J/J(p0) and g relative to the limit, so the estimate
+    /// is relative.
+    fn noise(&self, x: &Point) -> Result<f64, SensitivityError> {
+        let dir: Vec<f64> =
+            x.z.iter()
+                .enumerate()
+                .map(|(i, &z)| {
+                    let s = if i % 2 == 0 { 1.0 } else { -1.0 };
+                    // Into the box.
+                    if (z + s * NOISE_SPACING * NOISE_POINTS as f64) > 1.0
+                        || (z + s * NOISE_SPACING * NOISE_POINTS as f64) < 0.0
+                    {
+                        -s
+                    } else {
+                        s
+                    }
+                })
+                .collect();
+        let rest: Vec<Point> = (1..=NOISE_POINTS)
+            .into_par_iter()
+            .map(|k| {
+                let z: Vec<f64> =
+                    x.z.iter()
+                        .zip(&dir)
+                        .map(|(z, d)| (z + d * NOISE_SPACING * k as f64).clamp(0.0, 1.0))
+                        .collect();
+                self.eval(&z)
+            })
+            .collect::<Result<_, _>>()?;
+        let points: Vec<&Point> = std::iter::once(x).chain(&rest).collect();
+        let mut worst = 0.0_f64;
+        for c in 0..=x.g.len() {
+            let seq: Vec<f64> = points
+                .iter()
+                .map(|p| if c == 0 { p.f } else { p.g[c - 1] })
+                .collect();
+            worst = worst.max(difference_noise(&seq));
+        }
+        Ok(worst)
+    }
+}
+
+/// The noise level of an equally spaced sequence (see [`Scaled::noise`]).
+fn difference_noise(seq: &[f64]) -> f64 {
+    let mut diff = seq.to_vec();
+    let (mut sum, mut count) = (0.0, 0);
+    let mut gamma = 1.0_f64;
+    for k in 1..=6_usize {
+        diff = diff.windows(2).map(|w| w[1] - w[0]).collect();
+        // γ_k = (k!)²/(2k)! = γ_{k−1} · k² / ((2k − 1)·2k).
+        gamma *= (k * k) as f64 / ((2 * k - 1) * 2 * k) as f64;
+        if diff.is_empty() {
+            break;
+        }
+        if k >= 4 {
+            let ms = diff.iter().map(|d| d * d).sum::<f64>() / diff.len() as f64;
+            sum += (gamma * ms).sqrt();
+            count += 1;
+        }
+    }
+    if count > 0 {
+        sum / count as f64
+    } else {
+        0.0
     }
 }
 
@@ -1051,6 +1235,9 @@ fn assemble<M: DesignModel + ?Sized>(
         index: x.resp.index,
         kkt_residual: kkt,
         max_violation: x.violation(),
+        noise: 0.0,
+        fd_step: st.h,
+        kkt_floor: st.floor,
         parameters,
         constraints,
     }
@@ -1294,5 +1481,86 @@ mod tests {
             &NoProgress
         )
         .is_err());
+    }
+
+    /// The noise estimate: a smooth sequence gives (nearly) nothing; a trend plus Gaussian
+    /// noise of standard deviation σ gives σ within the factor of ~3 Moré & Wild report for
+    /// difference-table estimates from a handful of points.
+    #[test]
+    fn difference_table_estimates_the_noise_level() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let smooth: Vec<f64> = (0..8).map(|k| (0.3 + 1e-4 * k as f64).exp()).collect();
+        assert!(
+            difference_noise(&smooth) < 1e-14,
+            "{}",
+            difference_noise(&smooth)
+        );
+        let sigma = 1e-5;
+        let normal = Normal::new(0.0, sigma).unwrap();
+        for seed in 0..5 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let noisy: Vec<f64> = smooth.iter().map(|v| v + normal.sample(&mut rng)).collect();
+            let est = difference_noise(&noisy);
+            assert!(est > sigma / 3.0 && est < 3.0 * sigma, "seed {seed}: {est}");
+        }
+    }
+
+    /// The quadratic with deterministic pseudo-random noise (relative 1e-5) on J and on
+    /// the travel: the noise is found, the step raised, and the run ends first-order optimal
+    /// to the reported floor (`noise_limited`, or `converged` if the measured residual
+    /// happens to reach the tolerance), feasible to 1e-6, near the smooth optimum (1.5, 0.5).
+    #[test]
+    fn noisy_model_ends_noise_limited_and_feasible() {
+        struct Noisy(Vec<String>, Vec<String>);
+        impl DesignModel for Noisy {
+            fn names(&self) -> &[String] {
+                &self.0
+            }
+            fn corners(&self) -> &[String] {
+                &self.1
+            }
+            fn respond(&self, p: &[f64]) -> Result<DesignResponse, SensitivityError> {
+                let (x, y) = (p[0], p[1]);
+                // A hash of (x, y) (the common `fract(sin(·) · 43758.5453)`): uniform,
+                // zero mean, standard deviation 1e-5, uncorrelated between nearby points.
+                let u = ((12.9898e3 * x + 78.233e3 * y).sin() * 43758.5453).rem_euclid(1.0);
+                let noise = 1e-5 * 12.0_f64.sqrt() * (u - 0.5);
+                Ok(DesignResponse {
+                    index: (1.0 + (x - 2.0).powi(2) + (y - 1.0).powi(2)) * (1.0 + noise),
+                    travel_peak: vec![(x + y) * (1.0 - noise)],
+                    travel_rms: vec![0.5 * (x + y)],
+                    tire_load_ratio: vec![],
+                    travel_samples: Vec::new(),
+                })
+            }
+        }
+        let m = Noisy(vec!["x".into(), "y".into()], vec!["c".into()]);
+        let bounds = Bounds::new(&m.0, vec![0.0, 0.0], vec![3.0, 3.0]).unwrap();
+        let limits = DesignLimits {
+            travel: 2.0,
+            measure: TravelMeasure::Peak,
+            tire_load_fraction: 1.0,
+        };
+        let settings = SqpSettings::default();
+        let r = optimize(&m, &[0.2, 0.2], &bounds, &limits, &settings, &NoProgress).unwrap();
+        // Relative noise of f = J(1 + n)/J(p0) at the start: std(n) = 1e-5 (the
+        // constraint's is smaller).
+        assert!(r.noise > 1e-5 / 3.0 && r.noise < 3.0 * 1e-5, "{r:?}");
+        assert!(r.fd_step > settings.fd_step && r.kkt_floor > settings.tolerance);
+        assert!(
+            matches!(
+                r.status,
+                DesignStatus::NoiseLimited | DesignStatus::Converged
+            ),
+            "{r:?}"
+        );
+        assert!(r.kkt_residual <= r.kkt_floor.max(settings.tolerance));
+        assert!(r.max_violation <= settings.feasibility, "{r:?}");
+        let p = r.optimum();
+        assert!(
+            (p[0] - 1.5).abs() < 1e-3 && (p[1] - 0.5).abs() < 1e-3,
+            "{p:?}"
+        );
     }
 }
