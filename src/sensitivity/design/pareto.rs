@@ -6,7 +6,8 @@
 //! loose and loose to tight, each point starting from its neighbour's optimum — keeping
 //! the better result at every limit, and then repaired: wherever a looser limit came out
 //! worse than the next tighter one, it is optimised again from the tighter one's
-//! (feasible) optimum.
+//! (feasible) optimum. A point that ends uncertified (iteration limit, stall) at a feasible
+//! design is restarted once from there.
 
 use serde::Serialize;
 
@@ -112,6 +113,23 @@ pub fn pareto_front<M: DesignModel + ?Sized>(
         if tight_feasible && worse {
             let r = run(&tight.optimum(), order[i])?;
             if better(&r, &best[i], settings.feasibility) {
+                best[i] = r;
+            }
+        }
+    }
+    // A point left uncertified (iteration limit or stall) at a feasible design is
+    // restarted from there once (fresh Hessian and trust region); the restart is kept
+    // unless it is worse.
+    for (i, &t) in order.iter().enumerate() {
+        let b = &best[i];
+        let uncertified = matches!(
+            b.status,
+            DesignStatus::MaxIterations | DesignStatus::Stalled
+        );
+        if uncertified && b.max_violation <= settings.feasibility {
+            let r = run(&b.optimum(), t)?;
+            let slack = 1e-12 * b.index.abs();
+            if r.max_violation <= settings.feasibility && r.index <= b.index + slack {
                 best[i] = r;
             }
         }
