@@ -355,6 +355,21 @@ fn optimize_reports_optimum_active_constraints_and_pareto_front() {
     for f in ["pareto.svg", "pareto.csv", "optimized_vehicle.toml"] {
         assert!(out.join(f).exists(), "{f}");
     }
+    // The front's table: every point marked feasible holds its limit.
+    let csv = std::fs::read_to_string(out.join("pareto.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "travel_limit,a_w,travel,max_violation,feasible"
+    );
+    for line in lines {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        if v[4] == 1.0 {
+            assert!(v[2] <= v[0] * (1.0 + 1e-6) && v[3] <= 1e-6, "{line}");
+        } else {
+            assert!(v[3] > 1e-6, "{line}");
+        }
+    }
     assert_one_line_error(
         &roadsim(&[
             "optimize",

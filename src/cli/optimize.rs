@@ -116,10 +116,18 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         let x: Vec<f64> = study.pareto.iter().map(|p| p.travel_limit).collect();
         let y: Vec<f64> = study.pareto.iter().map(|p| p.index).collect();
         let t: Vec<f64> = study.pareto.iter().map(|p| p.travel).collect();
+        let v: Vec<f64> = study.pareto.iter().map(|p| p.max_violation).collect();
+        let f: Vec<f64> = study
+            .pareto
+            .iter()
+            .map(|p| if p.feasible { 1.0 } else { 0.0 })
+            .collect();
         let cols = [
             ("travel_limit", x.as_slice()),
             ("a_w", y.as_slice()),
             ("travel", t.as_slice()),
+            ("max_violation", v.as_slice()),
+            ("feasible", f.as_slice()),
         ];
         out.add_table("pareto.csv", &cols)?;
         out.add_table("pareto.parquet", &cols)?;
