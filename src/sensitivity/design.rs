@@ -808,7 +808,18 @@ fn sqp_loop<M: DesignModel + ?Sized>(
             progress.advance(1);
             continue;
         };
-        let kkt = kkt_residual(&st.x.z, &st.d.gf, &lin.c, &lin.a, &lambda);
+        let mut kkt = kkt_residual(&st.x.z, &st.d.gf, &lin.c, &lin.a, &lambda);
+        let mut lambda = lambda;
+        // Where the trust region binds, the QP multipliers carry its multipliers too: the
+        // first-order test also tries those of the QP over the whole box.
+        if st.radius < 1.0 && kkt > settings.tolerance {
+            if let Some((lam_full, kkt_full)) = full_box_multipliers(st, &lin) {
+                if kkt_full < kkt {
+                    kkt = kkt_full;
+                    lambda = lam_full;
+                }
+            }
+        }
         if kkt <= settings.tolerance && violation <= settings.feasibility {
             return Ok((DesignStatus::Converged, iterations, lin, lambda, kkt));
         }
@@ -962,7 +973,7 @@ fn full_box_multipliers(st: &State, lin: &Linear) -> Option<(Vec<f64>, f64)> {
 }
 
 /// Model evaluations of the noise estimate.
-const NOISE_POINTS: usize = 7;
+const NOISE_POINTS: usize = 15;
 
 /// Spacing of the noise estimate's points (unit-box scale).
 const NOISE_SPACING: f64 = 1e-5;
