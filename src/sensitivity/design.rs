@@ -748,7 +748,7 @@ pub fn optimize<M: DesignModel + ?Sized>(
         mu: 1.0,
         radius: settings.trust_radius,
         carry: Vec::new(),
-        evaluations: 2 + NOISE_POINTS + 2 * n,
+        evaluations: 2 + 2 * NOISE_POINTS + 2 * n,
     };
     progress.start("design optimisation (SQP)", settings.max_iterations as u64);
     let (status, iterations, lin, lambda, kkt) = sqp_loop(&prob, &mut st, settings, progress)?;
@@ -972,7 +972,7 @@ fn full_box_multipliers(st: &State, lin: &Linear) -> Option<(Vec<f64>, f64)> {
     Some((s.lambda, kkt))
 }
 
-/// Model evaluations of the noise estimate.
+/// Points per spacing of the noise estimate (2 × this model evaluations).
 const NOISE_POINTS: usize = 15;
 
 /// Spacing of the noise estimate's points (unit-box scale).
@@ -999,49 +999,63 @@ impl<M: DesignModel + ?Sized> Scaled<'_, M> {
     /// (2011, "Estimating computational noise"): the objective and every constraint at
     /// [`NOISE_POINTS`] equally spaced points along a diagonal from `x` (into the box), and
     /// from their k-th differences Δᵏ the level σ_k = (γ_k · mean (Δᵏ)²)^½ with
-    /// γ_k = (k!)²/(2k)!; per response the mean of σ_k for k = 4…6 (for a smooth function
-    /// at this spacing they are at rounding level, for noise they settle at its standard
-    /// deviation), the largest over the responses. f is J/J(p0) and g relative to the limit, so the estimate
-    /// is relative.
+    /// γ_k = (k!)²/(2k)!, averaged over k = 4…6 ([`difference_noise`]). This is done at two
+    /// spacings, δ and 4δ: noise gives about the same level at both, while the smooth part
+    /// of a strongly curved response grows like the spacing to the k-th power. A response
+    /// counts as noisy when the two levels agree within a factor [`NOISE_RATIO`] (its noise
+    /// is then the level at 4δ, which sees more of sparse jumps), else as smooth (no
+    /// noise). The largest over the responses; f is J/J(p0) and g relative to the limit,
+    /// so the estimate is relative.
     fn noise(&self, x: &Point) -> Result<f64, SensitivityError> {
+        let reach = 4.0 * NOISE_SPACING * NOISE_POINTS as f64;
         let dir: Vec<f64> =
             x.z.iter()
                 .enumerate()
                 .map(|(i, &z)| {
                     let s = if i % 2 == 0 { 1.0 } else { -1.0 };
                     // Into the box.
-                    if (z + s * NOISE_SPACING * NOISE_POINTS as f64) > 1.0
-                        || (z + s * NOISE_SPACING * NOISE_POINTS as f64) < 0.0
-                    {
+                    if z + s * reach > 1.0 || z + s * reach < 0.0 {
                         -s
                     } else {
                         s
                     }
                 })
                 .collect();
-        let rest: Vec<Point> = (1..=NOISE_POINTS)
-            .into_par_iter()
-            .map(|k| {
+        let steps: Vec<f64> = (1..=NOISE_POINTS)
+            .flat_map(|k| [k as f64, 4.0 * k as f64])
+            .collect();
+        let rest: Vec<Point> = steps
+            .par_iter()
+            .map(|&k| {
                 let z: Vec<f64> =
                     x.z.iter()
                         .zip(&dir)
-                        .map(|(z, d)| (z + d * NOISE_SPACING * k as f64).clamp(0.0, 1.0))
+                        .map(|(z, d)| (z + d * NOISE_SPACING * k).clamp(0.0, 1.0))
                         .collect();
                 self.eval(&z)
             })
             .collect::<Result<_, _>>()?;
-        let points: Vec<&Point> = std::iter::once(x).chain(&rest).collect();
+        let fine: Vec<&Point> = std::iter::once(x).chain(rest.iter().step_by(2)).collect();
+        let coarse: Vec<&Point> = std::iter::once(x)
+            .chain(rest.iter().skip(1).step_by(2))
+            .collect();
+        let value = |p: &Point, c: usize| if c == 0 { p.f } else { p.g[c - 1] };
         let mut worst = 0.0_f64;
         for c in 0..=x.g.len() {
-            let seq: Vec<f64> = points
-                .iter()
-                .map(|p| if c == 0 { p.f } else { p.g[c - 1] })
-                .collect();
-            worst = worst.max(difference_noise(&seq));
+            let a: Vec<f64> = fine.iter().map(|p| value(p, c)).collect();
+            let b: Vec<f64> = coarse.iter().map(|p| value(p, c)).collect();
+            let (na, nb) = (difference_noise(&a), difference_noise(&b));
+            if nb <= NOISE_RATIO * na {
+                worst = worst.max(nb);
+            }
         }
         Ok(worst)
     }
 }
+
+/// Largest ratio of the noise levels at spacings 4δ and δ for a response to count as noisy
+/// (smooth: ≥ 4⁴ = 256).
+const NOISE_RATIO: f64 = 16.0;
 
 /// The noise level of an equally spaced sequence (see [`Scaled::noise`]).
 fn difference_noise(seq: &[f64]) -> f64 {
@@ -1573,5 +1587,43 @@ mod tests {
             (p[0] - 1.5).abs() < 1e-3 && (p[1] - 0.5).abs() < 1e-3,
             "{p:?}"
         );
+    }
+
+    /// A smooth but strongly curved response (a fast sine, whose differences at the
+    /// estimate's spacings are far above rounding) is not mistaken for noise: the
+    /// two-spacing test classes it smooth, the step stays small, the run converges.
+    #[test]
+    fn curved_smooth_model_is_not_noise() {
+        struct Wavy(Vec<String>, Vec<String>);
+        impl DesignModel for Wavy {
+            fn names(&self) -> &[String] {
+                &self.0
+            }
+            fn corners(&self) -> &[String] {
+                &self.1
+            }
+            fn respond(&self, p: &[f64]) -> Result<DesignResponse, SensitivityError> {
+                let (x, y) = (p[0], p[1]);
+                Ok(DesignResponse {
+                    index: 1.0 + (x - 2.0).powi(2) + (y - 1.0).powi(2) + 1e-3 * (300.0 * x).sin(),
+                    travel_peak: vec![x + y],
+                    travel_rms: vec![0.5 * (x + y)],
+                    tire_load_ratio: vec![],
+                    travel_samples: Vec::new(),
+                })
+            }
+        }
+        let m = Wavy(vec!["x".into(), "y".into()], vec!["c".into()]);
+        let bounds = Bounds::new(&m.0, vec![0.0, 0.0], vec![3.0, 3.0]).unwrap();
+        let limits = DesignLimits {
+            travel: 2.0,
+            measure: TravelMeasure::Peak,
+            tire_load_fraction: 1.0,
+        };
+        let settings = SqpSettings::default();
+        let r = optimize(&m, &[1.2, 0.6], &bounds, &limits, &settings, &NoProgress).unwrap();
+        assert!(r.noise < 1e-12, "{r:?}");
+        assert!(r.fd_step < 1e-4, "{r:?}");
+        assert_eq!(r.status, DesignStatus::Converged, "{r:?}");
     }
 }
