@@ -1184,7 +1184,11 @@ fn terrain_design(ctx: &Context) -> roadsim::Result<StepOutput> {
          terrain section; with the usual limit of 0.3 the optimiser finds no feasible design \
          (`roadsim optimize --tire-load-fraction 0.3` reports \"infeasible\"), so the demo \
          uses {}.) a_w {} → {} m/s² \
-         ({:+.1} %), status {} after {} iterations ({} traverses); active constraints: {}. \
+         ({:+.1} %), status {} after {} iterations ({} traverses; \"noise_limited\": \
+         feasible, and first-order optimal down to the noise floor of the terrain model, \
+         whose results move in steps of about 2e-5 relative as a parameter changes because \
+         the fixed-step integration crosses each touchdown's damping-force jump); active \
+         constraints: {}. \
          optimized_vehicle_terrain.toml holds the optimum.",
         res.parameters.len(),
         num(1e3 * d.travel_limit),
@@ -1266,8 +1270,9 @@ fn comfort_design(ctx: &Context) -> roadsim::Result<StepOutput> {
          subject to suspension working space — peak deflection at every corner ≤ {} mm, the \
          identified design's own travel — by SQP steps solved with clarabel. a_w {} → {} m/s² \
          ({:+.1} %), status {} after {} iterations ({} model runs; statuses as the solver \
-         reports them — \"infeasible\" marks a best compromise that exceeds a limit by more \
-         than the 0.01 % feasibility tolerance); active constraints: {}. \
+         reports them — \"converged\": constraints within 1e-6 of their limits and the KKT \
+         residual under 1e-6; \"infeasible\" marks a best compromise that exceeds a limit \
+         by more than that feasibility tolerance); active constraints: {}. \
          Road holding (r.m.s. dynamic tire load) needs the tires and is constrained only on \
          the terrain path (`roadsim optimize --profile …`); rig mode has the spindles bolted \
          to the actuators. Pareto front (travel limit → optimal a_w, status): {}. \
