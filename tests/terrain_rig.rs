@@ -65,6 +65,59 @@ fn drive_iteration_converges_on_a_rough_road_target_m656() {
     check_convergence(&vehicle("m656.toml"), 12.0);
 }
 
+/// A specimen with progressive springs, bump stops and asymmetric dampers: the rig plays it
+/// through its non-linear path, the bump stops engage during the achieved run, and the drive
+/// iteration (on an FRF estimated from a random drive, i.e. a linearisation) still converges.
+#[test]
+fn drive_iteration_converges_on_a_non_linear_specimen() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/rig_plant_nonlinear.toml"),
+    )
+    .unwrap();
+    let v: VehicleFile = toml::from_str(&text).unwrap();
+    let plant = RigPlant::new(&v, &ActuatorParams::default(), 500.0).unwrap();
+    assert!(plant.is_nonlinear());
+    let target = field_target(
+        &v,
+        &FieldTargetSettings {
+            duration: 20.0,
+            ..FieldTargetSettings::default()
+        },
+    )
+    .unwrap();
+    // The criterion: under 5 % error with correlation ≥ 0.99 at every corner.
+    let settings = IterationSettings {
+        tolerance: 0.05,
+        ..IterationSettings::default()
+    };
+    let res = iterate(&plant, &target.acceleration, &settings).unwrap();
+    assert_eq!(res.status, IterationStatus::Converged, "{:?}", res.history);
+    let best = &res.history[res.best];
+    assert!(best.rms_error < 0.05, "rms error {}", best.rms_error);
+    assert!(best.corner_correlation.iter().all(|r| *r >= 0.99));
+    // Pushed on to the default 1 % tolerance, the error keeps falling and levels off near
+    // 1.7 %: the harmonics the bump stops generate lie where the regularised inverse of the
+    // linearised FRF does not reach (the linear specimen gets below 1 %).
+    let long = iterate(&plant, &target.acceleration, &IterationSettings::default()).unwrap();
+    let errs: Vec<f64> = long.history.iter().map(|h| h.rms_error).collect();
+    assert!(errs.windows(2).all(|w| w[1] < w[0]), "{errs:?}");
+    assert!(*errs.last().unwrap() < 0.02, "{errs:?}");
+    let body = |n: &str| &res.response.body.iter().find(|(m, _)| m == n).unwrap().1;
+    let (b, p, r) = (body("bounce"), body("pitch"), body("roll"));
+    let mut engaged = 0;
+    for (i, c) in v.corners.iter().enumerate() {
+        let (lx, ly) = (c.x - v.body.cg_x, c.y - v.body.cg_y);
+        let clearance = c.bumpstop_clearance.unwrap();
+        let deepest = (0..b.len())
+            .map(|k| b[k] - lx * p[k] + ly * r[k] - res.response.displacement[i][k])
+            .fold(f64::INFINITY, f64::min);
+        if deepest < -clearance {
+            engaged += 1;
+        }
+    }
+    assert!(engaged >= 1, "no bump stop engaged");
+}
+
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     let p = dir.join(name);
     std::fs::write(&p, text).unwrap();

@@ -11,7 +11,8 @@ use super::terrain::load_vehicle;
 /// Options of `roadsim rig`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Vehicle file (TOML, CONTRACT.md §1; linear corners).
+    /// Vehicle file (TOML, CONTRACT.md §1; non-linear corner keys are simulated, and the
+    /// drive iteration corrects for them).
     #[arg(long)]
     pub vehicle: PathBuf,
     /// Target (CSV or Parquet): t and a_<corner> (m/s²) for every corner.

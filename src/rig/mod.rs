@@ -37,9 +37,6 @@ pub enum RigError {
     /// A vehicle the rig model cannot carry.
     #[error("rig vehicle: {0}")]
     Vehicle(String),
-    /// The rig plant is linear: corners with non-linear keys are not supported.
-    #[error("rig vehicle: corner {0} has non-linear keys (spring_cubic, bumpstop_rate, damper_rebound); the rig model needs linear corners")]
-    NonLinearCorner(String),
     /// The terrain path (used to synthesise targets) failed.
     #[error(transparent)]
     Terrain(#[from] crate::vehicle::terrain::TerrainError),

@@ -10,7 +10,25 @@
 //! With linear corners the whole plant is linear time-invariant,
 //! state `[q (n), x (n), ẋ (n), p (n), bounce, pitch, roll, their rates]` and input the drive
 //! `d` (one per actuator, m); it is simulated with the exact cubic-hold discretisation
-//! [`crate::signal::lti::CubicHold`]. Corners with non-linear keys are rejected.
+//! [`crate::signal::lti::CubicHold`].
+//!
+//! # Non-linear corners
+//! A real specimen is not linear, and that is why rigs iterate their drives. Corners with the
+//! non-linear keys of the vehicle file (progressive spring, bump stop, asymmetric damper) add
+//! the force `f_i(δ_i, δ̇_i)` of [`crate::vehicle::nonlinear::extra_force`] at extension
+//! `δ_i = z_i − x_i` (body point minus piston, m): `+f_i` on the body, `−f_i` on the piston.
+//! It enters as an extra input `ẋ = A x + B d + G f` integrated with the same exact
+//! exponential integrator as the vehicle model's non-linear path: the drive through the
+//! cubic hold and `f` linear in time over each step
+//! (`x[k+1] = x_lin[k+1] + P₀ f[k] + P₁ f[k+1]`, [`crate::signal::lti::first_order_hold`]),
+//! with `f[k+1]` from a predictor and two corrector passes. When every non-linear force is
+//! zero (e.g. a bump stop that is never reached) the result is bit-for-bit the linear plant's
+//! (test `inactive_non_linear_keys_reproduce_the_linear_plant_exactly`). Against SciPy DOP853
+//! on the M151 with all three non-linearities engaged (`tests/reference/rig_plant_nonlinear.py`,
+//! bump stops penetrated by 2–7 mm) the relative r.m.s. error is, at 500 Hz, 1.1e-3 to 2.5e-3
+//! on the spindle accelerations and 1.0e-4 to 2.8e-4 on the body channels; at 1 kHz 6.3e-4 and
+//! 6.3e-5 at worst — second order, as the linear-in-time force predicts (the linear plant is
+//! off by 4e-2 or more on the same record). Test `non_linear_rig_matches_scipy_reference`.
 //!
 //! Every output (spindle acceleration, body channels, actuator force) is a linear function of
 //! the state (no direct feed-through: the drive acts through the valve). Stroke, velocity and
@@ -22,8 +40,9 @@ use serde::Serialize;
 
 use super::actuator::ActuatorParams;
 use super::RigError;
-use crate::signal::lti::CubicHold;
-use crate::vehicle::file::VehicleFile;
+use crate::signal::lti::{first_order_hold, row_major, CubicHold, CubicStepper};
+use crate::vehicle::file::{Corner, VehicleFile};
+use crate::vehicle::nonlinear::{corner_is_linear, extra_force};
 use crate::vehicle::tire::{static_sprung_loads, GRAVITY};
 
 /// Which actuator limit was exceeded.
@@ -83,10 +102,40 @@ pub struct RigPlant {
     body_rows: DMatrix<f64>,
     body_names: Vec<String>,
     static_force: Vec<f64>,
+    /// The non-linear corner forces, when any corner has active non-linear keys.
+    nonlinear: Option<NonLinear>,
+}
+
+/// The non-linear corner forces of the plant (module docs).
+#[derive(Debug, Clone)]
+struct NonLinear {
+    corners: Vec<Corner>,
+    /// Per corner: the rows of `[b, θ, φ]` giving the body point's height, `[1, −X, Y]`.
+    lever: Vec<[f64; 3]>,
+    /// First-order-hold weights of `f[k]` and `f[k+1]`, row-major n × corners.
+    p0: Vec<f64>,
+    p1: Vec<f64>,
+    /// Contributions of `f` to the spindle accelerations (corners × corners) and the body
+    /// channels (rows × corners), row-major.
+    acc_f: Vec<f64>,
+    body_f: Vec<f64>,
+}
+
+impl NonLinear {
+    /// The non-linear forces `f` at state `x` (layout of [`RigPlant`]) into `out`.
+    fn forces(&self, x: &[f64], out: &mut [f64]) {
+        let m = self.corners.len();
+        let ib = 4 * m;
+        for (i, (c, l)) in self.corners.iter().zip(&self.lever).enumerate() {
+            let z = l[0] * x[ib] + l[1] * x[ib + 1] + l[2] * x[ib + 2];
+            let zd = l[0] * x[ib + 3] + l[1] * x[ib + 4] + l[2] * x[ib + 5];
+            out[i] = extra_force(c, z - x[m + i], zd - x[2 * m + i]);
+        }
+    }
 }
 
 impl RigPlant {
-    /// The rig carrying `vehicle` (linear corners only), sampled at `rate` Hz.
+    /// The rig carrying `vehicle`, sampled at `rate` Hz.
     pub fn new(
         vehicle: &VehicleFile,
         actuator: &ActuatorParams,
@@ -118,12 +167,6 @@ impl RigPlant {
             ));
         }
         for c in &vehicle.corners {
-            let nonlinear = c.spring_cubic.is_some_and(|v| v != 0.0)
-                || c.bumpstop_rate.is_some_and(|v| v != 0.0)
-                || c.damper_rebound.is_some_and(|v| v != c.damper);
-            if nonlinear {
-                return Err(RigError::NonLinearCorner(c.name.clone()));
-            }
             for (key, v) in [
                 ("spring", c.spring),
                 ("damper", c.damper),
@@ -185,6 +228,17 @@ impl RigPlant {
             a[(ib + r, ib + 3 + r)] = 1.0;
         }
         let sys = CubicHold::new(&a, &b, None, 1.0 / rate)?;
+        // Where a non-linear corner force f_i enters: +f_i on the body, −f_i on the piston.
+        let mut gf = DMatrix::<f64>::zeros(n, m);
+        let mut lever = Vec::with_capacity(m);
+        for (i, c) in vehicle.corners.iter().enumerate() {
+            let (lx, ly) = (c.x - body.cg_x, c.y - body.cg_y);
+            gf[(iv + i, i)] = -1.0 / (actuator.moving_mass + c.unsprung_mass);
+            for (r, l) in [1.0, -lx, ly].iter().enumerate() {
+                gf[(ib + 3 + r, i)] = l / inertia[r];
+            }
+            lever.push([1.0, -lx, ly]);
+        }
         // Output rows.
         let mut acc_rows = DMatrix::zeros(m, n);
         for i in 0..m {
@@ -201,9 +255,11 @@ impl RigPlant {
                 .iter()
                 .map(|s| s.to_string()),
         );
+        let mut body_f = DMatrix::zeros(6 + 2 * ns, m);
         for r in 0..3 {
             body_rows[(r, ib + r)] = 1.0;
             body_rows.row_mut(3 + r).copy_from(&a.row(ib + 3 + r));
+            body_f.row_mut(3 + r).copy_from(&gf.row(ib + 3 + r));
         }
         for (j, s) in vehicle.sensors.iter().enumerate() {
             let (lx, ly) = (s.x - body.cg_x, s.y - body.cg_y);
@@ -212,6 +268,8 @@ impl RigPlant {
             body_rows[(6 + 2 * j, ib + 2)] = ly;
             let acc = a.row(ib + 3) - a.row(ib + 4) * lx + a.row(ib + 5) * ly;
             body_rows.row_mut(6 + 2 * j + 1).copy_from(&acc);
+            let acc_f = gf.row(ib + 3) - gf.row(ib + 4) * lx + gf.row(ib + 5) * ly;
+            body_f.row_mut(6 + 2 * j + 1).copy_from(&acc_f);
             body_names.push(format!("{}_z", s.name));
             body_names.push(format!("{}_az", s.name));
         }
@@ -221,6 +279,23 @@ impl RigPlant {
             .zip(&loads)
             .map(|(c, w)| w + (c.unsprung_mass + actuator.moving_mass) * GRAVITY)
             .collect();
+        let nonlinear = if vehicle.corners.iter().all(corner_is_linear) {
+            None
+        } else {
+            let (p0, p1) = first_order_hold(&a, &gf, 1.0 / rate)?;
+            let mut acc_f = DMatrix::zeros(m, m);
+            for i in 0..m {
+                acc_f.row_mut(i).copy_from(&gf.row(iv + i));
+            }
+            Some(NonLinear {
+                corners: vehicle.corners.clone(),
+                lever,
+                p0: row_major(&p0),
+                p1: row_major(&p1),
+                acc_f: row_major(&acc_f),
+                body_f: row_major(&body_f),
+            })
+        };
         Ok(Self {
             names: vehicle.corners.iter().map(|c| c.name.clone()).collect(),
             actuator: *actuator,
@@ -230,6 +305,7 @@ impl RigPlant {
             body_rows,
             body_names,
             static_force,
+            nonlinear,
         })
     }
 
@@ -261,6 +337,11 @@ impl RigPlant {
     /// Static force each actuator carries (corner load + unsprung and moving mass), N.
     pub fn static_force(&self) -> &[f64] {
         &self.static_force
+    }
+
+    /// True when some corner has active non-linear keys (module docs).
+    pub fn is_nonlinear(&self) -> bool {
+        self.nonlinear.is_some()
     }
 
     /// Plays `drive` (one record per actuator, m, equal lengths ≥ 4) from rest and records the
@@ -297,24 +378,44 @@ impl RigPlant {
         let mut vel = vec![vec![0.0; len]; m];
         let mut force = vec![vec![0.0; len]; m];
         let mut body = vec![vec![0.0; len]; nb];
-        let acc_rows = crate::signal::lti::row_major(&self.acc_rows);
-        let body_rows = crate::signal::lti::row_major(&self.body_rows);
+        let acc_rows = row_major(&self.acc_rows);
+        let body_rows = row_major(&self.body_rows);
         let area = self.actuator.area;
         let inputs: Vec<&[f64]> = drive.iter().map(|d| d.as_slice()).collect();
         let x0 = vec![0.0; n];
-        self.sys.simulate(&x0, &inputs, |k, x| {
+        // Row j of a row-major matrix with `v.len()` columns, times v.
+        let row_dot = |mat: &[f64], j: usize, v: &[f64]| -> f64 {
+            let c = v.len();
+            mat[j * c..(j + 1) * c]
+                .iter()
+                .zip(v)
+                .map(|(a, b)| a * b)
+                .sum()
+        };
+        let mut record = |k: usize, x: &[f64], f: &[f64]| {
+            let nl = self.nonlinear.as_ref();
             for i in 0..m {
-                let row = &acc_rows[i * n..(i + 1) * n];
-                acc[i][k] = row.iter().zip(x).map(|(a, b)| a * b).sum();
+                let mut a = row_dot(&acc_rows, i, x);
+                if let Some(nl) = nl {
+                    a += row_dot(&nl.acc_f, i, f);
+                }
+                acc[i][k] = a;
                 disp[i][k] = x[m + i];
                 vel[i][k] = x[2 * m + i];
                 force[i][k] = area * x[3 * m + i];
             }
             for (j, ch) in body.iter_mut().enumerate() {
-                let row = &body_rows[j * n..(j + 1) * n];
-                ch[k] = row.iter().zip(x).map(|(a, b)| a * b).sum();
+                let mut v = row_dot(&body_rows, j, x);
+                if let Some(nl) = nl {
+                    v += row_dot(&nl.body_f, j, f);
+                }
+                ch[k] = v;
             }
-        })?;
+        };
+        match &self.nonlinear {
+            None => self.sys.simulate(&x0, &inputs, |k, x| record(k, x, &[]))?,
+            Some(nl) => play_nonlinear(&self.sys.stepper(), nl, n, &x0, &inputs, &mut record),
+        }
         let mut limits = Vec::new();
         let t = |k: usize| k as f64 / self.rate;
         for i in 0..m {
@@ -364,6 +465,46 @@ impl RigPlant {
             body: self.body_names.iter().cloned().zip(body).collect(),
             limits,
         })
+    }
+}
+
+/// The non-linear plant's recursion (module docs): the cubic-hold step of the drive plus the
+/// first-order hold of the corner forces, predictor and two corrector passes. Calls
+/// `record(k, x, f)` with the state and forces at every sample. Allocation-free per sample.
+fn play_nonlinear(
+    stepper: &CubicStepper,
+    nl: &NonLinear,
+    n: usize,
+    x0: &[f64],
+    inputs: &[&[f64]],
+    record: &mut impl FnMut(usize, &[f64], &[f64]),
+) {
+    let m = nl.corners.len();
+    let len = inputs.first().map_or(0, |c| c.len());
+    let mut x = x0.to_vec();
+    let mut xl = vec![0.0; n];
+    let mut fk = vec![0.0; m];
+    let mut f1 = vec![0.0; m];
+    nl.forces(&x, &mut fk);
+    for k in 0..len {
+        record(k, &x, &fk);
+        if k + 1 == len {
+            break;
+        }
+        stepper.step(k, inputs, &x, &mut xl);
+        f1.copy_from_slice(&fk);
+        for _ in 0..3 {
+            for (r, xr) in x.iter_mut().enumerate() {
+                let (r0, r1) = (&nl.p0[r * m..(r + 1) * m], &nl.p1[r * m..(r + 1) * m]);
+                let mut acc = xl[r];
+                for c in 0..m {
+                    acc += r0[c] * fk[c] + r1[c] * f1[c];
+                }
+                *xr = acc;
+            }
+            nl.forces(&x, &mut f1);
+        }
+        std::mem::swap(&mut fk, &mut f1);
     }
 }
 
@@ -424,18 +565,22 @@ mod tests {
             .any(|h| h.corner == "fr" && h.limit == LimitKind::Stroke));
     }
 
-    /// The committed SciPy solution (tests/reference/terrain_rig_plant.py: DOP853,
-    /// rtol 1e-10) of the same rig equations for analytic drives, sampled at 500 Hz.
-    #[test]
-    fn rig_plant_matches_scipy_reference() {
-        let text = include_str!("../../tests/data/terrain_rig_plant.csv");
+    /// Column accessor of a committed numeric CSV (header skipped).
+    fn csv_columns(text: &str) -> impl Fn(usize) -> Vec<f64> {
         let rows: Vec<Vec<f64>> = text
             .lines()
             .skip(1)
             .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
             .collect();
-        let col = |c: usize| rows.iter().map(|r| r[c]).collect::<Vec<f64>>();
-        let drive: Vec<Vec<f64>> = (1..5).map(col).collect();
+        move |c: usize| rows.iter().map(|r| r[c]).collect()
+    }
+
+    /// The committed SciPy solution (tests/reference/terrain_rig_plant.py: DOP853,
+    /// rtol 1e-10) of the same rig equations for analytic drives, sampled at 500 Hz.
+    #[test]
+    fn rig_plant_matches_scipy_reference() {
+        let col = csv_columns(include_str!("../../tests/data/terrain_rig_plant.csv"));
+        let drive: Vec<Vec<f64>> = (1..5).map(&col).collect();
         let plant = RigPlant::new(&m151(), &ActuatorParams::default(), 500.0).unwrap();
         let r = plant.play(&drive).unwrap();
         let rel = |a: &[f64], b: &[f64]| {
@@ -454,11 +599,88 @@ mod tests {
         }
     }
 
+    /// Non-linear keys whose forces stay zero (a bump stop far beyond the travel) take the
+    /// non-linear path and must give the linear plant's response bit for bit.
     #[test]
-    fn non_linear_corners_are_rejected() {
+    fn inactive_non_linear_keys_reproduce_the_linear_plant_exactly() {
+        let lin = m151();
         let mut v = m151();
-        v.corners[2].spring_cubic = Some(1e6);
-        let e = RigPlant::new(&v, &ActuatorParams::default(), 500.0).unwrap_err();
-        assert!(e.to_string().contains("rl"));
+        for c in &mut v.corners {
+            c.bumpstop_rate = Some(1e6);
+            c.bumpstop_clearance = Some(1.0);
+        }
+        let act = ActuatorParams::default();
+        let (pl, pn) = (
+            RigPlant::new(&lin, &act, 500.0).unwrap(),
+            RigPlant::new(&v, &act, 500.0).unwrap(),
+        );
+        assert!(!pl.is_nonlinear() && pn.is_nonlinear());
+        let drive: Vec<Vec<f64>> = (0..4)
+            .map(|i| {
+                (0..1500)
+                    .map(|k| 0.01 * (0.03 * k as f64 + i as f64).sin())
+                    .collect()
+            })
+            .collect();
+        let (a, b) = (pl.play(&drive).unwrap(), pn.play(&drive).unwrap());
+        assert_eq!(a, b);
+    }
+
+    /// Relative r.m.s. errors of the non-linear and of the linear plant against a committed
+    /// SciPy solution at `rate`: (worst spindle acceleration, worst body channel, best
+    /// linear-plant channel).
+    fn non_linear_errors(text: &str, rate: f64) -> (f64, f64, f64) {
+        let col = csv_columns(text);
+        let drive: Vec<Vec<f64>> = (1..5).map(&col).collect();
+        let v: VehicleFile =
+            toml::from_str(include_str!("../../tests/data/rig_plant_nonlinear.toml")).unwrap();
+        let plant = RigPlant::new(&v, &ActuatorParams::default(), rate).unwrap();
+        assert!(plant.is_nonlinear());
+        let lin = RigPlant::new(&m151(), &ActuatorParams::default(), rate).unwrap();
+        let (r, rl) = (plant.play(&drive).unwrap(), lin.play(&drive).unwrap());
+        let rel = |a: &[f64], b: &[f64]| {
+            let e: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum();
+            let n: f64 = b.iter().map(|y| y * y).sum();
+            (e / n).sqrt()
+        };
+        let body =
+            |r: &RigResponse, n: &str| r.body.iter().find(|(m, _)| m == n).unwrap().1.clone();
+        let (mut spindle, mut bodyw, mut linear_best) = (0.0_f64, 0.0_f64, f64::INFINITY);
+        for i in 0..4 {
+            spindle = spindle.max(rel(&r.acceleration[i], &col(5 + i)));
+            linear_best = linear_best.min(rel(&rl.acceleration[i], &col(5 + i)));
+        }
+        for (name, c) in [("bounce", 9), ("pitch", 10), ("roll", 11), ("seat_az", 12)] {
+            bodyw = bodyw.max(rel(&body(&r, name), &col(c)));
+            linear_best = linear_best.min(rel(&body(&rl, name), &col(c)));
+        }
+        (spindle, bodyw, linear_best)
+    }
+
+    /// The committed SciPy solutions (tests/reference/rig_plant_nonlinear.py: DOP853,
+    /// rtol 1e-10, max step 0.2 ms) of the rig equations with progressive springs, engaged
+    /// bump stops and asymmetric dampers, for analytic drives sampled at 500 Hz and 1 kHz.
+    /// The scheme is second order (the forces are held linear over a step), so the error
+    /// falls about fourfold from 500 Hz to 1 kHz.
+    #[test]
+    fn non_linear_rig_matches_scipy_reference() {
+        let (s5, b5, l5) = non_linear_errors(
+            include_str!("../../tests/data/rig_plant_nonlinear.csv"),
+            500.0,
+        );
+        let (s1, b1, l1) = non_linear_errors(
+            include_str!("../../tests/data/rig_plant_nonlinear_1k.csv"),
+            1000.0,
+        );
+        eprintln!(
+            "non-linear rig vs SciPy, relative r.m.s.: 500 Hz spindle {s5:.2e} body {b5:.2e} \
+             (linear plant {l5:.2e}); 1 kHz spindle {s1:.2e} body {b1:.2e} (linear {l1:.2e})"
+        );
+        assert!(s5 < 3e-3 && b5 < 3.5e-4, "500 Hz: {s5} {b5}");
+        assert!(s1 < 8e-4 && b1 < 8e-5, "1 kHz: {s1} {b1}");
+        // Second order: halving the step cuts the error at least threefold.
+        assert!(s1 < s5 / 3.0 && b1 < b5 / 3.0);
+        // The reference is genuinely non-linear: the linear plant misses it widely.
+        assert!(l5 > 10.0 * s5 && l1 > 10.0 * s1, "linear {l5} {l1}");
     }
 }

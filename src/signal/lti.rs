@@ -216,41 +216,113 @@ impl CubicHold {
                 "input channels must have equal length of at least 4 samples".into(),
             ));
         }
-        let phi = row_major(&self.phi);
-        let flat =
-            |w: &[DMatrix<f64>; 4]| -> [Vec<f64>; 4] { std::array::from_fn(|i| row_major(&w[i])) };
-        let (wi, wf, wl) = (flat(&self.interior), flat(&self.first), flat(&self.last));
+        let stepper = self.stepper();
         let mut x = x0.to_vec();
         let mut next = vec![0.0; n];
         visit(0, &x);
         for k in 0..len - 1 {
-            let (w, o): (&[Vec<f64>; 4], [isize; 4]) = if k == 0 {
-                (&wf, [0, 1, 2, 3])
-            } else if k + 2 >= len {
-                (&wl, [-2, -1, 0, 1])
-            } else {
-                (&wi, [-1, 0, 1, 2])
-            };
-            for r in 0..n {
-                let mut acc = 0.0;
-                let prow = &phi[r * n..(r + 1) * n];
-                for c in 0..n {
-                    acc += prow[c] * x[c];
-                }
-                for (tap, wt) in w.iter().enumerate() {
-                    let idx = (k as isize + o[tap]) as usize;
-                    let wrow = &wt[r * m..(r + 1) * m];
-                    for (c, ch) in inputs.iter().enumerate() {
-                        acc += wrow[c] * ch[idx];
-                    }
-                }
-                next[r] = acc;
-            }
+            stepper.step(k, inputs, &x, &mut next);
             std::mem::swap(&mut x, &mut next);
             visit(k + 1, &x);
         }
         Ok(())
     }
+
+    /// The row-major, allocation-free stepper of this discretisation.
+    pub fn stepper(&self) -> CubicStepper {
+        let flat =
+            |w: &[DMatrix<f64>; 4]| -> [Vec<f64>; 4] { std::array::from_fn(|i| row_major(&w[i])) };
+        CubicStepper {
+            n: self.n,
+            m: self.m,
+            phi: row_major(&self.phi),
+            weights: [flat(&self.first), flat(&self.interior), flat(&self.last)],
+        }
+    }
+}
+
+/// One-interval stepping of a [`CubicHold`] with row-major matrices: what
+/// [`CubicHold::simulate`] runs, exposed for loops that add their own forcing (e.g. the
+/// non-linear corner forces of the rig plant).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CubicStepper {
+    n: usize,
+    m: usize,
+    phi: Vec<f64>,
+    /// First, interior and last interval weights, each tap row-major n × m.
+    weights: [[Vec<f64>; 4]; 3],
+}
+
+impl CubicStepper {
+    /// `next = Φ x + Σ_tap W_tap u[k + o_tap]` for the interval [k, k+1] of a record of
+    /// `inputs[0].len()` (≥ 4) samples; `x` and `next` have the state dimension and
+    /// `inputs` holds one slice per input channel. Allocation-free.
+    pub fn step(&self, k: usize, inputs: &[&[f64]], x: &[f64], next: &mut [f64]) {
+        let (n, m) = (self.n, self.m);
+        let len = inputs.first().map_or(0, |c| c.len());
+        let (w, o): (&[Vec<f64>; 4], [isize; 4]) = if k == 0 {
+            (&self.weights[0], [0, 1, 2, 3])
+        } else if k + 2 >= len {
+            (&self.weights[2], [-2, -1, 0, 1])
+        } else {
+            (&self.weights[1], [-1, 0, 1, 2])
+        };
+        for r in 0..n {
+            let mut acc = 0.0;
+            let prow = &self.phi[r * n..(r + 1) * n];
+            for c in 0..n {
+                acc += prow[c] * x[c];
+            }
+            for (tap, wt) in w.iter().enumerate() {
+                let idx = (k as isize + o[tap]) as usize;
+                let wrow = &wt[r * m..(r + 1) * m];
+                for (c, ch) in inputs.iter().enumerate() {
+                    acc += wrow[c] * ch[idx];
+                }
+            }
+            next[r] = acc;
+        }
+    }
+}
+
+/// The first-order-hold input matrices of `ẋ = A x + G f(t)` at interval `h` (s) for a forcing
+/// `f` that is linear in time over each interval: `x[k+1] = Φ x[k] + P₀ f[k] + P₁ f[k+1]` with
+/// `P₀ = Γ₀ − Γ₁`, `P₁ = Γ₁`, `Γ_j = ∫₀¹ e^{A h (1−σ)} G h σʲ dσ` (Van Loan's block exponential,
+/// as in [`CubicHold::new`]). Returns `(P₀, P₁)`, each n × (columns of G).
+pub fn first_order_hold(
+    a: &DMatrix<f64>,
+    g: &DMatrix<f64>,
+    h: f64,
+) -> Result<(DMatrix<f64>, DMatrix<f64>), SignalError> {
+    let n = a.nrows();
+    let m = g.ncols();
+    if a.ncols() != n || g.nrows() != n {
+        return Err(SignalError::Invalid(
+            "state-space matrices have inconsistent shapes".into(),
+        ));
+    }
+    if !(h.is_finite() && h > 0.0) || a.iter().chain(g.iter()).any(|v| !v.is_finite()) {
+        return Err(SignalError::Invalid(
+            "first-order hold needs finite matrices and a positive interval".into(),
+        ));
+    }
+    // [x | w0 (m) | w1 (m)]: exp gives ∫ e^{Ah(1−σ)} G h dσ and ∫ e^{Ah(1−σ)} G h σ dσ.
+    let size = n + 2 * m;
+    let mut big = DMatrix::zeros(size, size);
+    big.view_mut((0, 0), (n, n)).copy_from(&(a * h));
+    big.view_mut((0, n), (n, m)).copy_from(&(g * h));
+    for i in 0..m {
+        big[(n + i, n + m + i)] = 1.0;
+    }
+    let ex = big.exp();
+    if ex.iter().any(|v| !v.is_finite()) {
+        return Err(SignalError::Invalid(
+            "matrix exponential overflowed (system too fast for the sample rate)".into(),
+        ));
+    }
+    let g0 = ex.view((0, n), (n, m)).into_owned();
+    let g1 = ex.view((0, n + m), (n, m)).into_owned();
+    Ok((g0 - &g1, g1))
 }
 
 /// A matrix copied into a row-major vector.
@@ -267,6 +339,32 @@ pub fn row_major(a: &DMatrix<f64>) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// ẋ = −λ x + f(t) with f linear over each interval: the hold is exact, so the recursion
+    /// reproduces the closed form x(t) = ∫₀ᵗ e^{−λ(t−s)} f(s) ds for f(t) = 1 + 3t (λ = 7/s).
+    #[test]
+    fn first_order_hold_is_exact_for_linear_forcing() {
+        let lambda = 7.0;
+        let a = DMatrix::from_element(1, 1, -lambda);
+        let g = DMatrix::from_element(1, 1, 1.0);
+        let h = 0.01;
+        let (p0, p1) = first_order_hold(&a, &g, h).unwrap();
+        let phi = (-lambda * h).exp();
+        let f = |t: f64| 1.0 + 3.0 * t;
+        // ∫₀ᵗ e^{−λ(t−s)} (α + β s) ds = (α/λ − β/λ²)(1 − e^{−λt}) + β t / λ.
+        let exact = |t: f64| {
+            (1.0 / lambda - 3.0 / (lambda * lambda)) * (1.0 - (-lambda * t).exp())
+                + 3.0 * t / lambda
+        };
+        let mut x = 0.0;
+        for k in 0..200 {
+            let t = k as f64 * h;
+            x = phi * x + p0[(0, 0)] * f(t) + p1[(0, 0)] * f(t + h);
+            let e = exact(t + h);
+            assert!((x - e).abs() <= 1e-13 * e.abs(), "{x} vs {e}");
+        }
+        assert!(first_order_hold(&a, &g, 0.0).is_err());
+    }
 
     /// Mass-spring-damper base-excited: m ẍ = -k (x - u) - c (ẋ - u̇), u = U sin ωt, from the
     /// analytic steady state plus transient (solved in closed form for zero initial state).

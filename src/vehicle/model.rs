@@ -577,6 +577,24 @@ pub(crate) fn fma_available() -> bool {
     }
 }
 
+/// The index of the first NaN or infinite value of `v`, scanning branch-free blocks (the
+/// early-exit `position` does not vectorise and cost a tenth of a simulation).
+pub(crate) fn first_non_finite(v: &[f64]) -> Option<usize> {
+    const EXP: u64 = 0x7ff0_0000_0000_0000;
+    for (b, block) in v.chunks(256).enumerate() {
+        let bad = block
+            .iter()
+            .fold(false, |acc, x| acc | (x.to_bits() & EXP == EXP));
+        if bad {
+            return block
+                .iter()
+                .position(|x| !x.is_finite())
+                .map(|i| b * 256 + i);
+        }
+    }
+    None
+}
+
 /// The consecutive `N`-element arrays of `m` (a trailing remainder is ignored).
 #[inline(always)]
 fn arrays<const N: usize>(m: &[f64]) -> impl Iterator<Item = &[f64; N]> {
@@ -606,6 +624,65 @@ fn acc6x6<const FMA: bool>(acc: [f64; 6], m: &[f64], x: &[f64; 6]) -> [f64; 6] {
         }
     }
     std::array::from_fn(|r| a0[r] + a1[r])
+}
+
+/// The state recursion over a chunk: for `i < steps` stores `x` into `xr[·][i]` and steps
+/// `x ← w_i + Φ x` (`w_i = wr[·][i]`, `phi` column-major 6 × 6); when `steps` is one short
+/// of the rows' length the final state is stored too. Same arithmetic as [`acc6x6`] (so the
+/// per-sample paths agree bit for bit), written on scalars so that the state stays in
+/// registers and the row accesses need no bounds checks.
+#[inline(always)]
+fn recurse6<const FMA: bool>(
+    phi: &[f64],
+    wr: [&[f64]; 6],
+    xr: [&mut [f64]; 6],
+    steps: usize,
+    x: &mut [f64; 6],
+) {
+    let Ok(p) = <&[f64; 36]>::try_from(&phi[..36]) else {
+        return;
+    };
+    let p = *p;
+    let [x0r, x1r, x2r, x3r, x4r, x5r] = xr;
+    let cnt = x0r.len();
+    if wr.iter().any(|w| w.len() < cnt) {
+        return;
+    }
+    let steps = steps.min(cnt);
+    // Equal known lengths let the compiler drop every bounds check in the loop.
+    let (x1r, x2r, x3r, x4r, x5r) = (
+        &mut x1r[..cnt],
+        &mut x2r[..cnt],
+        &mut x3r[..cnt],
+        &mut x4r[..cnt],
+        &mut x5r[..cnt],
+    );
+    let [w0, w1, w2, w3, w4, w5] = wr.map(|w| &w[..cnt]);
+    let mut s = *x;
+    for i in 0..steps {
+        x0r[i] = s[0];
+        x1r[i] = s[1];
+        x2r[i] = s[2];
+        x3r[i] = s[3];
+        x4r[i] = s[4];
+        x5r[i] = s[5];
+        let w = [w0[i], w1[i], w2[i], w3[i], w4[i], w5[i]];
+        s = std::array::from_fn(|r| {
+            let mut a0 = madd::<FMA>(p[r], s[0], w[r]);
+            let mut a1 = madd::<FMA>(p[6 + r], s[1], 0.0);
+            a0 = madd::<FMA>(p[12 + r], s[2], a0);
+            a1 = madd::<FMA>(p[18 + r], s[3], a1);
+            a0 = madd::<FMA>(p[24 + r], s[4], a0);
+            a1 = madd::<FMA>(p[30 + r], s[5], a1);
+            a0 + a1
+        });
+    }
+    if steps < cnt {
+        for (row, v) in [x0r, x1r, x2r, x3r, x4r, x5r].into_iter().zip(s) {
+            row[steps] = v;
+        }
+    }
+    *x = s;
 }
 
 /// `acc += M z` for a column-major 3-row `m`.
@@ -922,7 +999,7 @@ impl Simulator {
                     col.len()
                 )));
             }
-            if let Some(k) = col.iter().position(|v| !v.is_finite()) {
+            if let Some(k) = first_non_finite(col) {
                 return Err(VehicleError::Input(format!(
                     "input u_{} is not finite at sample {k}",
                     c.name
@@ -1446,19 +1523,12 @@ impl BasePass<'_> {
                 let i = len - 2 - k0;
                 window_forcing::<FMA, L>(self.u, &self.wrm[2], &[], len - 4, b.wf, CHUNK, i, 1);
             }
-            // The state recursion (the only serial part).
+            // The state recursion (the only serial part): a step from every sample but the last.
             {
                 let xr = rows_mut::<6>(b.xs, st, off, cnt);
                 let wr: [&[f64]; 6] = std::array::from_fn(|r| &b.wf[r * CHUNK..r * CHUNK + cnt]);
-                for i in 0..cnt {
-                    for r in 0..6 {
-                        xr[r][i] = x[r];
-                    }
-                    if k0 + i + 1 < len {
-                        let w: [f64; 6] = std::array::from_fn(|r| wr[r][i]);
-                        x = acc6x6::<FMA>(w, self.phi, &x);
-                    }
-                }
+                let steps = if k1 == len { cnt - 1 } else { cnt };
+                recurse6::<FMA>(self.phi, wr, xr, steps, &mut x);
             }
             // Accelerations and outputs.
             let xs: &[f64] = b.xs;
@@ -1659,13 +1729,17 @@ impl GroupPass<'_> {
                             for r in 0..6 {
                                 sv[r][i] = s[r];
                             }
+                            // The second row of each block accumulates in the other order:
+                            // the trees are then not isomorphic, so the compiler keeps them
+                            // scalar (two multiply-adds of latency per step) instead of
+                            // packing them into vectors with shuffles on the serial path.
                             s = [
                                 madd::<FMA>(bl[0][1], s[1], madd::<FMA>(bl[0][0], s[0], f[0][i])),
-                                madd::<FMA>(bl[0][3], s[1], madd::<FMA>(bl[0][2], s[0], f[1][i])),
+                                madd::<FMA>(bl[0][2], s[0], madd::<FMA>(bl[0][3], s[1], f[1][i])),
                                 madd::<FMA>(bl[1][1], s[3], madd::<FMA>(bl[1][0], s[2], f[2][i])),
-                                madd::<FMA>(bl[1][3], s[3], madd::<FMA>(bl[1][2], s[2], f[3][i])),
+                                madd::<FMA>(bl[1][2], s[2], madd::<FMA>(bl[1][3], s[3], f[3][i])),
                                 madd::<FMA>(bl[2][1], s[5], madd::<FMA>(bl[2][0], s[4], f[4][i])),
-                                madd::<FMA>(bl[2][3], s[5], madd::<FMA>(bl[2][2], s[4], f[5][i])),
+                                madd::<FMA>(bl[2][2], s[4], madd::<FMA>(bl[2][3], s[5], f[5][i])),
                             ];
                         }
                     }
