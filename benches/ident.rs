@@ -2,6 +2,12 @@
 //! (18 free parameters, 60 s at 500 Hz, 3 channels), each from a start 30 % off the truth.
 //! Records are made by the crate's simulator from multisine spindle inputs plus 1 % noise.
 //! Also the M151 fit with the noise weighting and with two profile-likelihood intervals.
+//!
+//! Measured with `RAYON_NUM_THREADS=1 cargo bench --bench ident -- --quick` on an AVX2-only
+//! AMD EPYC: M151 27 ms, noise weighting 36 ms, two profiles 106 ms, M656 0.10 s (the aims
+//! are 40 ms and 150 ms). Before the normal-equation dot products were chunked into arrays
+//! (they had compiled to scalar code) and the one-thread case stopped handing every block to
+//! the rayon pool: 58 ms and 0.22 s.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::SeedableRng;

@@ -16,6 +16,11 @@
 //! 12 ms streamed block by block ([`Simulator::run_streaming`], what the fit uses) and 16 ms
 //! into a full 38 MB Jacobian buffer (its memory traffic alone is about 4 ms), against
 //! 29–39 ms before. The aims are 1 ms and 10 ms on one core.
+//!
+//! On an AVX2-only AMD EPYC (no AVX-512), `--quick`, one core: M151 1.43 ms (2.04 ms before
+//! the state recursion was rewritten to keep the state in registers), 17.1 ms with 10
+//! sensitivities into the full buffer, 18.1 ms streamed (this bench's consumer reads every
+//! value, about a fifth of it); 8 corners 1.93 ms and 22.7 ms.
 
 use std::hint::black_box;
 use std::path::Path;

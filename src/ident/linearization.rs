@@ -294,29 +294,32 @@ unsafe fn dot4_avx2(a: &[f64], b: [&[f64]; 4]) -> [f64; 4] {
     dot4_k::<true, 8>(a, b)
 }
 
+/// `L` lanes per dot product: lane `l` accumulates the products `i ≡ l (mod L)` in order, the
+/// lanes are summed in order, then the remainder. Chunked through arrays so that the lanes
+/// compile to SIMD vectors (slice indexing left them scalar).
 #[inline(always)]
 fn dot4_k<const FMA: bool, const L: usize>(a: &[f64], b: [&[f64]; 4]) -> [f64; 4] {
-    let m = a.len();
-    let b: [&[f64]; 4] = b.map(|x| &x[..m.min(x.len())]);
-    let m = b.iter().map(|x| x.len()).min().unwrap_or(0).min(m);
+    let m = b.iter().map(|x| x.len()).min().unwrap_or(0).min(a.len());
+    let (a, b) = (&a[..m], b.map(|x| &x[..m]));
     let mut acc = [[0.0f64; L]; 4];
-    let mut i = 0;
-    while i + L <= m {
-        let x = &a[i..i + L];
-        for (q, bq) in b.iter().enumerate() {
-            let y = &bq[i..i + L];
+    let lanes = |x: &[f64]| -> [f64; L] { std::array::from_fn(|l| x[l]) };
+    let [b0, b1, b2, b3] = b.map(|x| x.chunks_exact(L));
+    for ((((x, y0), y1), y2), y3) in a.chunks_exact(L).zip(b0).zip(b1).zip(b2).zip(b3) {
+        let x = lanes(x);
+        for (q, y) in [y0, y1, y2, y3].into_iter().enumerate() {
+            let y = lanes(y);
             for l in 0..L {
                 acc[q][l] = madd::<FMA>(x[l], y[l], acc[q][l]);
             }
         }
-        i += L;
     }
+    let tail = m - m % L;
     std::array::from_fn(|q| {
         let mut s = 0.0;
         for v in acc[q] {
             s += v;
         }
-        for k in i..m {
+        for k in tail..m {
             s += a[k] * b[q][k];
         }
         s

@@ -1182,7 +1182,6 @@ impl Simulator {
                     rec: &rec,
                     tq: &tq,
                 };
-                let per = 1;
                 let jobs = self
                     .gdata
                     .iter()
@@ -1200,9 +1199,7 @@ impl Simulator {
                                 GroupJob::new(gd, st, out, scratch)
                             })
                             .collect();
-                        batch
-                            .par_chunks_mut(per)
-                            .for_each(|b| ctx.run(isa, b, b0..b1));
+                        run_groups(&mut batch, |b| ctx.run(isa, b, b0..b1));
                     }
                     Jac::Stream(sink) => {
                         let mut batch: Vec<GroupJob<'_>> = jobs
@@ -1215,9 +1212,7 @@ impl Simulator {
                                 GroupJob::new(gd, st, out, scratch)
                             })
                             .collect();
-                        batch
-                            .par_chunks_mut(per)
-                            .for_each(|b| ctx.run(isa, b, b0..b1));
+                        run_groups(&mut batch, |b| ctx.run(isa, b, b0..b1));
                         drop(batch);
                         sink(&JacobianBlock {
                             start: b0,
@@ -1234,6 +1229,20 @@ impl Simulator {
             b0 = b1;
         }
         Ok(())
+    }
+}
+
+/// Runs `f` on every group job: in parallel with rayon when the current pool has more than
+/// one thread, else in order on this thread (a one-thread pool would only add a hand-off and
+/// a wake-up per block). The results do not depend on which.
+fn run_groups<F>(batch: &mut [GroupJob<'_>], f: F)
+where
+    F: Fn(&mut [GroupJob<'_>]) + Sync + Send,
+{
+    if rayon::current_num_threads() > 1 {
+        batch.par_chunks_mut(1).for_each(f);
+    } else {
+        batch.chunks_mut(1).for_each(f);
     }
 }
 
@@ -1725,22 +1734,19 @@ impl GroupPass<'_> {
                 let steps = if k1 == len { cnt - 1 } else { cnt };
                 match self.rec {
                     Recursion::Modal(bl) => {
+                        // Per 2 × 2 block [[b0, b1], [b2, b3]]: s' = f + diag ⊙ s, then
+                        // + off ⊙ (s with each pair swapped) — a pair swap within 128-bit
+                        // lanes, so the serial path is two multiply-adds and one cheap shuffle.
+                        let diag = [bl[0][0], bl[0][3], bl[1][0], bl[1][3], bl[2][0], bl[2][3]];
+                        let off = [bl[0][1], bl[0][2], bl[1][1], bl[1][2], bl[2][1], bl[2][2]];
                         for i in 0..steps {
                             for r in 0..6 {
                                 sv[r][i] = s[r];
                             }
-                            // The second row of each block accumulates in the other order:
-                            // the trees are then not isomorphic, so the compiler keeps them
-                            // scalar (two multiply-adds of latency per step) instead of
-                            // packing them into vectors with shuffles on the serial path.
-                            s = [
-                                madd::<FMA>(bl[0][1], s[1], madd::<FMA>(bl[0][0], s[0], f[0][i])),
-                                madd::<FMA>(bl[0][2], s[0], madd::<FMA>(bl[0][3], s[1], f[1][i])),
-                                madd::<FMA>(bl[1][1], s[3], madd::<FMA>(bl[1][0], s[2], f[2][i])),
-                                madd::<FMA>(bl[1][2], s[2], madd::<FMA>(bl[1][3], s[3], f[3][i])),
-                                madd::<FMA>(bl[2][1], s[5], madd::<FMA>(bl[2][0], s[4], f[4][i])),
-                                madd::<FMA>(bl[2][2], s[4], madd::<FMA>(bl[2][3], s[5], f[5][i])),
-                            ];
+                            let t: [f64; 6] =
+                                std::array::from_fn(|r| madd::<FMA>(diag[r], s[r], f[r][i]));
+                            let sw = [s[1], s[0], s[3], s[2], s[5], s[4]];
+                            s = std::array::from_fn(|r| madd::<FMA>(off[r], sw[r], t[r]));
                         }
                     }
                     Recursion::Dense(phi) => {
