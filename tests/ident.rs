@@ -857,6 +857,26 @@ fn cli_fit_bad_requests_exit_1_and_leave_no_output() {
     ]);
     assert_one_line_failure(&o, "no response column");
     assert!(!out.exists());
+    // a typo in a response column: an error naming column and row, not a dropped channel
+    let typo = dir.path().join("typo.csv");
+    let mut lines: Vec<String> = src.lines().map(str::to_string).collect();
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let c = header.iter().position(|h| *h == "pitch_acc").unwrap();
+    let mut cells: Vec<String> = lines[40].split(',').map(str::to_string).collect();
+    cells[c] = "0.0o3".into();
+    lines[40] = cells.join(",");
+    std::fs::write(&typo, lines.join("\n") + "\n").unwrap();
+    let o = roadsim(&[
+        "fit",
+        "--vehicle",
+        veh.to_str().unwrap(),
+        "--data",
+        typo.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_one_line_failure(&o, "column 'pitch_acc', row 40: '0.0o3' is not a number");
+    assert!(!out.exists());
 }
 
 // ---------------------------------------------------------------- batch

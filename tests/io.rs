@@ -232,9 +232,12 @@ fn text_in_a_required_number_column_names_column_row_and_text() {
         &p,
         &["column 'u_fr'", "row 150", "'abc'"],
     );
-    // Not required: the column is ignored.
+    // Not required: the column is ignored ...
     let ts = io::read_timeseries(&p, &["u_fl"]).unwrap();
     assert!(ts.column("u_fr").is_none());
+    // ... unless the caller recognises it (e.g. a fit's response channels).
+    let e = io::read_timeseries_with(&p, &["u_fl"], &["u_fr", "bounce"]).unwrap_err();
+    check(e, &p, &["column 'u_fr'", "row 150", "'abc'"]);
     // Text in `t` (always required).
     let p = write(d.path(), "text_t.csv", &edit(&good_csv(20), 3, 0, "x"));
     check(ts_err(&p, &[]), &p, &["column 't'", "row 3", "'x'"]);

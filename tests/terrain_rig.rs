@@ -192,6 +192,16 @@ fn cli_terrain_error_paths() {
             "missing column z",
         ),
         (
+            "a typo in z".into(),
+            vec![
+                "--profile".into(),
+                write(dir.path(), "typo.csv", "x,z\n0,0\n1,0.0l\n2,0\n")
+                    .display()
+                    .to_string(),
+            ],
+            "column 'z', row 2: '0.0l' is not a number",
+        ),
+        (
             "only z_left".into(),
             vec![
                 "--profile".into(),

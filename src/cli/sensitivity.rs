@@ -123,7 +123,11 @@ impl SourceArgs {
         }
         let settings = TerrainSettings::new(self.speed, self.rate).map_err(VehicleError::from)?;
         let profile = if let Some(path) = &self.profile {
-            let table = roadsim::io::read_table(path, &["x"])?;
+            let table = roadsim::io::read_table_with(
+                path,
+                &["x"],
+                roadsim::vehicle::terrain::Profile::COLUMNS,
+            )?;
             Profile::from_table(&table).map_err(VehicleError::from)?
         } else {
             let class = self.road_class.as_deref().ok_or_else(|| {

@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use roadsim::io::{read_table, read_text, OutputSet};
+use roadsim::io::{read_table_with, read_text, OutputSet};
 use roadsim::report::rig::terrain_study;
 use roadsim::vehicle::file::VehicleFile;
 use roadsim::vehicle::terrain::{Profile, TerrainSettings};
@@ -60,7 +60,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     settings.max_step = args.max_step;
     settings.validate().map_err(VehicleError::from)?;
     let vehicle = load_vehicle(&args.vehicle)?;
-    let table = read_table(&args.profile, &["x"])?;
+    let table = read_table_with(&args.profile, &["x"], Profile::COLUMNS)?;
     let profile = Profile::from_table(&table).map_err(VehicleError::from)?;
     let study = terrain_study(&vehicle, &profile, &settings)?;
     let rec = &study.record;

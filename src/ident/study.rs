@@ -535,9 +535,12 @@ pub fn fit_files(
     }
     let required = v.input_columns();
     let req: Vec<&str> = required.iter().map(String::as_str).collect();
+    // The response channels are optional, but a typo in one must not drop it silently.
+    let responses: Vec<String> = Channel::all(&v).iter().map(|c| c.name(&v)).collect();
+    let rec: Vec<&str> = responses.iter().map(String::as_str).collect();
     let mut experiments = Vec::with_capacity(data.len());
     for path in data {
-        let ts = crate::io::read_timeseries(path, &req)?;
+        let ts = crate::io::read_timeseries_with(path, &req, &rec)?;
         experiments.push(experiment_from_series(&v, &ts)?);
     }
     Ok(fit_vehicle(&v, experiments, request)?)

@@ -251,6 +251,17 @@ pub fn read_bytes(path: &Path) -> Result<Vec<u8>, IoError> {
 /// Every numeric column that is kept must be complete and finite; a file with a header but
 /// no data rows is an error.
 pub fn read_table(path: &Path, required: &[&str]) -> Result<Table, IoError> {
+    read_table_with(path, required, &[])
+}
+
+/// [`read_table`] with `recognised` columns: optional, but when present they are checked as
+/// strictly as required ones (a text cell or a text column there is an error naming the
+/// column and row, not a silently dropped column) — e.g. the response channels of a fit.
+pub fn read_table_with(
+    path: &Path,
+    required: &[&str],
+    recognised: &[&str],
+) -> Result<Table, IoError> {
     let bytes = read_bytes(path)?;
     let format = frame::format_of(path).map_err(|m| IoError::format(path, m))?;
     if bytes.is_empty() {
@@ -304,7 +315,7 @@ pub fn read_table(path: &Path, required: &[&str]) -> Result<Table, IoError> {
     let mut columns = Vec::new();
     for col in df.columns() {
         let name = col.name().trim().to_string();
-        let is_required = required.contains(&name.as_str());
+        let is_required = required.contains(&name.as_str()) || recognised.contains(&name.as_str());
         match frame::to_f64(col) {
             Numeric::Values(v) => {
                 if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
@@ -356,9 +367,19 @@ pub fn read_table(path: &Path, required: &[&str]) -> Result<Table, IoError> {
 /// interval `(t[n-1] - t[0]) / (n - 1)`, which becomes [`TimeSeries::dt`] (plus a few ulps of
 /// `t` for the rounding of the time values themselves).
 pub fn read_timeseries(path: &Path, required: &[&str]) -> Result<TimeSeries, IoError> {
+    read_timeseries_with(path, required, &[])
+}
+
+/// [`read_timeseries`] with `recognised` optional columns checked as strictly as required
+/// ones when present (see [`read_table_with`]).
+pub fn read_timeseries_with(
+    path: &Path,
+    required: &[&str],
+    recognised: &[&str],
+) -> Result<TimeSeries, IoError> {
     let mut req: Vec<&str> = vec!["t"];
     req.extend(required.iter().copied().filter(|r| *r != "t"));
-    let table = read_table(path, &req)?;
+    let table = read_table_with(path, &req, recognised)?;
     TimeSeries::from_table(table)
 }
 

@@ -210,6 +210,10 @@ impl Profile {
         Self::with_names(source, x, z.clone(), z, ["z", "z"])
     }
 
+    /// The elevation columns a profile table may hold (read them with
+    /// [`crate::io::read_table_with`] so that a typo in one is an error, not a dropped column).
+    pub const COLUMNS: &'static [&'static str] = &["z", "z_left", "z_right"];
+
     /// A profile from a table with `x` and either `z` or both `z_left` and `z_right`
     /// (`CONTRACT.md`, `roadsim terrain`); `z_left`/`z_right` win when both forms are present.
     pub fn from_table(table: &Table) -> Result<Self, TerrainError> {
