@@ -314,6 +314,99 @@ fn cli_terrain_error_paths() {
     assert!(err.contains("/nonexistent/v.toml"), "{err}");
 }
 
+/// A target with half its energy far above the rig's band (a 120 Hz tone on the fixture
+/// target): the plain iteration cannot reach the tolerance, says why on stderr and reports
+/// the in-band energy; with `--band-limit-target` it converges on what the rig can do.
+#[test]
+fn cli_rig_band_limits_targets_with_content_beyond_the_rig() {
+    let dir = tempfile::tempdir().unwrap();
+    let m151 = fixture("m151.toml");
+    let text = std::fs::read_to_string(fixture("rig_target.csv")).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().to_string();
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    let energy: f64 = rows.iter().flat_map(|r| r[1..].iter()).map(|v| v * v).sum();
+    let tone = |t: f64| (2.0 * std::f64::consts::PI * 120.0 * t).sin();
+    let tone_energy: f64 = 4.0 * rows.iter().map(|r| tone(r[0]).powi(2)).sum::<f64>();
+    let amp = (energy / tone_energy).sqrt();
+    let mut out_text = header + "\n";
+    for r in &rows {
+        let cells: Vec<String> = std::iter::once(r[0].to_string())
+            .chain(r[1..].iter().map(|v| (v + amp * tone(r[0])).to_string()))
+            .collect();
+        out_text.push_str(&(cells.join(",") + "\n"));
+    }
+    let noisy = write(dir.path(), "tone.csv", &out_text);
+    let run = |name: &str, target: &Path, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let mut args = vec![
+            "rig",
+            "--vehicle",
+            m151.to_str().unwrap(),
+            "--target",
+            target.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--tolerance",
+            "0.05",
+        ];
+        args.extend_from_slice(extra);
+        let (code, _, err) = roadsim(&args);
+        assert_eq!(code, 0, "{err}");
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("rig.json")).unwrap()).unwrap();
+        (out, json, err)
+    };
+    let (_, clean, _) = run("clean", &fixture("rig_target.csv"), &[]);
+    let (_, plain, err) = run("plain", &noisy, &[]);
+    // Half the energy is out of band: the reported fraction halves, the error cannot go
+    // below sqrt(1/2), and stderr explains.
+    let f_clean = clean["target_band_energy"].as_f64().unwrap();
+    let f_plain = plain["target_band_energy"].as_f64().unwrap();
+    assert!(
+        (f_plain - 0.5 * f_clean).abs() < 2e-3,
+        "{f_plain} vs {f_clean}"
+    );
+    assert_eq!(plain["converged"], serde_json::Value::Bool(false));
+    assert!(plain["rms_error"].as_f64().unwrap() > 0.69);
+    assert!(
+        err.contains("warning") && err.contains("--band-limit-target"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    let (out, limited, err) = run("limited", &noisy, &["--band-limit-target"]);
+    assert!(err.is_empty(), "{err}");
+    assert_eq!(limited["converged"], serde_json::Value::Bool(true));
+    assert_eq!(
+        limited["target_band_limited"],
+        serde_json::Value::Bool(true)
+    );
+    assert!(limited["correlation"].as_f64().unwrap() >= 0.99);
+    let filtered = std::fs::read_to_string(out.join("target_band_limited.csv")).unwrap();
+    assert!(filtered.starts_with("t,a_fl,a_fr,a_rl,a_rr"));
+    // A narrower band is honoured and reported.
+    let (_, narrow, _) = run("narrow", &noisy, &["--band", "1,30", "--band-limit-target"]);
+    assert_eq!(narrow["band_hz"], serde_json::json!([1.0, 30.0]));
+    // A reversed band is a one-line error and leaves no output.
+    let never = dir.path().join("never");
+    let (code, _, err) = roadsim(&[
+        "rig",
+        "--vehicle",
+        m151.to_str().unwrap(),
+        "--target",
+        noisy.to_str().unwrap(),
+        "--out",
+        never.to_str().unwrap(),
+        "--band",
+        "30,1",
+    ]);
+    assert_eq!(code, 1);
+    assert!(err.contains("--band 30,1"), "{err}");
+    assert!(!never.exists());
+}
+
 #[test]
 fn cli_rig_runs_and_rejects_bad_targets() {
     let dir = tempfile::tempdir().unwrap();

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use roadsim::io::{read_timeseries, OutputSet};
-use roadsim::report::rig::rig_study;
+use roadsim::report::rig::rig_study_with;
 use roadsim::rig::{ActuatorParams, IterationSettings};
 
 use super::terrain::load_vehicle;
@@ -37,6 +37,14 @@ pub struct Args {
     /// Seed of the random drive used to identify the rig's FRF.
     #[arg(long, default_value_t = 1971)]
     pub seed: u64,
+    /// Correction band FMIN,FMAX in Hz (default 0.5 Hz to min(50 Hz, 0.4 × rate)).
+    #[arg(long)]
+    pub band: Option<String>,
+    /// Band-limit the target to the correction band before iterating (what a rig can
+    /// reproduce); the error and correlation are then against the band-limited target,
+    /// which is written as target_band_limited.csv.
+    #[arg(long)]
+    pub band_limit_target: bool,
 }
 
 /// Runs `roadsim rig`.
@@ -47,6 +55,11 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         gain: args.gain,
         regularisation: args.regularisation,
         seed: args.seed,
+        band: args
+            .band
+            .as_deref()
+            .map(super::shape::parse_band)
+            .transpose()?,
         ..IterationSettings::default()
     };
     settings.validate()?;
@@ -62,12 +75,13 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         .iter()
         .map(|n| ts.column(n).map(<[f64]>::to_vec).unwrap_or_default())
         .collect();
-    let mut study = rig_study(
+    let mut study = rig_study_with(
         &vehicle,
         ts.rate(),
         target,
         &ActuatorParams::default(),
         &settings,
+        args.band_limit_target,
     )?;
     // Time as in the target file.
     study.t = ts.t.clone();
@@ -81,6 +95,41 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     set.add_json("rig.json", &study.summary)?;
     set.add_text("convergence.svg", study.convergence_svg.clone());
     set.add_text("target_vs_achieved.svg", study.target_svg.clone());
+    if args.band_limit_target {
+        let cols: Vec<(&str, &[f64])> = std::iter::once(("t", study.t.as_slice()))
+            .chain(
+                names
+                    .iter()
+                    .zip(&study.target)
+                    .map(|(n, a)| (n.as_str(), a.as_slice())),
+            )
+            .collect();
+        set.add_table("target_band_limited.csv", &cols)?;
+    }
     set.commit(&args.out)?;
+    let s = &study.summary;
+    if !s.converged {
+        let (lo, hi) = s.band_hz;
+        let mut msg = format!(
+            "warning: drive iteration stopped ({}) at error {:.3} > tolerance {}",
+            s.status.as_str(),
+            s.rms_error,
+            s.tolerance
+        );
+        if !s.target_band_limited && s.target_band_energy < 1.0 - s.tolerance * s.tolerance {
+            msg.push_str(&format!(
+                "; only {:.1} % of the target's energy lies in the correction band {lo}-{hi} Hz \
+                 (band-limit it with --band-limit-target, or widen --band)",
+                100.0 * s.target_band_energy
+            ));
+        }
+        if !s.limits_hit.is_empty() {
+            msg.push_str(&format!(
+                "; {} actuator limit(s) exceeded (rig.json limits_hit)",
+                s.limits_hit.len()
+            ));
+        }
+        eprintln!("{msg}");
+    }
     Ok(())
 }

@@ -170,6 +170,15 @@ pub struct RigSummary {
     pub actuator_bandwidth_hz: f64,
     /// Sample rate, Hz.
     pub rate_hz: f64,
+    /// The correction band of the iteration, Hz.
+    pub band_hz: (f64, f64),
+    /// Fraction of the (original) target's energy inside the correction band: the part a
+    /// rig controlled in that band can reproduce; `1 − band_energy` bounds the error from
+    /// below (squared) unless the target is band-limited first.
+    pub target_band_energy: f64,
+    /// True when the target was band-limited to the correction band before iterating (the
+    /// error and correlation are then against the band-limited target).
+    pub target_band_limited: bool,
 }
 
 /// The rig drive-iteration study: data, `rig.json` summary and figures.
@@ -228,6 +237,31 @@ pub fn rig_study(
     actuator: &ActuatorParams,
     settings: &IterationSettings,
 ) -> crate::Result<RigStudy> {
+    rig_study_with(vehicle, rate, target, actuator, settings, false)
+}
+
+/// [`rig_study`], optionally band-limiting the target to the correction band first
+/// (`band_limit_target`), as rig operators filter field recordings to the rig's control
+/// band before iterating.
+pub fn rig_study_with(
+    vehicle: &VehicleFile,
+    rate: f64,
+    target: Vec<Vec<f64>>,
+    actuator: &ActuatorParams,
+    settings: &IterationSettings,
+    band_limit_target: bool,
+) -> crate::Result<RigStudy> {
+    settings.validate()?;
+    let band = settings.band_at(rate);
+    let target_band_energy = crate::rig::target::band_energy_fraction(&target, rate, band);
+    let target = if band_limit_target {
+        target
+            .iter()
+            .map(|a| crate::rig::target::band_limit(a, rate, band))
+            .collect()
+    } else {
+        target
+    };
     let plant = RigPlant::new(vehicle, actuator, rate)?;
     let result = iterate(&plant, &target, settings)?;
     let names = plant.names().to_vec();
@@ -263,6 +297,9 @@ pub fn rig_study(
                 .fold(f64::INFINITY, f64::min),
         ),
         rate_hz: rate,
+        band_hz: band,
+        target_band_energy,
+        target_band_limited: band_limit_target,
     };
     let convergence_svg = convergence_svg(&result.history, settings.tolerance)?;
     let target_svg = target_vs_achieved_svg(&t, &names, &target, &result.response.acceleration)?;

@@ -135,6 +135,17 @@ pub enum IterationStatus {
     Stalled,
 }
 
+impl IterationStatus {
+    /// The name used in `rig.json`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Converged => "converged",
+            Self::MaxIterations => "max_iterations",
+            Self::Stalled => "stalled",
+        }
+    }
+}
+
 /// One played drive.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct IterationRecord {

@@ -77,6 +77,33 @@ pub fn band_limit(x: &[f64], rate: f64, band: (f64, f64)) -> Vec<f64> {
     buf.iter().map(|c| c.re / n as f64).collect()
 }
 
+/// The fraction of the energy of `channels` (sampled at `rate` Hz) that [`band_limit`] to
+/// `band` keeps, `Σ w(f)² |X(f)|² / Σ |X(f)|²` over every channel (1 for an empty or zero
+/// record): what part of a target a rig controlled in that band can reproduce at best.
+pub fn band_energy_fraction(channels: &[Vec<f64>], rate: f64, band: (f64, f64)) -> f64 {
+    let mut planner = FftPlanner::<f64>::new();
+    let (mut kept, mut total) = (0.0, 0.0);
+    for x in channels {
+        let n = x.len();
+        if n == 0 {
+            continue;
+        }
+        let mut buf: Vec<Complex<f64>> = x.iter().map(|&v| Complex::new(v, 0.0)).collect();
+        planner.plan_fft_forward(n).process(&mut buf);
+        for (j, v) in buf.iter().enumerate() {
+            let f = j.min(n - j) as f64 * rate / n as f64;
+            let e = v.norm_sqr();
+            total += e;
+            kept += band_weight(f, band).powi(2) * e;
+        }
+    }
+    if total > 0.0 {
+        kept / total
+    } else {
+        1.0
+    }
+}
+
 /// Synthesises the target for `vehicle` (see the module documentation).
 pub fn field_target(
     vehicle: &VehicleFile,
@@ -126,4 +153,28 @@ pub fn field_target(
         t: rec.t,
         acceleration,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Periodic sines in and out of the band: band-limiting keeps the one and removes the
+    /// other exactly, and the energy fraction of equal amplitudes is one half.
+    #[test]
+    fn band_limit_and_energy_fraction_of_periodic_sines() {
+        let (rate, n) = (500.0, 5000);
+        let w = |f: f64, k: usize| (2.0 * std::f64::consts::PI * f * k as f64 / rate).sin();
+        let x: Vec<f64> = (0..n).map(|k| w(10.0, k) + w(120.0, k)).collect();
+        let y = band_limit(&x, rate, (0.5, 50.0));
+        for (k, v) in y.iter().enumerate() {
+            assert!((v - w(10.0, k)).abs() < 1e-10, "{k}: {v}");
+        }
+        let frac = band_energy_fraction(&[x.clone(), x], rate, (0.5, 50.0));
+        assert!((frac - 0.5).abs() < 1e-12, "{frac}");
+        assert_eq!(
+            band_energy_fraction(&[vec![0.0; 8]], rate, (0.5, 50.0)),
+            1.0
+        );
+    }
 }
