@@ -975,6 +975,19 @@ fn batch_runs_jobs_reports_failures_skips_finished_and_merges_shards() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let m = csv_rows(&dir.path().join("merged.csv"));
     assert_eq!(m, rows2);
+    // `--out x.csv` is the prefix `x` (not x.csv.csv)
+    let named = dir.path().join("named.csv");
+    let o = roadsim(&[
+        "batch-merge",
+        s0.to_str().unwrap(),
+        s1.to_str().unwrap(),
+        "--out",
+        named.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(csv_rows(&named), rows2);
+    assert!(dir.path().join("named.parquet").exists());
+    assert!(!dir.path().join("named.csv.csv").exists());
     // merging a shard twice is an error
     let o = roadsim(&[
         "batch-merge",

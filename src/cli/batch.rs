@@ -146,7 +146,8 @@ pub struct MergeArgs {
     /// `*.shard-I-of-N.parquet` (by extension; the two kinds may be mixed).
     #[arg(required = true)]
     pub summaries: Vec<PathBuf>,
-    /// Output prefix: writes PREFIX.csv and PREFIX.parquet.
+    /// Output prefix: writes PREFIX.csv and PREFIX.parquet (a trailing .csv or .parquet is
+    /// dropped, so `--out merged.csv` writes merged.csv and merged.parquet).
     #[arg(long)]
     pub out: PathBuf,
 }
@@ -160,6 +161,6 @@ pub fn merge(args: MergeArgs) -> roadsim::Result<()> {
         shards.push(decode_summary(bytes, format, &p.display().to_string())?);
     }
     let rows = merge_rows(shards)?;
-    write_summary(&args.out, &rows)?;
+    write_summary(&roadsim::ident::batch::summary_prefix(&args.out), &rows)?;
     Ok(())
 }

@@ -5,6 +5,7 @@
 //! ```toml
 //! # Relative paths are relative to the manifest's folder.
 //! summary = "batch_summary"      # optional: summary prefix → batch_summary.csv / .parquet
+//!                                 # (a trailing .csv or .parquet is dropped)
 //!
 //! [defaults]                     # optional: inherited by every job
 //! vehicle = "vehicles/m151.toml"
@@ -214,7 +215,9 @@ pub fn parse_manifest(text: &str, path: &Path) -> Result<Manifest, IdentError> {
             },
         });
     }
-    let summary = resolve(m.summary.as_deref().unwrap_or(Path::new("batch_summary")));
+    let summary = resolve(&summary_prefix(
+        m.summary.as_deref().unwrap_or(Path::new("batch_summary")),
+    ));
     Ok(Manifest { summary, jobs })
 }
 
@@ -250,6 +253,17 @@ impl Shard {
     /// Suffix of the shard's summary files.
     pub fn suffix(&self) -> String {
         format!(".shard-{}-of-{}", self.index, self.count)
+    }
+}
+
+/// A summary prefix as given, without a trailing `.csv` or `.parquet` (any case): both files
+/// are written, so `summary = "out/jobs.csv"` means the prefix `out/jobs`.
+pub fn summary_prefix(p: &Path) -> PathBuf {
+    match p.extension().and_then(|e| e.to_str()) {
+        Some(e) if e.eq_ignore_ascii_case("csv") || e.eq_ignore_ascii_case("parquet") => {
+            p.with_extension("")
+        }
+        _ => p.to_path_buf(),
     }
 }
 
@@ -637,6 +651,18 @@ pub fn merge_rows(shards: Vec<Vec<SummaryRow>>) -> Result<Vec<SummaryRow>, Ident
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn summary_prefix_drops_a_table_extension() {
+        for (given, want) in [
+            ("out/jobs.csv", "out/jobs"),
+            ("out/jobs.PARQUET", "out/jobs"),
+            ("out/jobs", "out/jobs"),
+            ("out/v1.2", "out/v1.2"),
+        ] {
+            assert_eq!(summary_prefix(Path::new(given)), Path::new(want));
+        }
+    }
 
     fn rows() -> Vec<SummaryRow> {
         let mut a = SummaryRow::failed(1, "broken", "data.csv: no such\nfile");
