@@ -1142,3 +1142,18 @@ fn global_start_then_polish_recovers_a_far_start() {
         }
     }
 }
+
+/// The README's batch example (`study.toml` in the repository root) is a valid manifest whose
+/// jobs point at shipped files.
+#[test]
+fn readme_batch_manifest_is_valid() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = root.join("study.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let m = roadsim::ident::batch::parse_manifest(&text, &path).unwrap();
+    assert_eq!(m.jobs.len(), 2);
+    for job in &m.jobs {
+        assert!(job.vehicle.exists(), "{}", job.vehicle.display());
+        assert!(job.data.iter().all(|d| d.exists()));
+    }
+}
