@@ -315,7 +315,8 @@ pub fn read_table_with(
     let mut columns = Vec::new();
     for col in df.columns() {
         let name = col.name().trim().to_string();
-        let is_required = required.contains(&name.as_str()) || recognised.contains(&name.as_str());
+        // Required and recognised columns are checked; others are kept only if numeric.
+        let checked = required.contains(&name.as_str()) || recognised.contains(&name.as_str());
         match frame::to_f64(col) {
             Numeric::Values(v) => {
                 if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
@@ -330,14 +331,14 @@ pub fn read_table_with(
                 names.push(name);
                 columns.push(v);
             }
-            Numeric::BadValue(i, text) if is_required || text.is_none() => {
+            Numeric::BadValue(i, text) if checked || text.is_none() => {
                 let msg = match text {
                     Some(s) => format!("'{}' is not a number", one_line(&s)),
                     None => "missing value".to_string(),
                 };
                 return Err(IoError::value(path, &name, i + 1, msg));
             }
-            Numeric::WrongType(dtype) if is_required => {
+            Numeric::WrongType(dtype) if checked => {
                 return Err(IoError::column(
                     path,
                     &name,

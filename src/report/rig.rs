@@ -173,8 +173,8 @@ pub struct RigSummary {
     /// The correction band of the iteration, Hz.
     pub band_hz: (f64, f64),
     /// Fraction of the (original) target's energy inside the correction band: the part a
-    /// rig controlled in that band can reproduce; `1 − band_energy` bounds the error from
-    /// below (squared) unless the target is band-limited first.
+    /// rig controlled in that band can reproduce; the squared error stays roughly above
+    /// `1 − target_band_energy` unless the target is band-limited first.
     pub target_band_energy: f64,
     /// True when the target was band-limited to the correction band before iterating (the
     /// error and correlation are then against the band-limited target).
@@ -253,15 +253,12 @@ pub fn rig_study_with(
 ) -> crate::Result<RigStudy> {
     settings.validate()?;
     let band = settings.band_at(rate);
-    let target_band_energy = crate::rig::target::band_energy_fraction(&target, rate, band);
-    let target = if band_limit_target {
-        target
-            .iter()
-            .map(|a| crate::rig::target::band_limit(a, rate, band))
-            .collect()
-    } else {
-        target
-    };
+    let limited: Vec<Vec<f64>> = target
+        .iter()
+        .map(|a| crate::rig::target::band_limit(a, rate, band))
+        .collect();
+    let target_band_energy = crate::rig::target::energy_fraction(&limited, &target);
+    let target = if band_limit_target { limited } else { target };
     let plant = RigPlant::new(vehicle, actuator, rate)?;
     let result = iterate(&plant, &target, settings)?;
     let names = plant.names().to_vec();

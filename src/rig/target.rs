@@ -77,28 +77,14 @@ pub fn band_limit(x: &[f64], rate: f64, band: (f64, f64)) -> Vec<f64> {
     buf.iter().map(|c| c.re / n as f64).collect()
 }
 
-/// The fraction of the energy of `channels` (sampled at `rate` Hz) that [`band_limit`] to
-/// `band` keeps, `Σ w(f)² |X(f)|² / Σ |X(f)|²` over every channel (1 for an empty or zero
-/// record): what part of a target a rig controlled in that band can reproduce at best.
-pub fn band_energy_fraction(channels: &[Vec<f64>], rate: f64, band: (f64, f64)) -> f64 {
-    let mut planner = FftPlanner::<f64>::new();
-    let (mut kept, mut total) = (0.0, 0.0);
-    for x in channels {
-        let n = x.len();
-        if n == 0 {
-            continue;
-        }
-        let mut buf: Vec<Complex<f64>> = x.iter().map(|&v| Complex::new(v, 0.0)).collect();
-        planner.plan_fft_forward(n).process(&mut buf);
-        for (j, v) in buf.iter().enumerate() {
-            let f = j.min(n - j) as f64 * rate / n as f64;
-            let e = v.norm_sqr();
-            total += e;
-            kept += band_weight(f, band).powi(2) * e;
-        }
-    }
+/// `Σ part² / Σ whole²` over every channel (1 when `whole` has no energy): e.g. the fraction of
+/// a target's energy that [`band_limit`] keeps — the part a rig controlled in that band can
+/// reproduce at best.
+pub fn energy_fraction(part: &[Vec<f64>], whole: &[Vec<f64>]) -> f64 {
+    let energy = |c: &[Vec<f64>]| -> f64 { c.iter().flatten().map(|v| v * v).sum() };
+    let total = energy(whole);
     if total > 0.0 {
-        kept / total
+        energy(part) / total
     } else {
         1.0
     }
@@ -170,11 +156,8 @@ mod tests {
         for (k, v) in y.iter().enumerate() {
             assert!((v - w(10.0, k)).abs() < 1e-10, "{k}: {v}");
         }
-        let frac = band_energy_fraction(&[x.clone(), x], rate, (0.5, 50.0));
+        let frac = energy_fraction(&[y.clone(), y], &[x.clone(), x]);
         assert!((frac - 0.5).abs() < 1e-12, "{frac}");
-        assert_eq!(
-            band_energy_fraction(&[vec![0.0; 8]], rate, (0.5, 50.0)),
-            1.0
-        );
+        assert_eq!(energy_fraction(&[vec![0.0; 8]], &[vec![0.0; 8]]), 1.0);
     }
 }

@@ -627,10 +627,10 @@ fn acc6x6<const FMA: bool>(acc: [f64; 6], m: &[f64], x: &[f64; 6]) -> [f64; 6] {
 }
 
 /// The state recursion over a chunk: for `i < steps` stores `x` into `xr[·][i]` and steps
-/// `x ← w_i + Φ x` (`w_i = wr[·][i]`, `phi` column-major 6 × 6); when `steps` is one short
-/// of the rows' length the final state is stored too. Same arithmetic as [`acc6x6`] (so the
-/// per-sample paths agree bit for bit), written on scalars so that the state stays in
-/// registers and the row accesses need no bounds checks.
+/// `x ← w_i + Φ x` with [`acc6x6`] (`w_i = wr[·][i]`, `phi` column-major 6 × 6, so the
+/// per-sample paths agree bit for bit); when `steps` is one short of the rows' length the
+/// final state is stored too. Φ is copied into a local array and the rows are cut to one
+/// known length, so that the state stays in registers and the loop needs no bounds checks.
 #[inline(always)]
 fn recurse6<const FMA: bool>(
     phi: &[f64],
@@ -639,17 +639,10 @@ fn recurse6<const FMA: bool>(
     steps: usize,
     x: &mut [f64; 6],
 ) {
-    let Ok(p) = <&[f64; 36]>::try_from(&phi[..36]) else {
-        return;
-    };
-    let p = *p;
+    let p: [f64; 36] = std::array::from_fn(|i| phi[i]);
     let [x0r, x1r, x2r, x3r, x4r, x5r] = xr;
     let cnt = x0r.len();
-    if wr.iter().any(|w| w.len() < cnt) {
-        return;
-    }
     let steps = steps.min(cnt);
-    // Equal known lengths let the compiler drop every bounds check in the loop.
     let (x1r, x2r, x3r, x4r, x5r) = (
         &mut x1r[..cnt],
         &mut x2r[..cnt],
@@ -667,15 +660,7 @@ fn recurse6<const FMA: bool>(
         x4r[i] = s[4];
         x5r[i] = s[5];
         let w = [w0[i], w1[i], w2[i], w3[i], w4[i], w5[i]];
-        s = std::array::from_fn(|r| {
-            let mut a0 = madd::<FMA>(p[r], s[0], w[r]);
-            let mut a1 = madd::<FMA>(p[6 + r], s[1], 0.0);
-            a0 = madd::<FMA>(p[12 + r], s[2], a0);
-            a1 = madd::<FMA>(p[18 + r], s[3], a1);
-            a0 = madd::<FMA>(p[24 + r], s[4], a0);
-            a1 = madd::<FMA>(p[30 + r], s[5], a1);
-            a0 + a1
-        });
+        s = acc6x6::<FMA>(w, &p, &s);
     }
     if steps < cnt {
         for (row, v) in [x0r, x1r, x2r, x3r, x4r, x5r].into_iter().zip(s) {
