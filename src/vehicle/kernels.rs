@@ -63,6 +63,20 @@ pub(crate) fn gemm<const FMA: bool, const R: usize, const L: usize>(
     off: usize,
     cnt: usize,
 ) {
+    let offs: [usize; R] = std::array::from_fn(|r| r * stride + off);
+    gemm_at::<FMA, R, L>(m, rows, out, &offs, cnt);
+}
+
+/// [`gemm`] with output row `r` at `out[offs[r]..]`: `out[offs[r] + i] = Σ_j m[j·R + r] ·
+/// rows[j][i]`.
+#[inline(always)]
+pub(crate) fn gemm_at<const FMA: bool, const R: usize, const L: usize>(
+    m: &[f64],
+    rows: &[&[f64]],
+    out: &mut [f64],
+    offs: &[usize; R],
+    cnt: usize,
+) {
     let mt = &m[..rows.len() * R];
     let mut i = 0;
     while i + L <= cnt {
@@ -78,9 +92,8 @@ pub(crate) fn gemm<const FMA: bool, const R: usize, const L: usize>(
                 }
             }
         }
-        for (r, a) in acc.iter().enumerate() {
-            let o = r * stride + off + i;
-            out[o..o + L].copy_from_slice(a);
+        for (a, &o) in acc.iter().zip(offs) {
+            out[o + i..o + i + L].copy_from_slice(a);
         }
         i += L;
     }
@@ -91,8 +104,8 @@ pub(crate) fn gemm<const FMA: bool, const R: usize, const L: usize>(
                 a[r] = madd::<FMA>(c[r], row[ii], a[r]);
             }
         }
-        for (r, v) in a.iter().enumerate() {
-            out[r * stride + off + ii] = *v;
+        for (v, &o) in a.iter().zip(offs) {
+            out[o + ii] = *v;
         }
     }
 }

@@ -1062,7 +1062,7 @@ impl Simulator {
         let q0 = model.equilibrium(&u0)?;
 
         // Channel selection vectors: (s, acceleration?, sensor?).
-        let sel: Vec<([f64; 3], bool, bool)> = self
+        let sel: Vec<Sel> = self
             .channels
             .iter()
             .map(|ch| match *ch {
@@ -1079,6 +1079,7 @@ impl Simulator {
             })
             .collect();
         let with_jac = !matches!(jac, Jac::None) && ng > 0;
+        let tiles = out_tiles(&sel);
         let need_acc = sel.iter().any(|s| s.1);
         let phi: Vec<f64> = self.bstep[0][24 * n..24 * n + 36].to_vec();
         let base = BasePass {
@@ -1095,7 +1096,7 @@ impl Simulator {
         };
 
         // The groups' matrices, in the modal basis when it is accurate (else physical).
-        let (t, rec) = if with_jac {
+        let rec = if with_jac {
             let a6 = nalgebra::Matrix6::from_fn(|r, c| a[(r, c)]);
             let phi6 = nalgebra::Matrix6::from_fn(|r, c| phi[c * 6 + r]);
             let modal = super::modal::modal_form(&model, &a6, &phi6);
@@ -1120,16 +1121,15 @@ impl Simulator {
                 .map(|(gd, group)| {
                     let d = GroupDerivative::new(&model, vehicle, group);
                     let p = sensitivity::discretise(&model, &a, &d, dt, &q0, &u0)?;
-                    gd.set(&p, &d, &t, &tinv, &al, n);
+                    gd.set(&p, &d, (&t, &tinv), &al, n, (&sel, &tiles));
                     Ok(())
                 })
                 .collect();
             prepared?;
-            (t, rec)
+            rec
         } else {
-            ([[0.0; 6]; 6], Recursion::Dense([0.0; 36]))
+            Recursion::Dense([0.0; 36])
         };
-        let tq: Vec<f64> = (0..6).flat_map(|c| (0..3).map(move |r| t[r][c])).collect();
         let nch = self.channels.len();
         for (gs, gd) in self.gstate.iter_mut().zip(&self.gdata) {
             *gs = gd.s0;
@@ -1157,15 +1157,12 @@ impl Simulator {
                 let ctx = GroupPass {
                     n,
                     len,
-                    need_acc,
-                    need_pos: sel.iter().any(|s| !s.1),
-                    sel: &sel,
                     u,
                     xs: &self.xs,
                     uds: &self.uds,
                     qdds: &self.qdds,
                     rec: &rec,
-                    tq: &tq,
+                    tiles: &tiles,
                 };
                 let jobs = self
                     .gdata
@@ -1269,15 +1266,16 @@ impl JacobianBlock<'_> {
 
 impl GroupData {
     /// Fills the matrices from a group's discretisation `p` and derivatives `d` in the basis
-    /// `t` (inverse `tinv`); `al` are the acceleration rows of A.
+    /// `t` (inverse `tinv`); `al` are the acceleration rows of A; `out` the channels'
+    /// selections and their tiles.
     fn set(
         &mut self,
         p: &sensitivity::Prepared,
         d: &GroupDerivative,
-        t: &[[f64; 6]; 6],
-        tinv: &[[f64; 6]; 6],
+        (t, tinv): (&[[f64; 6]; 6], &[[f64; 6]; 6]),
         al: &[[f64; 6]; 3],
         n: usize,
+        out: (&[Sel], &[OutTile]),
     ) {
         let w4 = 4 * n;
         for (kind, fk) in self.forcing.iter_mut().enumerate() {
@@ -1310,7 +1308,106 @@ impl GroupData {
             }
         }
         self.s0 = std::array::from_fn(|r| (0..6).map(|j| tinv[r][j] * p.s0[j]).sum());
-        self.ds = d.dsel;
+        // The channels' rows: sel · [T_q | 0] on (s̃) or sel · dacc on (s̃, x, u, u̇), then
+        // ∂sel on (q) or (q̈) for sensor channels when the parameter moves the sensors.
+        let (sel, tiles) = out;
+        let moves = d.dsel != [0.0; 3];
+        self.out_m.clear();
+        self.out_t.clear();
+        for tile in tiles {
+            let geo = moves && tile.sensor;
+            let kb = if tile.acc { cd } else { 6 };
+            let k = kb + if geo { 3 } else { 0 };
+            let rows = tile.chans.len();
+            let off = self.out_m.len();
+            self.out_m.resize(off + rows * k, 0.0);
+            let m = &mut self.out_m[off..];
+            for (r, &ci) in tile.chans.iter().enumerate() {
+                let (sc, _, sensor) = sel[ci];
+                for c in 0..kb {
+                    m[c * rows + r] = (0..3)
+                        .map(|q| {
+                            sc[q]
+                                * if tile.acc {
+                                    self.dacc[c * 3 + q]
+                                } else {
+                                    t[q][c]
+                                }
+                        })
+                        .sum();
+                }
+                if geo && sensor {
+                    for (q, dq) in d.dsel.iter().enumerate() {
+                        m[(kb + q) * rows + r] = *dq;
+                    }
+                }
+            }
+            self.out_t.push((off, geo));
+        }
+    }
+}
+
+/// A channel's selection: (vector on q or q̈, acceleration?, sensor?).
+type Sel = ([f64; 3], bool, bool);
+
+/// Most channels of one output tile.
+const TILE: usize = 4;
+
+/// Output channels of one kind (positions or accelerations) whose sensitivities one
+/// kernel call computes, up to [`TILE`].
+#[derive(Debug, Clone)]
+struct OutTile {
+    /// Acceleration channels (else positions).
+    acc: bool,
+    /// Channel indices in the simulator's list.
+    chans: Vec<usize>,
+    /// Whether a sensor channel is among them.
+    sensor: bool,
+}
+
+/// The channels `sel` in tiles: positions first, then accelerations, [`TILE`] at a time.
+fn out_tiles(sel: &[Sel]) -> Vec<OutTile> {
+    let mut tiles = Vec::new();
+    for acc in [false, true] {
+        let chans: Vec<usize> = (0..sel.len()).filter(|&i| sel[i].1 == acc).collect();
+        for c in chans.chunks(TILE) {
+            tiles.push(OutTile {
+                acc,
+                chans: c.to_vec(),
+                sensor: c.iter().any(|&i| sel[i].2),
+            });
+        }
+    }
+    tiles
+}
+
+/// `out[chans[r]·stride + base + i] = Σ_j m[j·R + r] rows[j][i]` with `R = chans.len()`
+/// (at most [`TILE`]).
+#[inline(always)]
+fn tile_gemm<const FMA: bool, const L: usize>(
+    m: &[f64],
+    rows: &[&[f64]],
+    out: &mut [f64],
+    (chans, stride, base): (&[usize], usize, usize),
+    cnt: usize,
+) {
+    #[inline(always)]
+    fn go<const FMA: bool, const R: usize, const L: usize>(
+        m: &[f64],
+        rows: &[&[f64]],
+        out: &mut [f64],
+        (chans, stride, base): (&[usize], usize, usize),
+        cnt: usize,
+    ) {
+        let offs: [usize; R] = std::array::from_fn(|r| chans[r] * stride + base);
+        kernels::gemm_at::<FMA, R, L>(m, rows, out, &offs, cnt);
+    }
+    let at = (chans, stride, base);
+    match chans.len() {
+        1 => go::<FMA, 1, L>(m, rows, out, at, cnt),
+        2 => go::<FMA, 2, L>(m, rows, out, at, cnt),
+        3 => go::<FMA, 3, L>(m, rows, out, at, cnt),
+        _ => go::<FMA, TILE, L>(m, rows, out, at, cnt),
     }
 }
 
@@ -1334,8 +1431,11 @@ struct GroupData {
     dacc: Vec<f64>,
     /// Start state in the recursion's basis.
     s0: [f64; 6],
-    /// ∂ of the sensor geometry vectors.
-    ds: [f64; 3],
+    /// The output tiles' matrices (column-major, rows × sources), one after another.
+    out_m: Vec<f64>,
+    /// Per output tile: offset into `out_m`, and whether the sensor geometry terms (extra
+    /// sources q or q̈) are included.
+    out_t: Vec<(usize, bool)>,
 }
 
 /// The recursion matrix of the sensitivity states.
@@ -1371,7 +1471,7 @@ struct BasePass<'a> {
     /// 1 / sample interval, 1/s.
     inv_dt: f64,
     need_acc: bool,
-    sel: &'a [([f64; 3], bool, bool)],
+    sel: &'a [Sel],
     u: &'a [&'a [f64]],
     dw: &'a DerivWeights,
     /// Step matrices `[W | Φ]` per interval kind, column-major 6 × (4n + 6).
@@ -1558,20 +1658,17 @@ impl BasePass<'_> {
 struct GroupPass<'a> {
     n: usize,
     len: usize,
-    need_acc: bool,
-    need_pos: bool,
-    sel: &'a [([f64; 3], bool, bool)],
     u: &'a [&'a [f64]],
     xs: &'a [f64],
     uds: &'a [f64],
     qdds: &'a [f64],
     rec: &'a Recursion,
-    /// The first three rows of `T` (column-major 3 × 6): q from the recursion's state.
-    tq: &'a [f64],
+    /// The output channels in tiles (each group's [`GroupData::out_m`] follows them).
+    tiles: &'a [OutTile],
 }
 
-/// Scratch of one group's pass: forcing, states, ∂q and ∂q̈ rows of [`CHUNK`].
-const GROUP_SCRATCH: usize = 18 * CHUNK;
+/// Scratch of one group's pass: forcing and state rows of [`CHUNK`].
+const GROUP_SCRATCH: usize = 12 * CHUNK;
 
 /// A range of samples.
 type Span = std::ops::Range<usize>;
@@ -1588,27 +1685,15 @@ struct GroupJob<'a> {
     /// Sensitivity state in the recursion's basis, carried between blocks.
     s: &'a mut [f64; 6],
     out: Out<'a>,
-    /// Forcing, state, ∂q and ∂q̈ rows of a chunk.
+    /// Forcing and state rows of a chunk.
     f: &'a mut [f64],
     sv: &'a mut [f64],
-    dq: &'a mut [f64],
-    dqq: &'a mut [f64],
 }
 
 impl<'a> GroupJob<'a> {
     fn new(g: &'a GroupData, s: &'a mut [f64; 6], out: Out<'a>, scratch: &'a mut [f64]) -> Self {
-        let (f, rest) = scratch.split_at_mut(6 * CHUNK);
-        let (sv, rest) = rest.split_at_mut(6 * CHUNK);
-        let (dq, dqq) = rest.split_at_mut(3 * CHUNK);
-        Self {
-            g,
-            s,
-            out,
-            f,
-            sv,
-            dq,
-            dqq,
-        }
+        let (f, sv) = scratch.split_at_mut(6 * CHUNK);
+        Self { g, s, out, f, sv }
     }
 }
 
@@ -1719,19 +1804,45 @@ impl GroupPass<'_> {
                 let steps = if k1 == len { cnt - 1 } else { cnt };
                 match self.rec {
                     Recursion::Modal(bl) => {
-                        // Per 2 × 2 block [[b0, b1], [b2, b3]]: s' = f + diag ⊙ s, then
-                        // + off ⊙ (s with each pair swapped) — a pair swap within 128-bit
-                        // lanes, so the serial path is two multiply-adds and one cheap shuffle.
-                        let diag = [bl[0][0], bl[0][3], bl[1][0], bl[1][3], bl[2][0], bl[2][3]];
-                        let off = [bl[0][1], bl[0][2], bl[1][1], bl[1][2], bl[2][1], bl[2][2]];
-                        for i in 0..steps {
+                        // Per 2 × 2 block M = [[b0, b1], [b2, b3]]: M s = diag ⊙ s + off ⊙ (s
+                        // with each pair swapped), a pair swap within 128-bit lanes. Two
+                        // samples per turn: s₂ = M² s + (M f₀ + f₁) on the serial path (two
+                        // multiply-adds for two samples), s₁ = M s + f₀ beside it.
+                        let pick = |m: &[[f64; 4]; 3], i: usize, j: usize| {
+                            [m[0][i], m[0][j], m[1][i], m[1][j], m[2][i], m[2][j]]
+                        };
+                        let sq = |b: &[f64; 4]| {
+                            let [a, p, q, d] = *b;
+                            [a * a + p * q, p * (a + d), q * (a + d), q * p + d * d]
+                        };
+                        let bl2 = [sq(&bl[0]), sq(&bl[1]), sq(&bl[2])];
+                        let (diag, off) = (pick(bl, 0, 3), pick(bl, 1, 2));
+                        let (diag2, off2) = (pick(&bl2, 0, 3), pick(&bl2, 1, 2));
+                        let mv = |d: &[f64; 6], o: &[f64; 6], x: &[f64; 6], f: &[f64; 6]| {
+                            let t: [f64; 6] =
+                                std::array::from_fn(|r| madd::<FMA>(d[r], x[r], f[r]));
+                            let sw = [x[1], x[0], x[3], x[2], x[5], x[4]];
+                            std::array::from_fn(|r| madd::<FMA>(o[r], sw[r], t[r]))
+                        };
+                        let mut i = 0;
+                        while i + 1 < steps {
+                            let f0: [f64; 6] = std::array::from_fn(|r| f[r][i]);
+                            let f1: [f64; 6] = std::array::from_fn(|r| f[r][i + 1]);
+                            let g = mv(&diag, &off, &f0, &f1);
+                            let s1 = mv(&diag, &off, &s, &f0);
+                            for r in 0..6 {
+                                sv[r][i] = s[r];
+                                sv[r][i + 1] = s1[r];
+                            }
+                            s = mv(&diag2, &off2, &s, &g);
+                            i += 2;
+                        }
+                        if i < steps {
+                            let f0: [f64; 6] = std::array::from_fn(|r| f[r][i]);
                             for r in 0..6 {
                                 sv[r][i] = s[r];
                             }
-                            let t: [f64; 6] =
-                                std::array::from_fn(|r| madd::<FMA>(diag[r], s[r], f[r][i]));
-                            let sw = [s[1], s[0], s[3], s[2], s[5], s[4]];
-                            s = std::array::from_fn(|r| madd::<FMA>(off[r], sw[r], t[r]));
+                            s = mv(&diag, &off, &s, &f0);
                         }
                     }
                     Recursion::Dense(phi) => {
@@ -1751,54 +1862,39 @@ impl GroupPass<'_> {
                 }
                 *job.s = s;
             }
-            // Output sensitivities: ∂q = T_q s̃ and ∂q̈ = [A_l T | ∂A_l | ∂B_l | ∂E_l] (s̃, x, u, u̇).
+            // Output sensitivities, a tile of channels at a time: sel · T_q s̃ for positions,
+            // sel · [A_l T | ∂A_l | ∂B_l | ∂E_l] (s̃, x, u, u̇) for accelerations, plus the
+            // sensor geometry terms ∂sel · q or ∂sel · q̈ where the parameter moves sensors.
             for job in batch.iter_mut() {
                 let g = job.g;
                 let sv: &[f64] = job.sv;
-                let srows: [&[f64]; 6] = std::array::from_fn(|r| &sv[r * CHUNK..r * CHUNK + cnt]);
-                if self.need_pos {
-                    kernels::gemm::<FMA, 3, L>(self.tq, &srows, job.dq, CHUNK, 0, cnt);
-                }
-                if self.need_acc {
+                for (tile, &(moff, geo)) in self.tiles.iter().zip(&g.out_t) {
                     let mut rows = kernels::Rows::new();
-                    for r in srows {
-                        rows.push(r);
-                    }
                     for r in 0..6 {
-                        rows.push(xrow(r, k0, k1));
+                        rows.push(&sv[r * CHUNK..r * CHUNK + cnt]);
                     }
-                    for uc in self.u {
-                        rows.push(&uc[k0..k1]);
-                    }
-                    for c in 0..n {
-                        rows.push(&self.uds[c * BLOCK + k0 - t0..c * BLOCK + k1 - t0]);
-                    }
-                    kernels::gemm::<FMA, 3, L>(&g.dacc, rows.as_slice(), job.dqq, CHUNK, 0, cnt);
-                }
-                let (dq, dqq): (&[f64], &[f64]) = (job.dq, job.dqq);
-                for (ci, (sc, acc, sensor)) in self.sel.iter().enumerate() {
-                    let o = ci * job.out.stride + k0 - t0;
-                    let out = &mut job.out.data[o..o + cnt];
-                    let (d, geo): ([&[f64]; 3], [&[f64]; 3]) = if *acc {
-                        (
-                            std::array::from_fn(|r| &dqq[r * CHUNK..r * CHUNK + cnt]),
-                            std::array::from_fn(|r| {
-                                &self.qdds[r * BLOCK + k0 - t0..r * BLOCK + k1 - t0]
-                            }),
-                        )
+                    if tile.acc {
+                        for r in 0..6 {
+                            rows.push(xrow(r, k0, k1));
+                        }
+                        for uc in self.u {
+                            rows.push(&uc[k0..k1]);
+                        }
+                        for c in 0..n {
+                            rows.push(&self.uds[c * BLOCK + k0 - t0..c * BLOCK + k1 - t0]);
+                        }
+                        for r in (0..3).filter(|_| geo) {
+                            rows.push(&self.qdds[r * BLOCK + k0 - t0..r * BLOCK + k1 - t0]);
+                        }
                     } else {
-                        (
-                            std::array::from_fn(|r| &dq[r * CHUNK..r * CHUNK + cnt]),
-                            std::array::from_fn(|r| xrow(r, k0, k1)),
-                        )
-                    };
-                    kernels::dot3(sc, d, out, cnt);
-                    if *sensor && g.ds != [0.0; 3] {
-                        for i in 0..cnt {
-                            out[i] +=
-                                g.ds[0] * geo[0][i] + g.ds[1] * geo[1][i] + g.ds[2] * geo[2][i];
+                        for r in (0..3).filter(|_| geo) {
+                            rows.push(xrow(r, k0, k1));
                         }
                     }
+                    let rows = rows.as_slice();
+                    let m = &g.out_m[moff..moff + tile.chans.len() * rows.len()];
+                    let at = (&tile.chans[..], job.out.stride, k0 - t0);
+                    tile_gemm::<FMA, L>(m, rows, job.out.data, at, cnt);
                 }
             }
             k0 = k1;
