@@ -1308,15 +1308,30 @@ impl GroupData {
             }
         }
         self.s0 = std::array::from_fn(|r| (0..6).map(|j| tinv[r][j] * p.s0[j]).sum());
-        // The channels' rows: sel · [T_q | 0] on (s̃) or sel · dacc on (s̃, x, u, u̇), then
-        // ∂sel on (q) or (q̈) for sensor channels when the parameter moves the sensors.
+        // The direct part D = [∂A_l | ∂B_l | ∂E_l] of ∂q̈ as Σ_k a_k ψ_k, ψ_k = b_kᵀ (x, u, u̇):
+        // most parameters act through one corner force or one inertia, so D has rank one or
+        // two and the channels need only that many signals ψ. Full rank keeps a_k = e_k.
+        let kd = cd - 6;
+        let dm = DMatrix::from_fn(3, kd, |r, c| self.dacc[(6 + c) * 3 + r]);
+        let (a_k, b_k) = low_rank(&dm);
+        let rank = a_k.len();
+        self.psi_m.clear();
+        self.psi_m.resize(rank * kd, 0.0);
+        for (k, b) in b_k.iter().enumerate() {
+            for (c, v) in b.iter().enumerate() {
+                self.psi_m[c * rank + k] = *v;
+            }
+        }
+        // The channels' rows: sel · T_q on (s̃) for positions, sel · [A_l T | a_1 … a_r] on
+        // (s̃, ψ) for accelerations, then ∂sel on (q) or (q̈) for sensor channels when the
+        // parameter moves the sensors.
         let (sel, tiles) = out;
         let moves = d.dsel != [0.0; 3];
         self.out_m.clear();
         self.out_t.clear();
         for tile in tiles {
             let geo = moves && tile.sensor;
-            let kb = if tile.acc { cd } else { 6 };
+            let kb = if tile.acc { 6 + rank } else { 6 };
             let k = kb + if geo { 3 } else { 0 };
             let rows = tile.chans.len();
             let off = self.out_m.len();
@@ -1328,10 +1343,10 @@ impl GroupData {
                     m[c * rows + r] = (0..3)
                         .map(|q| {
                             sc[q]
-                                * if tile.acc {
-                                    self.dacc[c * 3 + q]
-                                } else {
-                                    t[q][c]
+                                * match (tile.acc, c) {
+                                    (true, 0..6) => self.dacc[c * 3 + q],
+                                    (true, _) => a_k[c - 6][q],
+                                    (false, _) => t[q][c],
                                 }
                         })
                         .sum();
@@ -1379,6 +1394,46 @@ fn out_tiles(sel: &[Sel]) -> Vec<OutTile> {
         }
     }
     tiles
+}
+
+/// `D = Σ_k a_k b_kᵀ` for a 3 × K matrix `D`, with as few terms as its rank: Gram–Schmidt
+/// on the rows with pivoting (the largest remaining row first), stopping when what remains
+/// is below 1e-13 of the largest row (at the level of rounding). At full rank it returns the
+/// rows themselves, `a_k = e_k`, `b_k = D_k` (no rounding at all); no terms for `D = 0`.
+fn low_rank(d: &DMatrix<f64>) -> (Vec<[f64; 3]>, Vec<Vec<f64>>) {
+    let k = d.ncols();
+    let mut rest: Vec<Vec<f64>> = (0..3.min(d.nrows()))
+        .map(|r| d.row(r).iter().copied().collect())
+        .collect();
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let top = rest.iter().map(|r| norm(r)).fold(0.0, f64::max);
+    if top == 0.0 || !top.is_finite() || rest.len() < 3 {
+        return (Vec::new(), Vec::new());
+    }
+    let (mut a, mut b): (Vec<[f64; 3]>, Vec<Vec<f64>>) = (Vec::new(), Vec::new());
+    while a.len() < 3 {
+        let (p, np) = rest
+            .iter()
+            .map(|r| norm(r))
+            .enumerate()
+            .fold((0, 0.0), |m, (i, x)| if x > m.1 { (i, x) } else { m });
+        if np <= 1e-13 * top {
+            return (a, b);
+        }
+        let bk: Vec<f64> = rest[p].iter().map(|x| x / np).collect();
+        let ak: [f64; 3] =
+            std::array::from_fn(|q| rest[q].iter().zip(&bk).map(|(x, y)| x * y).sum());
+        for (q, r) in rest.iter_mut().enumerate() {
+            for (x, y) in r.iter_mut().zip(&bk) {
+                *x -= ak[q] * y;
+            }
+        }
+        a.push(ak);
+        b.push(bk);
+    }
+    let a = (0..3).map(|r| std::array::from_fn(|q| f64::from(u8::from(q == r))));
+    let b = (0..3).map(|r| d.row(r).iter().copied().take(k).collect());
+    (a.collect(), b.collect())
 }
 
 /// `out[chans[r]·stride + base + i] = Σ_j m[j·R + r] rows[j][i]` with `R = chans.len()`
@@ -1431,6 +1486,9 @@ struct GroupData {
     dacc: Vec<f64>,
     /// Start state in the recursion's basis.
     s0: [f64; 6],
+    /// `[b_1 … b_r]ᵀ`, column-major r × (6 + 2n): the signals ψ of the direct part of ∂q̈
+    /// from (x, u, u̇) (see [`low_rank`]).
+    psi_m: Vec<f64>,
     /// The output tiles' matrices (column-major, rows × sources), one after another.
     out_m: Vec<f64>,
     /// Per output tile: offset into `out_m`, and whether the sensor geometry terms (extra
@@ -1867,21 +1925,35 @@ impl GroupPass<'_> {
             // sensor geometry terms ∂sel · q or ∂sel · q̈ where the parameter moves sensors.
             for job in batch.iter_mut() {
                 let g = job.g;
-                let sv: &[f64] = job.sv;
+                let rank = g.psi_m.len() / (6 + 2 * n);
+                if rank > 0 && self.tiles.iter().any(|t| t.acc) {
+                    // ψ = [b_1 … b_r]ᵀ (x, u, u̇), into the forcing rows (free by now).
+                    let mut rows = kernels::Rows::new();
+                    for r in 0..6 {
+                        rows.push(xrow(r, k0, k1));
+                    }
+                    for uc in self.u {
+                        rows.push(&uc[k0..k1]);
+                    }
+                    for c in 0..n {
+                        rows.push(&self.uds[c * BLOCK + k0 - t0..c * BLOCK + k1 - t0]);
+                    }
+                    let (m, rows, f) = (&g.psi_m[..], rows.as_slice(), &mut *job.f);
+                    match rank {
+                        1 => kernels::gemm::<FMA, 1, L>(m, rows, f, CHUNK, 0, cnt),
+                        2 => kernels::gemm::<FMA, 2, L>(m, rows, f, CHUNK, 0, cnt),
+                        _ => kernels::gemm::<FMA, 3, L>(m, rows, f, CHUNK, 0, cnt),
+                    }
+                }
+                let (sv, psi): (&[f64], &[f64]) = (job.sv, job.f);
                 for (tile, &(moff, geo)) in self.tiles.iter().zip(&g.out_t) {
                     let mut rows = kernels::Rows::new();
                     for r in 0..6 {
                         rows.push(&sv[r * CHUNK..r * CHUNK + cnt]);
                     }
                     if tile.acc {
-                        for r in 0..6 {
-                            rows.push(xrow(r, k0, k1));
-                        }
-                        for uc in self.u {
-                            rows.push(&uc[k0..k1]);
-                        }
-                        for c in 0..n {
-                            rows.push(&self.uds[c * BLOCK + k0 - t0..c * BLOCK + k1 - t0]);
+                        for k in 0..rank {
+                            rows.push(&psi[k * CHUNK..k * CHUNK + cnt]);
                         }
                         for r in (0..3).filter(|_| geo) {
                             rows.push(&self.qdds[r * BLOCK + k0 - t0..r * BLOCK + k1 - t0]);
@@ -2068,6 +2140,42 @@ mod tests {
                     .collect()
             })
             .collect()
+    }
+
+    /// The low-rank split of ∂q̈'s direct part: rank one, two and three, and zero, each
+    /// reproducing the matrix to rounding; full rank keeps the rows themselves.
+    #[test]
+    fn low_rank_split_has_the_rank_and_reproduces_the_matrix() {
+        let g = [1.0, -1.2, 0.7];
+        let h: Vec<f64> = (0..14).map(|c| ((c * 7 % 5) as f64 - 2.0) * 1e-3).collect();
+        let e: Vec<f64> = (0..14).map(|c| if c == 6 { 1.0 } else { 0.0 }).collect();
+        let outer = |a: &[f64; 3], b: &[f64]| DMatrix::from_fn(3, 14, |r, c| a[r] * b[c]);
+        let one = outer(&g, &h);
+        let two = &one + outer(&[0.0, 2.0, 1.0], &e);
+        let three = &two + outer(&[1.0, 0.0, 0.0], &vec![0.5; 14]);
+        for (d, rank) in [
+            (one, 1),
+            (two, 2),
+            (three.clone(), 3),
+            (DMatrix::zeros(3, 14), 0),
+        ] {
+            let (a, b) = low_rank(&d);
+            assert_eq!(a.len(), rank);
+            let top = d.amax().max(1e-300);
+            for r in 0..3 {
+                for c in 0..14 {
+                    let v: f64 = a.iter().zip(&b).map(|(ak, bk)| ak[r] * bk[c]).sum();
+                    assert!(
+                        (v - d[(r, c)]).abs() <= 1e-15 * top,
+                        "rank {rank}: ({r}, {c})"
+                    );
+                }
+            }
+        }
+        let (_, b) = low_rank(&three);
+        for (r, row) in b.iter().enumerate() {
+            assert!(row.iter().zip(three.row(r).iter()).all(|(x, y)| x == y));
+        }
     }
 
     /// The scaled Taylor evaluation agrees with the Padé exponential of the Van Loan block
