@@ -2152,7 +2152,7 @@ mod tests {
         let outer = |a: &[f64; 3], b: &[f64]| DMatrix::from_fn(3, 14, |r, c| a[r] * b[c]);
         let one = outer(&g, &h);
         let two = &one + outer(&[0.0, 2.0, 1.0], &e);
-        let three = &two + outer(&[1.0, 0.0, 0.0], &vec![0.5; 14]);
+        let three = &two + outer(&[1.0, 0.0, 0.0], &[0.5; 14]);
         for (d, rank) in [
             (one, 1),
             (two, 2),
