@@ -126,12 +126,18 @@ fn bench_vehicle(c: &mut Criterion) {
             &format!("rig-mode 60 s @ 1 kHz, {label}, 10 sensitivities streamed"),
             |b| {
                 b.iter(|| {
-                    let mut sum = 0.0;
+                    let mut sum = [0.0; 4];
                     sim.run_streaming(black_box(&v), &u, &mut out, &mut |blk| {
-                        // Touch every value, as a consumer accumulating normal equations would.
+                        // Read every value, as a consumer accumulating normal equations
+                        // would, four lanes at a time (a serial sum would be latency-bound
+                        // and cost more than the simulation it follows).
                         for g in 0..10 {
                             for ch in 0..channels.len() {
-                                sum += blk.column(g, ch).iter().sum::<f64>();
+                                for c in blk.column(g, ch).chunks(4) {
+                                    for (s, x) in sum.iter_mut().zip(c) {
+                                        *s += x;
+                                    }
+                                }
                             }
                         }
                     })

@@ -489,6 +489,35 @@ fn cli_commands_run_and_reject_bad_input() {
     assert_eq!(filt["den"][0].as_f64(), Some(1.0));
     assert!(filt["max_error_db"].as_f64().unwrap() < 1.0);
     assert_eq!(vec_of(&filt["band_hz"]), vec![0.5, 50.0]);
+    assert!(
+        o.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // A spiky (multisine-like) PSD that no low-order H(s) follows: written, with a warning.
+    let mut spiky = String::from("f,psd\n");
+    for k in 1..=1000 {
+        let f = 0.1 * k as f64;
+        let peak = if k % 50 == 0 { 1e3 } else { 1e-3 };
+        spiky.push_str(&format!("{f},{peak:e}\n"));
+    }
+    let spiky = write(dir, "spiky_psd.csv", &spiky);
+    let o = roadsim(&[
+        "shape",
+        "--psd",
+        spiky.to_str().unwrap(),
+        "--order",
+        "2",
+        "--out",
+        &out("spiky.json"),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.starts_with("warning:") && err.contains("dB"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    let spiky_fit: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("spiky.json")).unwrap()).unwrap();
+    assert!(spiky_fit["max_error_db"].as_f64().unwrap() > 6.0);
     let bad_psd = write(dir, "bad_psd.csv", "f,psd\n1,2\n2,-3\n3,1\n4,1\n5,1\n6,1\n7,1\n8,1\n9,1\n10,1\n11,1\n12,1\n13,1\n14,1\n15,1\n16,1\n");
     fails_with(
         &roadsim(&[
@@ -641,22 +670,39 @@ fn cli_commands_run_and_reject_bad_input() {
         ]),
         "den",
     );
-    fails_with(
-        &roadsim(&[
+    // Bad numeric options are named, not blamed on the filter file.
+    for (opt, val, needle) in [
+        ("--duration", "-1", "--duration"),
+        ("--rate", "0", "--rate"),
+        ("--warmup", "-2", "--warmup"),
+        ("--duration", "0.05", "at least 16"),
+    ] {
+        let mut a = vec![
             "noise",
             "--filter",
             &f,
             "--duration",
-            "-1",
+            "1",
             "--rate",
             "100",
             "--seed",
             "1",
             "--out",
-            &out("n3.csv"),
-        ]),
-        "duration",
-    );
+        ];
+        let o3 = out("n3.csv");
+        a.push(&o3);
+        match a.iter().position(|x| *x == opt) {
+            Some(i) => a[i + 1] = val,
+            None => a.extend([opt, val]),
+        }
+        let o = roadsim(&a);
+        fails_with(&o, needle);
+        assert!(
+            !String::from_utf8_lossy(&o.stderr).contains("filter.json"),
+            "{opt} {val}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
     fails_with(
         &roadsim(&[
             "noise",
@@ -705,6 +751,9 @@ fn cli_commands_run_and_reject_bad_input() {
             "field_psd.csv",
             "filter.json",
             "filter.svg",
+            "spiky_psd.csv",
+            "spiky.json",
+            "spiky.svg",
             "bad_psd.csv",
             "nopsd.csv",
             "n1.csv",

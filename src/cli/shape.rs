@@ -65,5 +65,20 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     set.add_json(&name, &FilterFile::from_fit(&fit))?;
     set.add_text(svg_name, svg);
     set.commit(&dir)?;
+    if fit.max_error_db > POOR_FIT_DB {
+        eprintln!(
+            "warning: H(s) misses the desired response by up to {:.1} dB ({:.1} dB r.m.s.) \
+             in {}-{} Hz; a higher --order or a narrower --band may fit better \
+             (the filter is written; max_error_db in {})",
+            fit.max_error_db,
+            fit.rms_error_db,
+            band.0,
+            band.1,
+            args.out.display()
+        );
+    }
     Ok(())
 }
+
+/// A fit error beyond which `shape` warns (6 dB: a factor of two in |H|), dB.
+const POOR_FIT_DB: f64 = 6.0;

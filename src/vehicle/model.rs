@@ -804,15 +804,25 @@ pub(crate) fn base_matrices(
 /// sensitivity; vehicles with non-linear corner keys are refused (see [`super::nonlinear`]).
 ///
 /// Implementation: per sample the state update is `x ← [W | Φ] (u-window, x)` and every
-/// group's `s ← [W_p | Φ_p] (u-window, x) + Φ s` (the block-triangular structure: x never
-/// depends on s, so the state trajectory is computed first and the groups then run in
-/// parallel with rayon, each writing its own Jacobian block; results do not depend on the
-/// thread count). Column-major fixed-size 6-row products accumulate in registers, with the
-/// state columns last and split over two accumulators so that the sample-to-sample
-/// dependency chain is three multiply-adds long; the loops are specialised for 4 and 8
-/// corners (fully unrolled) and, where the CPU has them (detected at run time), compiled for
-/// AVX2 with fused multiply–add (the same kernels serve every simulation
-/// path, so results are repeatable on one machine and agree bit for bit between paths).
+/// group's `s ← [W_p | Φ_p] (u-window, x) + Φ s` (block-triangular: x never depends on s, so
+/// each block of samples runs the state pass first and then the groups, in parallel with
+/// rayon, each writing its own Jacobian rows; results do not depend on the thread count).
+/// Everything without a sample-to-sample dependency — the window forcing, u̇, the
+/// accelerations, the outputs, the sensitivity forcing and output sensitivities — runs
+/// time-vectorised over chunks of 128 samples (AVX-512 or AVX2 with fused multiply–add where
+/// the CPU has them, detected at run time); only the recursions are serial:
+/// * the state recursion keeps the state in registers, its columns split over two
+///   accumulators (a dependency chain of three multiply-adds), with the same arithmetic as
+///   every other simulation path (non-linear integrator, rig plant), which therefore agree
+///   with it bit for bit;
+/// * the sensitivity recursions run in the body's modal basis (three 2 × 2 blocks), two
+///   samples per turn (`s₂ = M² s + (M f₀ + f₁)` on the serial path).
+///
+/// Output sensitivities are computed a tile of up to four channels at a time, with the
+/// channel selection folded into the matrices; the direct part of ∂q̈,
+/// `[∂A_l | ∂B_l | ∂E_l] (x, u, u̇)`, is split by its rank (one or two for most
+/// parameters, which act through one corner force or one inertia), so that an acceleration
+/// channel needs 6 + rank sources instead of 12 + 2n.
 #[derive(Debug, Clone)]
 pub struct Simulator {
     n: usize,
