@@ -52,10 +52,11 @@ pub(crate) fn madd<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
 }
 
 /// `out[r·stride + off + i] = Σ_j m[j·R + r] · rows[j][i]` for `r < R`, `i < cnt`
-/// (`m` column-major R × K, K = `rows.len()`), accumulated over `j` in order from zero.
-/// Every row must hold at least `cnt` values.
+/// (`m` column-major R × K, K = `rows.len()`), accumulated over `j` in order from zero,
+/// `W` tiles of `L` samples at a time (see [`gemm_at`]). Every row must hold at least `cnt`
+/// values.
 #[inline(always)]
-pub(crate) fn gemm<const FMA: bool, const R: usize, const L: usize>(
+pub(crate) fn gemm<const FMA: bool, const R: usize, const L: usize, const W: usize>(
     m: &[f64],
     rows: &[&[f64]],
     out: &mut [f64],
@@ -64,13 +65,15 @@ pub(crate) fn gemm<const FMA: bool, const R: usize, const L: usize>(
     cnt: usize,
 ) {
     let offs: [usize; R] = std::array::from_fn(|r| r * stride + off);
-    gemm_at::<FMA, R, L>(m, rows, out, &offs, cnt);
+    gemm_at::<FMA, R, L, W>(m, rows, out, &offs, cnt);
 }
 
 /// [`gemm`] with output row `r` at `out[offs[r]..]`: `out[offs[r] + i] = Σ_j m[j·R + r] ·
-/// rows[j][i]`.
+/// rows[j][i]`. `R · W` vectors of `L` lanes accumulate in registers: with few rows, `W > 1`
+/// keeps enough independent multiply-adds in flight to hide their latency (the arithmetic
+/// of each output is the same for every `L` and `W`).
 #[inline(always)]
-pub(crate) fn gemm_at<const FMA: bool, const R: usize, const L: usize>(
+pub(crate) fn gemm_at<const FMA: bool, const R: usize, const L: usize, const W: usize>(
     m: &[f64],
     rows: &[&[f64]],
     out: &mut [f64],
@@ -78,26 +81,13 @@ pub(crate) fn gemm_at<const FMA: bool, const R: usize, const L: usize>(
     cnt: usize,
 ) {
     let mt = &m[..rows.len() * R];
-    let mut i = 0;
-    while i + L <= cnt {
-        let mut acc = [[0.0f64; L]; R];
-        for (row, c) in rows.iter().zip(mt.chunks_exact(R)) {
-            let d: &[f64; L] = match row.get(i..i + L).and_then(|d| d.try_into().ok()) {
-                Some(d) => d,
-                None => unreachable_len(),
-            };
-            for r in 0..R {
-                for l in 0..L {
-                    acc[r][l] = madd::<FMA>(c[r], d[l], acc[r][l]);
-                }
-            }
-        }
-        for (a, &o) in acc.iter().zip(offs) {
-            out[o + i..o + i + L].copy_from_slice(a);
-        }
-        i += L;
-    }
-    for ii in i..cnt {
+    let done = tiles::<FMA, R, L, W>(mt, rows, out, offs, 0, cnt);
+    let done = if W > 1 {
+        tiles::<FMA, R, L, 1>(mt, rows, out, offs, done, cnt)
+    } else {
+        done
+    };
+    for ii in done..cnt {
         let mut a = [0.0; R];
         for (row, c) in rows.iter().zip(mt.chunks_exact(R)) {
             for r in 0..R {
@@ -108,6 +98,44 @@ pub(crate) fn gemm_at<const FMA: bool, const R: usize, const L: usize>(
             out[o + ii] = *v;
         }
     }
+}
+
+/// The whole tiles of `W·L` samples of [`gemm_at`] from `start`; returns where they end.
+#[inline(always)]
+fn tiles<const FMA: bool, const R: usize, const L: usize, const W: usize>(
+    mt: &[f64],
+    rows: &[&[f64]],
+    out: &mut [f64],
+    offs: &[usize; R],
+    start: usize,
+    cnt: usize,
+) -> usize {
+    let step = L * W;
+    let mut i = start;
+    while i + step <= cnt {
+        let mut acc = [[[0.0f64; L]; W]; R];
+        for (row, c) in rows.iter().zip(mt.chunks_exact(R)) {
+            let d = match row.get(i..i + step) {
+                Some(d) => d,
+                None => unreachable_len(),
+            };
+            for r in 0..R {
+                for w in 0..W {
+                    for l in 0..L {
+                        acc[r][w][l] = madd::<FMA>(c[r], d[w * L + l], acc[r][w][l]);
+                    }
+                }
+            }
+        }
+        for (a, &o) in acc.iter().zip(offs) {
+            for (w, aw) in a.iter().enumerate() {
+                let at = o + i + w * L;
+                out[at..at + L].copy_from_slice(aw);
+            }
+        }
+        i += step;
+    }
+    i
 }
 
 #[cold]

@@ -1465,7 +1465,11 @@ fn tile_gemm<const FMA: bool, const L: usize>(
         cnt: usize,
     ) {
         let offs: [usize; R] = std::array::from_fn(|r| chans[r] * stride + base);
-        kernels::gemm_at::<FMA, R, L>(m, rows, out, &offs, cnt);
+        match R {
+            1 => kernels::gemm_at::<FMA, R, L, 4>(m, rows, out, &offs, cnt),
+            2 | 3 => kernels::gemm_at::<FMA, R, L, 2>(m, rows, out, &offs, cnt),
+            _ => kernels::gemm_at::<FMA, R, L, 1>(m, rows, out, &offs, cnt),
+        }
     }
     let at = (chans, stride, base);
     match chans.len() {
@@ -1583,7 +1587,7 @@ fn window_forcing<const FMA: bool, const L: usize>(
     for e in extra {
         rows.push(e);
     }
-    kernels::gemm::<FMA, 6, L>(w, rows.as_slice(), out, stride, off, cnt);
+    kernels::gemm::<FMA, 6, L, 1>(w, rows.as_slice(), out, stride, off, cnt);
 }
 
 impl BasePass<'_> {
@@ -1706,7 +1710,7 @@ impl BasePass<'_> {
                 for r in 0..6 {
                     rows.push(xrow(r));
                 }
-                kernels::gemm::<FMA, 3, L>(self.arm, rows.as_slice(), b.qdds, st, off, cnt);
+                kernels::gemm::<FMA, 3, L, 2>(self.arm, rows.as_slice(), b.qdds, st, off, cnt);
             }
             for (ci, (s, acc, _)) in self.sel.iter().enumerate() {
                 let src: [&[f64]; 3] = if *acc {
@@ -1950,9 +1954,9 @@ impl GroupPass<'_> {
                     }
                     let (m, rows, f) = (&g.psi_m[..], rows.as_slice(), &mut *job.f);
                     match rank {
-                        1 => kernels::gemm::<FMA, 1, L>(m, rows, f, CHUNK, 0, cnt),
-                        2 => kernels::gemm::<FMA, 2, L>(m, rows, f, CHUNK, 0, cnt),
-                        _ => kernels::gemm::<FMA, 3, L>(m, rows, f, CHUNK, 0, cnt),
+                        1 => kernels::gemm::<FMA, 1, L, 4>(m, rows, f, CHUNK, 0, cnt),
+                        2 => kernels::gemm::<FMA, 2, L, 2>(m, rows, f, CHUNK, 0, cnt),
+                        _ => kernels::gemm::<FMA, 3, L, 2>(m, rows, f, CHUNK, 0, cnt),
                     }
                 }
                 let (sv, psi): (&[f64], &[f64]) = (job.sv, job.f);
