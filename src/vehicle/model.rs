@@ -2156,6 +2156,53 @@ mod tests {
             .collect()
     }
 
+    /// Any channel subset, in any order (positions and accelerations mixed, so the output
+    /// tiles are made differently), gives the same outputs and sensitivities as the full
+    /// list, for parameters that do and do not move the sensors.
+    #[test]
+    fn channel_subsets_in_any_order_match_the_full_list() {
+        let v = m151();
+        let dt = 2e-3;
+        let len = BLOCK + 300;
+        let u = inputs(4, len, dt);
+        let u: Vec<&[f64]> = u.iter().map(Vec::as_slice).collect();
+        let names = ["body.cg_x", "corner.fl.spring", "body.mass", "corner.rr.y"];
+        let groups: Vec<Vec<ParamId>> = names.iter().map(|n| vec![v.param(n).unwrap()]).collect();
+        let run = |channels: &[Channel]| {
+            let mut sim = Simulator::new(&v, dt, len, channels, &groups).unwrap();
+            let mut out = vec![0.0; sim.outputs_len()];
+            let mut jac = vec![0.0; sim.jacobian_len()];
+            sim.run(&v, &u, &mut out, Some(&mut jac)).unwrap();
+            (out, jac)
+        };
+        let all = Channel::all(&v);
+        let (out, jac) = run(&all);
+        let pick = [
+            Channel::SensorAz(0),
+            Channel::Bounce,
+            Channel::PitchAcc,
+            Channel::SensorZ(0),
+            Channel::Roll,
+        ];
+        let (out_s, jac_s) = run(&pick);
+        let mut nonzero = vec![0; groups.len()];
+        for (ci, ch) in pick.iter().enumerate() {
+            let full = all.iter().position(|c| c == ch).unwrap();
+            assert!(
+                out_s[ci * len..][..len] == out[full * len..][..len],
+                "{ch:?}"
+            );
+            for (g, nz) in nonzero.iter_mut().enumerate() {
+                let a = &jac_s[(g * pick.len() + ci) * len..][..len];
+                let b = &jac[(g * all.len() + full) * len..][..len];
+                assert!(a == b, "{} / {ch:?}", names[g]);
+                *nz += usize::from(b.iter().any(|x| *x != 0.0));
+            }
+        }
+        // Every parameter moves most of the picked channels (roll is symmetric in cg_x).
+        assert!(nonzero.iter().all(|&c| c >= 4), "{nonzero:?}");
+    }
+
     /// The low-rank split of ∂q̈'s direct part: rank one, two and three, and zero, each
     /// reproducing the matrix to rounding; full rank keeps the rows themselves.
     #[test]
