@@ -126,18 +126,25 @@ fn bench_vehicle(c: &mut Criterion) {
             &format!("rig-mode 60 s @ 1 kHz, {label}, 10 sensitivities streamed"),
             |b| {
                 b.iter(|| {
-                    let mut sum = [0.0; 4];
+                    let mut sum = 0.0;
                     sim.run_streaming(black_box(&v), &u, &mut out, &mut |blk| {
                         // Read every value, as a consumer accumulating normal equations
-                        // would, four lanes at a time (a serial sum would be latency-bound
-                        // and cost more than the simulation it follows).
+                        // would, eight lanes at a time (a serial sum would be latency-bound
+                        // and cost a third of the simulation it follows).
                         for g in 0..10 {
                             for ch in 0..channels.len() {
-                                for c in blk.column(g, ch).chunks(4) {
-                                    for (s, x) in sum.iter_mut().zip(c) {
-                                        *s += x;
+                                let col = blk.column(g, ch);
+                                let mut acc = [0.0f64; 8];
+                                let mut it = col.chunks_exact(8);
+                                for c in &mut it {
+                                    for (a, x) in acc.iter_mut().zip(c) {
+                                        *a += x;
                                     }
                                 }
+                                for (a, x) in acc.iter_mut().zip(it.remainder()) {
+                                    *a += x;
+                                }
+                                sum += acc.iter().sum::<f64>();
                             }
                         }
                     })

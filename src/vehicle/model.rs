@@ -1411,7 +1411,6 @@ fn out_tiles(sel: &[Sel]) -> Vec<OutTile> {
 /// is below 1e-13 of the largest row (at the level of rounding). At full rank it returns the
 /// rows themselves, `a_k = e_k`, `b_k = D_k` (no rounding at all); no terms for `D = 0`.
 fn low_rank(d: &DMatrix<f64>) -> (Vec<[f64; 3]>, Vec<Vec<f64>>) {
-    let k = d.ncols();
     let mut rest: Vec<Vec<f64>> = (0..3.min(d.nrows()))
         .map(|r| d.row(r).iter().copied().collect())
         .collect();
@@ -1442,7 +1441,7 @@ fn low_rank(d: &DMatrix<f64>) -> (Vec<[f64; 3]>, Vec<Vec<f64>>) {
         b.push(bk);
     }
     let a = (0..3).map(|r| std::array::from_fn(|q| f64::from(u8::from(q == r))));
-    let b = (0..3).map(|r| d.row(r).iter().copied().take(k).collect());
+    let b = (0..3).map(|r| d.row(r).iter().copied().collect());
     (a.collect(), b.collect())
 }
 
