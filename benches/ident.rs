@@ -4,8 +4,8 @@
 //! Also the M151 fit with the noise weighting and with two profile-likelihood intervals.
 //!
 //! Measured with `RAYON_NUM_THREADS=1 cargo bench --bench ident -- --quick` on an AVX2-only
-//! AMD EPYC: M151 27 ms, noise weighting 36 ms, two profiles 106 ms, M656 0.10 s (the aims
-//! are 40 ms and 150 ms). Before the normal-equation dot products were chunked into arrays
+//! AMD EPYC: M151 25–28 ms, noise weighting 34–36 ms, two profiles 101–106 ms, M656 0.095 s
+//! (the aims are 40 ms and 150 ms; the host's speed varies by up to ±25 % between runs). Before the normal-equation dot products were chunked into arrays
 //! (they had compiled to scalar code) and the one-thread case stopped handing every block to
 //! the rayon pool: 58 ms and 0.22 s.
 

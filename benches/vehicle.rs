@@ -17,10 +17,16 @@
 //! into a full 38 MB Jacobian buffer (its memory traffic alone is about 4 ms), against
 //! 29–39 ms before. The aims are 1 ms and 10 ms on one core.
 //!
-//! On an AVX2-only AMD EPYC (no AVX-512), `--quick`, one core: M151 1.43 ms (2.04 ms before
-//! the state recursion was rewritten to keep the state in registers), 17.1 ms with 10
-//! sensitivities into the full buffer, 18.1 ms streamed (this bench's consumer reads every
-//! value, about a fifth of it); 8 corners 1.93 ms and 22.7 ms.
+//! On an AVX2-only AMD EPYC (Zen 3, 2.45 GHz, no AVX-512), one core, on a shared host whose
+//! speed varies by up to ±25 % between runs (best of several runs): M151 1.37 ms (2.04 ms
+//! before the state recursion kept its state in registers); with 10 sensitivities 15.2 ms
+//! into the full 38 MB Jacobian buffer and 13.3 ms streamed, the consumer reading every
+//! value (20.6 ms and, with a serial-sum consumer, 20.1 ms before the output tiles, the rank
+//! split of ∂q̈'s direct part and the two-sample modal recursion: −16 % on the same host,
+//! measured A/B); 8 corners 2.28 ms, 20.6 ms and 17.4 ms. The aims (1 ms, 10 ms) are not
+//! reached: the sensitivity pass does about 215 multiply-adds per group and sample (132 of
+//! them the exact forcing `[W_p | Φ_p]`) at roughly 65 % of this core's FMA peak, and the
+//! state recursion keeps the arithmetic every other simulation path shares bit for bit.
 
 use std::hint::black_box;
 use std::path::Path;
