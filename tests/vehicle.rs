@@ -516,7 +516,23 @@ fn sensitivities_match_central_differences() {
         v.param("corner.fl.damper").unwrap(),
         v.param("corner.fr.damper").unwrap(),
     ]);
-    let jac = simulate_with_sensitivities(&v, dt, &u, &channels, &groups)
+    check_central_differences(&v, dt, &u, &channels, &groups, &["tire_stiffness"]);
+}
+
+/// Every group's forward sensitivities of every channel against central differences of the
+/// simulation (max error ≤ 1e-5 of the larger of the two): a channel may have zero
+/// sensitivity only to a parameter whose name ends with one of `inert` (or for a channel
+/// with a name in it, e.g. "roll" of a vehicle whose roll is fixed).
+fn check_central_differences(
+    v: &Vehicle,
+    dt: f64,
+    u: &[&[f64]],
+    channels: &[Channel],
+    groups: &[Vec<ParamId>],
+    inert: &[&str],
+) {
+    let len = u[0].len();
+    let jac = simulate_with_sensitivities(v, dt, u, channels, groups)
         .unwrap()
         .jacobian;
     for (gi, group) in groups.iter().enumerate() {
@@ -531,7 +547,7 @@ fn sensitivities_match_central_differences() {
             for &p in group {
                 w.set(p, v.get(p) + delta).unwrap();
             }
-            model::simulate(&w, dt, &u, &channels).unwrap()
+            model::simulate(&w, dt, u, channels).unwrap()
         };
         let (yp, ym) = (run(h), run(-h));
         for (ci, ch) in channels.iter().enumerate() {
@@ -548,16 +564,151 @@ fn sensitivities_match_central_differences() {
                 .zip(&fd)
                 .fold(0.0_f64, |a, (x, y)| a.max((x - y).abs()));
             let name = v.param_name(group[0]);
+            let chn = ch.name(v);
             if scale == 0.0 {
-                assert!(name.ends_with("tire_stiffness"));
+                assert!(
+                    inert.iter().any(|s| name.ends_with(s) || chn.contains(s)),
+                    "{name} / {chn}: no sensitivity"
+                );
                 continue;
             }
             assert!(
                 err <= 1e-5 * scale,
-                "{name} / {}: err {err} scale {scale}",
-                ch.name(&v)
+                "{name} / {chn}: err {err} scale {scale}"
             );
         }
+    }
+}
+
+/// Forward sensitivities against central differences on layouts unlike the fixtures, with
+/// channels picked in a mixed order (so the output tiles are made differently) and
+/// parameters of every kind (∂q̈'s direct part of rank one, two and three): a two-corner
+/// half car on the centre line (roll fixed), a three-corner vehicle with the CG off the
+/// centre line and two sensors, and a six-corner vehicle on three axles.
+#[test]
+fn sensitivities_match_central_differences_on_other_layouts() {
+    let base = load("vehicle_rk.toml");
+    let proto = base.file().corners[0].clone();
+    let corner = |name: &str, x: f64, y: f64, k: f64, c: f64| {
+        let mut q = proto.clone();
+        q.name = name.into();
+        (q.x, q.y, q.spring, q.damper) = (x, y, k, c);
+        q
+    };
+    let sensor = |name: &str, x: f64, y: f64| roadsim::vehicle::file::Sensor {
+        name: name.into(),
+        x,
+        y,
+    };
+    use Channel::*;
+    let half = (
+        vec![
+            corner("f", 0.0, 0.0, 30000.0, 2200.0),
+            corner("r", -2.5, 0.0, 36000.0, 2600.0),
+        ],
+        vec![sensor("seat", -0.6, 0.0)],
+        (800.0, 300.0, 1500.0, -1.1, 0.0),
+        vec![SensorAz(0), Pitch, BounceAcc, Bounce, PitchAcc, SensorZ(0)],
+        vec![
+            "corner.f.spring",
+            "corner.r.damper",
+            "body.mass",
+            "body.iyy",
+            "body.cg_x",
+            "corner.r.x",
+        ],
+    );
+    let tri = (
+        vec![
+            corner("f", 0.0, 0.0, 40000.0, 2500.0),
+            corner("rl", -2.0, 0.7, 30000.0, 2000.0),
+            corner("rr", -2.0, -0.7, 31000.0, 2100.0),
+        ],
+        vec![sensor("seat", -1.0, 0.3), sensor("rear", -2.2, -0.4)],
+        (900.0, 350.0, 1400.0, -1.3, 0.05),
+        vec![
+            Roll,
+            SensorZ(1),
+            BounceAcc,
+            SensorAz(0),
+            Pitch,
+            RollAcc,
+            SensorAz(1),
+        ],
+        vec![
+            "corner.rl.spring",
+            "corner.f.damper",
+            "body.ixx",
+            "body.cg_x",
+            "body.cg_y",
+            "corner.rr.y",
+            "corner.f.x",
+        ],
+    );
+    let six = (
+        (0..6)
+            .map(|i| {
+                let y = if i % 2 == 0 { 0.9 } else { -0.9 };
+                let k = 60000.0 + 5000.0 * i as f64;
+                corner(&format!("a{i}"), -1.4 * (i / 2) as f64, y, k, 4000.0)
+            })
+            .collect(),
+        vec![sensor("cab", -0.3, 0.4)],
+        (3000.0, 1500.0, 5000.0, -1.5, -0.03),
+        vec![
+            SensorAz(0),
+            RollAcc,
+            PitchAcc,
+            BounceAcc,
+            SensorZ(0),
+            Roll,
+            Pitch,
+            Bounce,
+        ],
+        vec![
+            "corner.a3.spring",
+            "corner.a4.damper",
+            "body.mass",
+            "body.iyy",
+            "body.cg_y",
+            "corner.a5.x",
+        ],
+    );
+    let dt = 2e-3;
+    for (corners, sensors, (mass, ixx, iyy, cg_x, cg_y), channels, names) in [half, tri, six] {
+        let mut f = base.file().clone();
+        (f.corners, f.sensors, f.fit) = (corners, sensors, None);
+        (f.body.mass, f.body.ixx, f.body.iyy) = (mass, ixx, iyy);
+        (f.body.cg_x, f.body.cg_y) = (cg_x, cg_y);
+        let v = Vehicle::new(f, Path::new("layout.toml")).unwrap();
+        let uu: Vec<Vec<f64>> = (0..v.corners().len())
+            .map(|c| {
+                (0..700)
+                    .map(|k| {
+                        let t = k as f64 * dt;
+                        let c = c as f64;
+                        0.004
+                            + 0.01 * (std::f64::consts::TAU * (1.1 + 0.4 * c) * t).sin()
+                            + 0.002 * (std::f64::consts::TAU * (7.0 + c) * t + c).cos()
+                    })
+                    .collect()
+            })
+            .collect();
+        let u: Vec<&[f64]> = uu.iter().map(Vec::as_slice).collect();
+        let mut groups: Vec<Vec<ParamId>> =
+            names.iter().map(|n| vec![v.param(n).unwrap()]).collect();
+        let (a, b) = (&v.corners()[0].name, &v.corners()[1].name);
+        groups.push(vec![
+            v.param(&format!("corner.{a}.spring")).unwrap(),
+            v.param(&format!("corner.{b}.damper")).unwrap(),
+        ]);
+        // The half car's roll is fixed, and nothing there moves it.
+        let inert: &[&str] = if v.corners().len() == 2 {
+            &["roll"]
+        } else {
+            &[]
+        };
+        check_central_differences(&v, dt, &u, &channels, &groups, inert);
     }
 }
 
