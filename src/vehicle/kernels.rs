@@ -4,9 +4,10 @@
 //! input-window forcing of the state update, the input derivative, the accelerations, the
 //! output channels, the sensitivity forcing and output sensitivities — is a small matrix
 //! times a set of signals ("rows", each contiguous in time). These kernels evaluate such
-//! products for `L` consecutive samples at a time, so that the multiply-adds run on full
-//! SIMD vectors (`L = 16` with AVX-512, `8` with AVX2, `4` otherwise) with `R` independent
-//! accumulators per vector, and only the short state recursion itself remains serial.
+//! products for `W · L` consecutive samples at a time, so that the multiply-adds run on full
+//! SIMD vectors (`L = 16` with AVX-512, `8` with AVX2, `4` otherwise) with `R · W`
+//! independent accumulators (`W > 1` for products with few rows, so that enough
+//! multiply-adds are in flight), and only the short recursions themselves remain serial.
 //!
 //! Every output element is accumulated in the same order (row `j = 0, 1, …`, from zero) as
 //! the scalar step kernels of [`super::model`], so the vectorised and the per-sample paths
