@@ -1769,10 +1769,10 @@ impl<'a> GroupJob<'a> {
 }
 
 impl GroupPass<'_> {
-    /// Runs a batch of groups over samples `span` (within one block): each chunk's forcing
-    /// per group, then the recursions of the whole batch interleaved sample by sample (so
-    /// that their dependency chains overlap), then the output sensitivities per group.
-    /// Channel `ci`'s sensitivity at sample k goes to `out.data[ci·out.stride + k − span.start]`.
+    /// Runs a batch of groups (one, as [`run_groups`] hands them out) over samples `span`
+    /// (within one block), chunk by chunk: the forcing, the recursion, ψ and the output
+    /// tiles of each group. Channel `ci`'s sensitivity at sample k goes to
+    /// `out.data[ci·out.stride + k − span.start]`.
     fn run(&self, isa: Isa, batch: &mut [GroupJob<'_>], span: Span) {
         match isa {
             #[cfg(target_arch = "x86_64")]
