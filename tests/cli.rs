@@ -2,8 +2,10 @@
 //! codes (0 success, 1 failure with a one-line error, 2 bad usage), and `roadsim demo`
 //! (index linking every SVG, atomic, deterministic).
 
+mod support;
+use support::{assert_one_line_error, code, roadsim, stderr};
+
 use std::path::Path;
-use std::process::{Command, Output};
 
 const COMMANDS: &[&str] = &[
     "fit",
@@ -22,35 +24,6 @@ const COMMANDS: &[&str] = &[
     "batch-merge",
     "demo",
 ];
-
-fn roadsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_roadsim"))
-        .args(args)
-        .env_remove("RUST_BACKTRACE")
-        .output()
-        .expect("run roadsim")
-}
-
-fn code(o: &Output) -> i32 {
-    o.status.code().expect("exit code")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-/// Asserts exit status 1 with exactly one line `error: ...` on stderr, no panic text.
-fn assert_failure(o: &Output, needle: &str) {
-    let err = stderr(o);
-    assert_eq!(code(o), 1, "stderr: {err}");
-    assert_eq!(err.lines().count(), 1, "not one line: {err:?}");
-    assert!(err.starts_with("error: "), "{err}");
-    assert!(
-        !err.contains("panicked") && !err.contains("backtrace"),
-        "{err}"
-    );
-    assert!(err.contains(needle), "missing {needle:?} in {err}");
-}
 
 #[test]
 fn top_level_help_and_version_exit_0() {
@@ -104,7 +77,7 @@ fn failures_exit_1_with_one_line() {
         "--out",
         d.path().join("out").to_str().unwrap(),
     ]);
-    assert_failure(&o, "no_fixtures");
+    assert_one_line_error(&o, "no_fixtures");
     assert!(
         !d.path().join("out").exists(),
         "failed demo left output behind"
@@ -122,7 +95,7 @@ fn failures_exit_1_with_one_line() {
         "--out",
         file.to_str().unwrap(),
     ]);
-    assert_failure(&o, "taken");
+    assert_one_line_error(&o, "taken");
     assert_eq!(std::fs::read_to_string(&file).unwrap(), "x");
 }
 

@@ -2,29 +2,13 @@
 //! the contract's shape, and every bad input a one-line error with exit status 1 and no
 //! output left behind.
 
+mod support;
+use support::{assert_one_line_error, roadsim, stderr};
+
 use std::f64::consts::PI;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn roadsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_roadsim"))
-        .args(args)
-        .output()
-        .expect("run roadsim")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn assert_one_line_error(o: &Output, needle: &str) {
-    assert_eq!(o.status.code(), Some(1), "stderr: {}", stderr(o));
-    let e = stderr(o);
-    assert_eq!(e.trim_end().lines().count(), 1, "not one line: {e}");
-    assert!(e.contains(needle), "`{needle}` not in: {e}");
-    assert!(!e.contains("panicked"), "{e}");
-}
+use std::process::Output;
 
 fn fixture() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/m151.toml")

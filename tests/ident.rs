@@ -2,8 +2,10 @@
 //! tests/reference/ident_data.py), the `roadsim fit` contract and its bad requests, and
 //! `roadsim batch` / `batch-merge`.
 
+mod support;
+use support::{assert_one_line_error, data_path, roadsim};
+
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use roadsim::ident::study::{
     experiment_from_series, fit_files, fit_vehicle, FitOutcome, FitRequest,
@@ -11,12 +13,6 @@ use roadsim::ident::study::{
 use roadsim::ident::vehicle_fit::{Experiment, Weighting};
 use roadsim::vehicle::params::FreeSet;
 use roadsim::vehicle::Vehicle;
-
-fn data(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data")
-        .join(name)
-}
 
 /// Start factors: 20–30 % off, alternating sign, in the free set's canonical order.
 const FACTORS: [f64; 9] = [1.25, 0.78, 1.28, 0.72, 1.22, 0.75, 1.3, 0.8, 1.2];
@@ -36,7 +32,7 @@ struct Record {
 }
 
 fn load_record(case: &str) -> Record {
-    let truth_path = data(&format!("ident_{case}_truth.toml"));
+    let truth_path = data_path(&format!("ident_{case}_truth.toml"));
     let text = std::fs::read_to_string(&truth_path).unwrap();
     let truth = Vehicle::from_toml(&text, &truth_path).unwrap();
     let free = FreeSet::resolve(&truth, None).unwrap();
@@ -50,10 +46,10 @@ fn load_record(case: &str) -> Record {
     free.apply(&mut start, &values).unwrap();
     let req: Vec<String> = start.input_columns();
     let req: Vec<&str> = req.iter().map(String::as_str).collect();
-    let ts = roadsim::io::read_timeseries(&data(&format!("ident_{case}.csv")), &req).unwrap();
+    let ts = roadsim::io::read_timeseries(&data_path(&format!("ident_{case}.csv")), &req).unwrap();
     let noisy = experiment_from_series(&start, &ts).unwrap();
     let clean_ts =
-        roadsim::io::read_timeseries(&data(&format!("ident_{case}_clean.csv")), &[]).unwrap();
+        roadsim::io::read_timeseries(&data_path(&format!("ident_{case}_clean.csv")), &[]).unwrap();
     let clean = noisy
         .channels
         .iter()
@@ -241,7 +237,7 @@ fn normalised_errors(out: &FitOutcome, truth: &Vehicle) -> (Vec<f64>, f64) {
 
 /// Rows of tests/data/ident_oracle.csv: (case, parameter) → (z, chi-square of the case).
 fn oracle_z() -> std::collections::BTreeMap<(String, String), (f64, f64)> {
-    let text = std::fs::read_to_string(data("ident_oracle.csv")).unwrap();
+    let text = std::fs::read_to_string(data_path("ident_oracle.csv")).unwrap();
     text.lines()
         .skip(1)
         .map(|l| {
@@ -308,7 +304,7 @@ fn committed_draws_miss_exactly_where_the_exact_noise_oracle_does() {
 /// Rows of tests/data/ident_oracle_se.csv for one scenario: parameter → (gls,
 /// rms_true, rms_reported) standard errors.
 fn oracle_se(scenario: &str) -> std::collections::BTreeMap<String, [f64; 3]> {
-    let text = std::fs::read_to_string(data("ident_oracle_se.csv")).unwrap();
+    let text = std::fs::read_to_string(data_path("ident_oracle_se.csv")).unwrap();
     text.lines()
         .skip(1)
         .filter_map(|l| {
@@ -510,23 +506,8 @@ fn residual_variance_matches_the_injected_noise() {
 
 // ---------------------------------------------------------------- command line
 
-fn roadsim(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_roadsim"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn assert_one_line_failure(out: &std::process::Output, needle: &str) {
-    assert_eq!(out.status.code(), Some(1), "{out:?}");
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.trim_end().lines().count(), 1, "stderr: {err}");
-    assert!(err.contains(needle), "stderr `{err}` lacks `{needle}`");
-    assert!(!err.contains("panick"), "{err}");
-}
-
 fn start_vehicle(dir: &Path) -> PathBuf {
-    let truth_path = data("ident_m151_acc_truth.toml");
+    let truth_path = data_path("ident_m151_acc_truth.toml");
     let text = std::fs::read_to_string(&truth_path).unwrap();
     let truth = Vehicle::from_toml(&text, &truth_path).unwrap();
     let free = FreeSet::resolve(&truth, None).unwrap();
@@ -543,7 +524,7 @@ fn cli_fit_writes_the_contract_outputs() {
     let dir = tempfile::tempdir().unwrap();
     let veh = start_vehicle(dir.path());
     let out = dir.path().join("fit");
-    let d = data("ident_m151_acc.csv");
+    let d = data_path("ident_m151_acc.csv");
     let o = roadsim(&[
         "fit",
         "--vehicle",
@@ -618,7 +599,7 @@ fn cli_fit_writes_the_contract_outputs() {
 fn cli_fit_weighting_noise_reports_each_channels_noise_level() {
     let dir = tempfile::tempdir().unwrap();
     let veh = start_vehicle(dir.path());
-    let d = data("ident_m151_acc.csv");
+    let d = data_path("ident_m151_acc.csv");
     let rec = load_record("m151_acc");
     let sigmas = |weighting: &str| -> Vec<f64> {
         let out = dir.path().join(weighting);
@@ -680,7 +661,7 @@ fn cli_fit_weighting_noise_reports_each_channels_noise_level() {
 fn cli_fit_profile_intervals_match_student_t_on_a_near_linear_fit() {
     let dir = tempfile::tempdir().unwrap();
     let veh = start_vehicle(dir.path());
-    let d = data("ident_m151_acc.csv");
+    let d = data_path("ident_m151_acc.csv");
     let out = dir.path().join("prof");
     let o = roadsim(&[
         "fit",
@@ -742,7 +723,7 @@ fn cli_fit_profile_intervals_match_student_t_on_a_near_linear_fit() {
         "--profile",
         "body.iyy",
     ]);
-    assert_one_line_failure(&o, "--profile: body.iyy is not a free parameter");
+    assert_one_line_error(&o, "--profile: body.iyy is not a free parameter");
     assert!(!never.exists());
 }
 
@@ -751,7 +732,10 @@ fn cli_fit_free_override_and_two_experiments_share_one_cost() {
     let dir = tempfile::tempdir().unwrap();
     let veh = start_vehicle(dir.path());
     let out = dir.path().join("fit2");
-    let (a, b) = (data("ident_m151_acc.csv"), data("ident_m151_disp.csv"));
+    let (a, b) = (
+        data_path("ident_m151_acc.csv"),
+        data_path("ident_m151_disp.csv"),
+    );
     let o = roadsim(&[
         "fit",
         "--vehicle",
@@ -790,7 +774,7 @@ fn cli_fit_free_override_and_two_experiments_share_one_cost() {
 fn cli_fit_bad_requests_exit_1_and_leave_no_output() {
     let dir = tempfile::tempdir().unwrap();
     let veh = start_vehicle(dir.path());
-    let d = data("ident_m151_acc.csv");
+    let d = data_path("ident_m151_acc.csv");
     let out = dir.path().join("never");
     let base = |extra: &[&str]| {
         let mut a = vec![
@@ -807,11 +791,11 @@ fn cli_fit_bad_requests_exit_1_and_leave_no_output() {
     };
     // a free parameter that no channel can see (tires do not act in rig mode)
     let o = base(&["--free", "corner.fl.spring,corner.fl.tire_stiffness"]);
-    assert_one_line_failure(&o, "corner.fl.tire_stiffness has no effect");
+    assert_one_line_error(&o, "corner.fl.tire_stiffness has no effect");
     assert!(!out.exists());
     // no free parameters
     let o = base(&["--free", ""]);
-    assert_one_line_failure(&o, "no free parameters");
+    assert_one_line_error(&o, "no free parameters");
     assert!(!out.exists());
     // unknown parameter
     let o = base(&["--free", "corner.xx.spring"]);
@@ -835,7 +819,7 @@ fn cli_fit_bad_requests_exit_1_and_leave_no_output() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert_one_line_failure(&o, "body.iyy");
+    assert_one_line_error(&o, "body.iyy");
     assert!(!out.exists());
     // a data file without any response column
     let csv = dir.path().join("inputs_only.csv");
@@ -855,7 +839,7 @@ fn cli_fit_bad_requests_exit_1_and_leave_no_output() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert_one_line_failure(&o, "no response column");
+    assert_one_line_error(&o, "no response column");
     assert!(!out.exists());
     // a typo in a response column: an error naming column and row, not a dropped channel
     let typo = dir.path().join("typo.csv");
@@ -875,7 +859,7 @@ fn cli_fit_bad_requests_exit_1_and_leave_no_output() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert_one_line_failure(&o, "column 'pitch_acc', row 40: '0.0o3' is not a number");
+    assert_one_line_error(&o, "column 'pitch_acc', row 40: '0.0o3' is not a number");
     assert!(!out.exists());
 }
 
@@ -905,8 +889,8 @@ out = "fits/disp"
 free = ["corner.*.spring"]
 "#,
         veh.display(),
-        data("ident_m151_acc.csv").display(),
-        data("ident_m151_disp.csv").display()
+        data_path("ident_m151_acc.csv").display(),
+        data_path("ident_m151_disp.csv").display()
     );
     let p = dir.join("manifest.toml");
     std::fs::write(&p, m).unwrap();
@@ -996,7 +980,7 @@ fn batch_runs_jobs_reports_failures_skips_finished_and_merges_shards() {
         "--out",
         merged.to_str().unwrap(),
     ]);
-    assert_one_line_failure(&o, "more than one shard");
+    assert_one_line_error(&o, "more than one shard");
     // the Parquet shards merge to the same table (CSV and Parquet outputs byte-identical to
     // the CSV merge's), and CSV and Parquet shards mix
     let p0 = dir.path().join("summary.shard-0-of-2.parquet");
@@ -1025,7 +1009,7 @@ fn batch_runs_jobs_reports_failures_skips_finished_and_merges_shards() {
         "--out",
         merged.to_str().unwrap(),
     ]);
-    assert_one_line_failure(&o, "more than one shard");
+    assert_one_line_error(&o, "more than one shard");
     let fake = dir.path().join("fake.parquet");
     std::fs::copy(&s1, &fake).unwrap();
     let o = roadsim(&[
@@ -1034,7 +1018,7 @@ fn batch_runs_jobs_reports_failures_skips_finished_and_merges_shards() {
         "--out",
         dir.path().join("never").to_str().unwrap(),
     ]);
-    assert_one_line_failure(&o, "fake.parquet: not a valid Parquet file");
+    assert_one_line_error(&o, "fake.parquet: not a valid Parquet file");
     let json = dir.path().join("summary.json");
     std::fs::copy(&s1, &json).unwrap();
     let o = roadsim(&[
@@ -1043,11 +1027,11 @@ fn batch_runs_jobs_reports_failures_skips_finished_and_merges_shards() {
         "--out",
         dir.path().join("never").to_str().unwrap(),
     ]);
-    assert_one_line_failure(&o, "unsupported summary file type");
+    assert_one_line_error(&o, "unsupported summary file type");
     assert!(!dir.path().join("never.csv").exists());
     // a bad shard spec
     let o = roadsim(&["batch", man.to_str().unwrap(), "--shard", "2/2"]);
-    assert_one_line_failure(&o, "--shard");
+    assert_one_line_error(&o, "--shard");
 }
 
 /// The fixture rig run (fixtures/m151_rig_run.csv: the rig model with servo-hydraulic
@@ -1105,7 +1089,7 @@ fn fixture_rig_run_is_recovered_from_the_nominal_vehicle() {
 /// then the LM polish, reach the same solution from a start 40–50 % off.
 #[test]
 fn global_start_then_polish_recovers_a_far_start() {
-    let truth_path = data("ident_m151_acc_truth.toml");
+    let truth_path = data_path("ident_m151_acc_truth.toml");
     let text = std::fs::read_to_string(&truth_path).unwrap();
     let truth = Vehicle::from_toml(&text, &truth_path).unwrap();
     let free = FreeSet::resolve(&truth, None).unwrap();
@@ -1119,7 +1103,7 @@ fn global_start_then_polish_recovers_a_far_start() {
     free.apply(&mut start, &values).unwrap();
     let req: Vec<String> = start.input_columns();
     let req: Vec<&str> = req.iter().map(String::as_str).collect();
-    let ts = roadsim::io::read_timeseries(&data("ident_m151_acc.csv"), &req).unwrap();
+    let ts = roadsim::io::read_timeseries(&data_path("ident_m151_acc.csv"), &req).unwrap();
     let exp = experiment_from_series(&start, &ts).unwrap();
     let request = FitRequest {
         starts: 8,

@@ -2,18 +2,15 @@
 //! file (and column / row), CSV and Parquet round trips are bit-exact, writes are atomic and
 //! output sets roll back.
 
+mod support;
+use support::write;
+
 use polars::prelude::*;
 use roadsim::io::{self, IoError, OutputSet};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 fn tmp() -> tempfile::TempDir {
     tempfile::tempdir().expect("tempdir")
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).expect("write fixture");
-    p
 }
 
 /// A valid CSV time series of `n` rows at 1 kHz with columns t, u_fl, u_fr.

@@ -2,9 +2,11 @@
 //! signal_reference.py → tests/data/signal_*.json), analytic results, and the CLI's error
 //! paths for bode, integrate, psd, shape and noise.
 
+mod support;
+use support::{assert_one_line_error, no_files_but, roadsim, write};
+
 use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use roadsim::signal::double_integration::DoubleIntegrator;
 use roadsim::signal::shape::{
@@ -291,19 +293,6 @@ fn noise_output_matches_h_squared() {
 
 // ---- CLI ---------------------------------------------------------------------------------
 
-fn roadsim(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_roadsim"))
-        .args(args)
-        .output()
-        .expect("run roadsim")
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
 fn accel_csv(dir: &Path) -> PathBuf {
     let mut s = String::from("t,a_fl\n");
     for k in 0..2000 {
@@ -311,21 +300,6 @@ fn accel_csv(dir: &Path) -> PathBuf {
         s.push_str(&format!("{t},{}\n", (2.0 * PI * 3.0 * t).sin()));
     }
     write(dir, "accel.csv", &s)
-}
-
-fn fails_with(out: &std::process::Output, needle: &str) {
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "stderr: {err}");
-    assert!(err.contains(needle), "stderr {err:?} lacks {needle:?}");
-    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err:?}");
-    assert!(!err.contains("panick"));
-}
-
-fn no_files_but(dir: &Path, keep: &[&str]) {
-    for e in std::fs::read_dir(dir).unwrap() {
-        let name = e.unwrap().file_name().to_string_lossy().into_owned();
-        assert!(keep.contains(&name.as_str()), "left behind: {name}");
-    }
 }
 
 #[test]
@@ -351,7 +325,7 @@ fn cli_commands_run_and_reject_bad_input() {
     let text = std::fs::read_to_string(dir.join("g2.csv")).unwrap();
     assert!(text.starts_with("f,magnitude,magnitude_db,phase_deg"));
     assert_eq!(text.lines().count(), 51);
-    fails_with(
+    assert_one_line_error(
         &roadsim(&[
             "bode",
             "--filter",
@@ -363,7 +337,7 @@ fn cli_commands_run_and_reject_bad_input() {
         ]),
         "corner a",
     );
-    fails_with(
+    assert_one_line_error(
         &roadsim(&[
             "bode",
             "--filter",
@@ -397,7 +371,7 @@ fn cli_commands_run_and_reject_bad_input() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = std::fs::read_to_string(dir.join("disp.csv")).unwrap();
     assert!(text.starts_with("t,a_fl_disp"));
-    fails_with(
+    assert_one_line_error(
         &roadsim(&[
             "integrate",
             "--data",
@@ -409,7 +383,7 @@ fn cli_commands_run_and_reject_bad_input() {
         ]),
         "a_rr",
     );
-    fails_with(
+    assert_one_line_error(
         &roadsim(&[
             "integrate",
             "--data",
@@ -443,7 +417,7 @@ fn cli_commands_run_and_reject_bad_input() {
     let o = roadsim(&["psd", "--data", a, "--column", "a_fl", "--segment", "256"]);
     assert!(o.status.success());
     assert!(String::from_utf8_lossy(&o.stdout).starts_with("f,psd"));
-    fails_with(
+    assert_one_line_error(
         &roadsim(&[
             "psd",
             "--data",
@@ -457,7 +431,7 @@ fn cli_commands_run_and_reject_bad_input() {
         ]),
         "segment",
     );
-    fails_with(
+    assert_one_line_error(
         &roadsim(&[
             "psd",
             "--data",
@@ -519,7 +493,7 @@ fn cli_commands_run_and_reject_bad_input() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("spiky.json")).unwrap()).unwrap();
     assert!(spiky_fit["max_error_db"].as_f64().unwrap() > 6.0);
     let bad_psd = write(dir, "bad_psd.csv", "f,psd\n1,2\n2,-3\n3,1\n4,1\n5,1\n6,1\n7,1\n8,1\n9,1\n10,1\n11,1\n12,1\n13,1\n14,1\n15,1\n16,1\n");
-    fails_with(
+    assert_one_line_error(
         &roadsim(&[
             "shape",
             "--psd",
@@ -530,7 +504,7 @@ fn cli_commands_run_and_reject_bad_input() {
         "row 2",
     );
     let no_psd = write(dir, "nopsd.csv", "f,x\n1,2\n2,3\n");
-    fails_with(
+    assert_one_line_error(
         &roadsim(&[
             "shape",
             "--psd",
@@ -540,7 +514,7 @@ fn cli_commands_run_and_reject_bad_input() {
         ]),
         "psd",
     );
-    fails_with(
+    assert_one_line_error(
         &roadsim(&[
             "shape",
             "--psd",
@@ -552,7 +526,7 @@ fn cli_commands_run_and_reject_bad_input() {
         ]),
         "--band",
     );
-    fails_with(
+    assert_one_line_error(
         &roadsim(&[
             "shape",
             "--psd",
@@ -595,7 +569,7 @@ fn cli_commands_run_and_reject_bad_input() {
     assert!(String::from_utf8_lossy(&b1).starts_with("t,u_fl,u_fr"));
     assert!(dir.join("n1.svg").exists() && dir.join("n1_validation.svg").exists());
     let bad_json = write(dir, "bad.json", "{\"num\": [1.0], \"den\": ");
-    fails_with(
+    assert_one_line_error(
         &roadsim(&[
             "noise",
             "--filter",
@@ -616,7 +590,7 @@ fn cli_commands_run_and_reject_bad_input() {
         "improper.json",
         "{\"num\": [1.0, 2.0, 3.0], \"den\": [1.0, 1.0]}",
     );
-    fails_with(
+    assert_one_line_error(
         &roadsim(&[
             "noise",
             "--filter",
@@ -637,7 +611,7 @@ fn cli_commands_run_and_reject_bad_input() {
         "unstable.json",
         "{\"num\": [1.0], \"den\": [1.0, -1.0]}",
     );
-    fails_with(
+    assert_one_line_error(
         &roadsim(&[
             "noise",
             "--filter",
@@ -654,7 +628,7 @@ fn cli_commands_run_and_reject_bad_input() {
         "unstable",
     );
     let no_den = write(dir, "noden.json", "{\"num\": [1.0]}");
-    fails_with(
+    assert_one_line_error(
         &roadsim(&[
             "noise",
             "--filter",
@@ -696,14 +670,14 @@ fn cli_commands_run_and_reject_bad_input() {
             None => a.extend([opt, val]),
         }
         let o = roadsim(&a);
-        fails_with(&o, needle);
+        assert_one_line_error(&o, needle);
         assert!(
             !String::from_utf8_lossy(&o.stderr).contains("filter.json"),
             "{opt} {val}: {}",
             String::from_utf8_lossy(&o.stderr)
         );
     }
-    fails_with(
+    assert_one_line_error(
         &roadsim(&[
             "noise",
             "--filter",
@@ -721,7 +695,7 @@ fn cli_commands_run_and_reject_bad_input() {
         ]),
         "duplicate",
     );
-    fails_with(
+    assert_one_line_error(
         &roadsim(&[
             "noise",
             "--filter",

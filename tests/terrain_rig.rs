@@ -1,6 +1,9 @@
 //! Terrain path and rig: drive-iteration convergence on field-like targets (4 and 8 corners)
 //! and the `roadsim terrain` / `roadsim rig` command lines, success and error paths.
 
+mod support;
+use support::fixture_path;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -9,14 +12,8 @@ use roadsim::rig::target::{field_target, FieldTargetSettings};
 use roadsim::rig::{ActuatorParams, RigPlant};
 use roadsim::vehicle::file::VehicleFile;
 
-fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures")
-        .join(name)
-}
-
 fn vehicle(name: &str) -> VehicleFile {
-    toml::from_str(&std::fs::read_to_string(fixture(name)).unwrap()).unwrap()
+    toml::from_str(&std::fs::read_to_string(fixture_path(name)).unwrap()).unwrap()
 }
 
 fn roadsim(args: &[&str]) -> (i32, String, String) {
@@ -143,7 +140,7 @@ fn cli_terrain_writes_spindle_signals_and_lift_off() {
     let (code, _, err) = roadsim(&[
         "terrain",
         "--vehicle",
-        fixture("m151.toml").to_str().unwrap(),
+        fixture_path("m151.toml").to_str().unwrap(),
         "--profile",
         prof.to_str().unwrap(),
         "--speed",
@@ -178,7 +175,7 @@ fn cli_terrain_writes_spindle_signals_and_lift_off() {
 #[test]
 fn cli_terrain_error_paths() {
     let dir = tempfile::tempdir().unwrap();
-    let m151 = fixture("m151.toml");
+    let m151 = fixture_path("m151.toml");
     let good = write(dir.path(), "good.csv", &step_profile());
     let cases: Vec<(String, Vec<String>, &str)> = vec![
         (
@@ -320,8 +317,8 @@ fn cli_terrain_error_paths() {
 #[test]
 fn cli_rig_band_limits_targets_with_content_beyond_the_rig() {
     let dir = tempfile::tempdir().unwrap();
-    let m151 = fixture("m151.toml");
-    let text = std::fs::read_to_string(fixture("rig_target.csv")).unwrap();
+    let m151 = fixture_path("m151.toml");
+    let text = std::fs::read_to_string(fixture_path("rig_target.csv")).unwrap();
     let mut lines = text.lines();
     let header = lines.next().unwrap().to_string();
     let rows: Vec<Vec<f64>> = lines
@@ -359,7 +356,7 @@ fn cli_rig_band_limits_targets_with_content_beyond_the_rig() {
             serde_json::from_str(&std::fs::read_to_string(out.join("rig.json")).unwrap()).unwrap();
         (out, json, err)
     };
-    let (_, clean, _) = run("clean", &fixture("rig_target.csv"), &[]);
+    let (_, clean, _) = run("clean", &fixture_path("rig_target.csv"), &[]);
     let (_, plain, err) = run("plain", &noisy, &[]);
     // Half the energy is out of band: the reported fraction halves, the error cannot go
     // below sqrt(1/2), and stderr explains.
@@ -410,14 +407,14 @@ fn cli_rig_band_limits_targets_with_content_beyond_the_rig() {
 #[test]
 fn cli_rig_runs_and_rejects_bad_targets() {
     let dir = tempfile::tempdir().unwrap();
-    let m151 = fixture("m151.toml");
+    let m151 = fixture_path("m151.toml");
     let out = dir.path().join("rig");
     let (code, _, err) = roadsim(&[
         "rig",
         "--vehicle",
         m151.to_str().unwrap(),
         "--target",
-        fixture("rig_target.csv").to_str().unwrap(),
+        fixture_path("rig_target.csv").to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
     ]);
@@ -452,7 +449,7 @@ fn cli_rig_runs_and_rejects_bad_targets() {
         "--vehicle",
         m151.to_str().unwrap(),
         "--target",
-        fixture("rig_target.csv").to_str().unwrap(),
+        fixture_path("rig_target.csv").to_str().unwrap(),
         "--out",
         again.to_str().unwrap(),
     ]);
@@ -494,7 +491,7 @@ fn cli_rig_runs_and_rejects_bad_targets() {
         "--vehicle",
         m151.to_str().unwrap(),
         "--target",
-        fixture("rig_target.csv").to_str().unwrap(),
+        fixture_path("rig_target.csv").to_str().unwrap(),
         "--out",
         out2.to_str().unwrap(),
         "--tolerance",
@@ -528,7 +525,7 @@ fn rig_body_response_matches_the_ride_model() {
     let (code, _, err) = roadsim(&[
         "simulate",
         "--vehicle",
-        fixture("m151.toml").to_str().unwrap(),
+        fixture_path("m151.toml").to_str().unwrap(),
         "--data",
         data.to_str().unwrap(),
         "--out",

@@ -2,6 +2,9 @@
 //! against independent references (scipy DOP853, analytic modal frequencies, energy), the
 //! forward sensitivities against central differences, non-linear corners, `roadsim simulate`.
 
+mod support;
+use support::{data_path, roadsim};
+
 use std::path::{Path, PathBuf};
 
 use nalgebra::DMatrix;
@@ -11,12 +14,6 @@ use roadsim::vehicle::model::{
 };
 use roadsim::vehicle::params::{FreeSet, ParamId};
 use roadsim::vehicle::{nonlinear, Vehicle, VehicleError};
-
-fn data_path(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data")
-        .join(name)
-}
 
 fn load(name: &str) -> Vehicle {
     let p = data_path(name);
@@ -1108,13 +1105,6 @@ fn channel_names_parse() {
 
 // ---------------------------------------------------------------------------------------
 // `roadsim simulate` (the binary).
-
-fn roadsim(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(env!("CARGO_BIN_EXE_roadsim"))
-        .args(args)
-        .output()
-        .unwrap()
-}
 
 /// Writes the first `rows` rows of the linear reference's t and u columns (minus `drop`).
 #[allow(clippy::needless_range_loop)]

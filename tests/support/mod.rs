@@ -1,0 +1,69 @@
+//! Helpers shared by the integration tests: running the `roadsim` binary, the one-line error
+//! contract of every command, and the paths of committed files. Each test crate includes
+//! this module (`mod support;`) and uses what it needs.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// Runs the `roadsim` binary with `args` (without backtraces, whatever the environment).
+pub fn roadsim(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_roadsim"))
+        .args(args)
+        .env_remove("RUST_BACKTRACE")
+        .output()
+        .expect("run roadsim")
+}
+
+/// The exit status of a finished run.
+pub fn code(o: &Output) -> i32 {
+    o.status.code().expect("exit code")
+}
+
+/// Standard error of a run, as text.
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Asserts the failure contract: exit status 1 and exactly one line `error: …` on stderr
+/// that contains `needle`, without panic or backtrace text.
+pub fn assert_one_line_error(o: &Output, needle: &str) {
+    let err = stderr(o);
+    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err:?}");
+    assert!(err.starts_with("error: "), "{err}");
+    assert!(
+        !err.contains("panick") && !err.contains("backtrace"),
+        "{err}"
+    );
+    assert!(err.contains(needle), "`{needle}` not in: {err}");
+}
+
+/// A committed test file, `tests/data/<name>`.
+pub fn data_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
+}
+
+/// A shipped fixture, `fixtures/<name>`.
+pub fn fixture_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures")
+        .join(name)
+}
+
+/// Writes `text` to `dir/name`; returns the path.
+pub fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).expect("write test file");
+    p
+}
+
+/// Asserts that `dir` holds no file but those named in `keep`.
+pub fn no_files_but(dir: &Path, keep: &[&str]) {
+    for e in std::fs::read_dir(dir).expect("read dir") {
+        let name = e.expect("entry").file_name().to_string_lossy().into_owned();
+        assert!(keep.contains(&name.as_str()), "left behind: {name}");
+    }
+}
