@@ -3,7 +3,7 @@
 //! paths for bode, integrate, psd, shape and noise.
 
 mod support;
-use support::{assert_one_line_error, no_files_but, roadsim, write};
+use support::{assert_one_line_error, no_files_but, roadsim, stderr, write};
 
 use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
@@ -568,12 +568,13 @@ fn cli_commands_run_and_reject_bad_input() {
     assert_eq!(b1, b2, "same seed, same bytes");
     assert!(String::from_utf8_lossy(&b1).starts_with("t,u_fl,u_fr"));
     assert!(dir.join("n1.svg").exists() && dir.join("n1_validation.svg").exists());
-    let bad_json = write(dir, "bad.json", "{\"num\": [1.0], \"den\": ");
-    assert_one_line_error(
-        &roadsim(&[
+    // Failures: bad filter files are named; bad options are named, not blamed on the filter.
+    let noise_with = |filter: &str, extra: &[&str]| {
+        let o3 = out("n3.csv");
+        let mut a = vec![
             "noise",
             "--filter",
-            bad_json.to_str().unwrap(),
+            filter,
             "--duration",
             "1",
             "--rate",
@@ -581,136 +582,45 @@ fn cli_commands_run_and_reject_bad_input() {
             "--seed",
             "1",
             "--out",
-            &out("n3.csv"),
-        ]),
-        "bad.json",
-    );
-    let improper = write(
-        dir,
-        "improper.json",
-        "{\"num\": [1.0, 2.0, 3.0], \"den\": [1.0, 1.0]}",
-    );
-    assert_one_line_error(
-        &roadsim(&[
-            "noise",
-            "--filter",
-            improper.to_str().unwrap(),
-            "--duration",
-            "1",
-            "--rate",
-            "100",
-            "--seed",
-            "1",
-            "--out",
-            &out("n3.csv"),
-        ]),
-        "improper",
-    );
-    let unstable = write(
-        dir,
-        "unstable.json",
-        "{\"num\": [1.0], \"den\": [1.0, -1.0]}",
-    );
-    assert_one_line_error(
-        &roadsim(&[
-            "noise",
-            "--filter",
-            unstable.to_str().unwrap(),
-            "--duration",
-            "1",
-            "--rate",
-            "100",
-            "--seed",
-            "1",
-            "--out",
-            &out("n3.csv"),
-        ]),
-        "unstable",
-    );
-    let no_den = write(dir, "noden.json", "{\"num\": [1.0]}");
-    assert_one_line_error(
-        &roadsim(&[
-            "noise",
-            "--filter",
-            no_den.to_str().unwrap(),
-            "--duration",
-            "1",
-            "--rate",
-            "100",
-            "--seed",
-            "1",
-            "--out",
-            &out("n3.csv"),
-        ]),
-        "den",
-    );
-    // Bad numeric options are named, not blamed on the filter file.
+            &o3,
+        ];
+        for pair in extra.chunks(2) {
+            match a.iter().position(|x| *x == pair[0]) {
+                Some(i) => a[i + 1] = pair[1],
+                None => a.extend_from_slice(pair),
+            }
+        }
+        roadsim(&a)
+    };
+    for (name, text, needle) in [
+        ("bad.json", "{\"num\": [1.0], \"den\": ", "bad.json"),
+        (
+            "improper.json",
+            "{\"num\": [1.0, 2.0, 3.0], \"den\": [1.0, 1.0]}",
+            "improper",
+        ),
+        (
+            "unstable.json",
+            "{\"num\": [1.0], \"den\": [1.0, -1.0]}",
+            "unstable",
+        ),
+        ("noden.json", "{\"num\": [1.0]}", "den"),
+    ] {
+        let p = write(dir, name, text);
+        assert_one_line_error(&noise_with(p.to_str().unwrap(), &[]), needle);
+    }
     for (opt, val, needle) in [
         ("--duration", "-1", "--duration"),
         ("--rate", "0", "--rate"),
         ("--warmup", "-2", "--warmup"),
         ("--duration", "0.05", "at least 16"),
     ] {
-        let mut a = vec![
-            "noise",
-            "--filter",
-            &f,
-            "--duration",
-            "1",
-            "--rate",
-            "100",
-            "--seed",
-            "1",
-            "--out",
-        ];
-        let o3 = out("n3.csv");
-        a.push(&o3);
-        match a.iter().position(|x| *x == opt) {
-            Some(i) => a[i + 1] = val,
-            None => a.extend([opt, val]),
-        }
-        let o = roadsim(&a);
+        let o = noise_with(&f, &[opt, val]);
         assert_one_line_error(&o, needle);
-        assert!(
-            !String::from_utf8_lossy(&o.stderr).contains("filter.json"),
-            "{opt} {val}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+        assert!(!stderr(&o).contains("filter.json"), "{opt} {val}");
     }
-    assert_one_line_error(
-        &roadsim(&[
-            "noise",
-            "--filter",
-            &f,
-            "--duration",
-            "1",
-            "--rate",
-            "100",
-            "--seed",
-            "1",
-            "--channels",
-            "a,a",
-            "--out",
-            &out("n3.csv"),
-        ]),
-        "duplicate",
-    );
-    assert_one_line_error(
-        &roadsim(&[
-            "noise",
-            "--filter",
-            &out("missing.json"),
-            "--duration",
-            "1",
-            "--rate",
-            "100",
-            "--seed",
-            "1",
-            "--out",
-            &out("n3.csv"),
-        ]),
-        "missing.json",
-    );
+    assert_one_line_error(&noise_with(&f, &["--channels", "a,a"]), "duplicate");
+    assert_one_line_error(&noise_with(&out("missing.json"), &[]), "missing.json");
 
     no_files_but(
         dir,
