@@ -342,7 +342,8 @@ pub(crate) fn check_support(file: &VehicleFile) -> Result<(), String> {
 /// series `Φ = Σ (Ah')^m / m!`, `Γ_j = Σ (Ah')^m G h' j! / (m + j + 1)!` converge to
 /// rounding in at most 24 terms; then `s` doublings of the interval,
 /// `Φ(2h) = Φ(h)²` and `Γ_j(2h) = 2^{−j} [Φ(h) Γ_j(h) + Σ_{i≤j} C(j,i) Γ_i(h)]` (the two
-/// halves of the interval). This is the block-exponential of Van Loan (1978) without
+/// halves of the interval); each doubling adds rounding, about 1e-8 relative after the 32
+/// of a system as stiff as ‖A h‖₁ = 1e9. This is the block-exponential of Van Loan (1978) without
 /// forming the (n + 4r)-square block matrix; test `van_loan_matches_the_block_exponential`
 /// checks it against nalgebra's Padé exponential of that matrix.
 pub(crate) fn van_loan(
@@ -359,7 +360,7 @@ pub(crate) fn van_loan(
         .fold(0.0, f64::max)
         * h;
     let mut s = 0u32;
-    while norm1 / f64::from(2u32.pow(s.min(30))) > 0.5 && s < 60 {
+    while norm1 / 2f64.powi(s as i32) > 0.5 && s < 1000 {
         s += 1;
     }
     let hs = h / 2f64.powi(s as i32);
@@ -2235,6 +2236,35 @@ mod tests {
         let (_, b) = low_rank(&three);
         for (r, row) in b.iter().enumerate() {
             assert!(row.iter().zip(three.row(r).iter()).all(|(x, y)| x == y));
+        }
+    }
+
+    /// A stiff system (‖A h‖₁ = 1e9, like the rig's oil column): the interval is halved just
+    /// until ‖A h'‖₁ ≤ 1/2 (32 times). Before, the count was capped wrongly and ran to 60
+    /// halvings, and the slow mode's Φ and Γ came out 1e-3 off; now 2e-8 and 1e-8 against
+    /// the closed forms of a diagonal A (the doublings cost about that much at this
+    /// stiffness, which is why the rig plant keeps the Padé block exponential of
+    /// `signal::lti`).
+    #[test]
+    fn van_loan_scales_stiff_systems_far_enough() {
+        let (fast, slow, h) = (1e12, 3.0, 1e-3);
+        let a = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![-fast, -slow]));
+        let g = DMatrix::identity(2, 2);
+        let (phi, gam) = van_loan(&a, &g, h).unwrap();
+        for (i, lam) in [fast, slow].into_iter().enumerate() {
+            let x = lam * h;
+            let e = (-x).exp();
+            let g0 = (1.0 - e) / lam;
+            let g1 = h * (1.0 / x - (1.0 - e) / (x * x));
+            let (ep, e0, e1) = (
+                (phi[(i, i)] - e).abs(),
+                (gam[0][(i, i)] - g0).abs() / g0,
+                (gam[1][(i, i)] - g1).abs() / g1,
+            );
+            assert!(
+                ep <= 1e-7 && e0 <= 1e-7 && e1 <= 1e-7,
+                "λ {lam:e}: {ep:e} {e0:e} {e1:e}"
+            );
         }
     }
 
