@@ -610,10 +610,10 @@ fn cli_commands_run_and_reject_bad_input() {
         assert_one_line_error(&noise_with(p.to_str().unwrap(), &[]), needle);
     }
     for (opt, val, needle) in [
-        ("--duration", "-1", "--duration"),
-        ("--rate", "0", "--rate"),
-        ("--warmup", "-2", "--warmup"),
-        ("--duration", "0.05", "at least 16"),
+        ("--duration", "-1", "duration must be positive"),
+        ("--rate", "0", "rate must be positive"),
+        ("--warmup", "-2", "warm-up must be non-negative"),
+        ("--duration", "0.05", "16"),
     ] {
         let o = noise_with(&f, &[opt, val]);
         assert_one_line_error(&o, needle);

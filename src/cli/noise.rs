@@ -61,46 +61,9 @@ fn channel_names(list: &str) -> roadsim::Result<Vec<String>> {
     Ok(names)
 }
 
-/// Checks the numeric options (named in the message), before the filter file is read.
-fn check_options(args: &Args) -> roadsim::Result<()> {
-    let bad = |msg: String| Err(roadsim::Error::Invalid(msg));
-    for (name, v, unit) in [("duration", args.duration, "s"), ("rate", args.rate, "Hz")] {
-        if !(v.is_finite() && v > 0.0) {
-            return bad(format!(
-                "--{name}: must be a positive number ({unit}), got {v}"
-            ));
-        }
-    }
-    if let Some(w) = args.warmup {
-        if !(w.is_finite() && w >= 0.0) {
-            return bad(format!("--warmup: must be zero or positive (s), got {w}"));
-        }
-    }
-    let len = (args.duration * args.rate).round();
-    if len < 16.0 {
-        return bad(format!(
-            "--duration × --rate gives {len} samples; a noise record needs at least 16"
-        ));
-    }
-    if len > 5e8 {
-        return bad(format!(
-            "--duration × --rate gives {len:e} samples, more than the 5e8 supported"
-        ));
-    }
-    Ok(())
-}
-
 /// Runs `roadsim noise`.
 pub fn run(args: Args) -> roadsim::Result<()> {
     let names = channel_names(&args.channels)?;
-    check_options(&args)?;
-    let path = args.filter.display().to_string();
-    let text = read_text(&args.filter)?;
-    let file: FilterFile = serde_json::from_str(&text)
-        .map_err(|e| roadsim::Error::Invalid(format!("{path}: invalid filter JSON: {e}")))?;
-    let tf = file
-        .transfer_function()
-        .map_err(|e| roadsim::Error::Invalid(format!("{path}: keys num/den: {e}")))?;
     let settings = NoiseSettings {
         duration_s: args.duration,
         rate_hz: args.rate,
@@ -108,6 +71,17 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         channels: names.len(),
         warmup_s: args.warmup,
     };
+    // The options are checked (and named) before the filter file is read.
+    settings
+        .validate()
+        .map_err(|e| roadsim::Error::Invalid(format!("options --duration/--rate/--warmup: {e}")))?;
+    let path = args.filter.display().to_string();
+    let text = read_text(&args.filter)?;
+    let file: FilterFile = serde_json::from_str(&text)
+        .map_err(|e| roadsim::Error::Invalid(format!("{path}: invalid filter JSON: {e}")))?;
+    let tf = file
+        .transfer_function()
+        .map_err(|e| roadsim::Error::Invalid(format!("{path}: keys num/den: {e}")))?;
     let record = filtered_noise(&tf, &settings)
         .map_err(|e| roadsim::Error::Invalid(format!("{path}: {e}")))?;
     let fig5 = roadsim::report::signal::figure5(&record, &names, 20.0)?;

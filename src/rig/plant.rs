@@ -486,21 +486,27 @@ fn play_nonlinear(
     let mut fk = vec![0.0; m];
     let mut f1 = vec![0.0; m];
     nl.forces(&x, &mut fk);
+    let row = |p: &[f64], r: usize, f: &[f64]| -> f64 {
+        p[r * m..(r + 1) * m]
+            .iter()
+            .zip(f)
+            .map(|(a, b)| a * b)
+            .sum()
+    };
     for k in 0..len {
         record(k, &x, &fk);
         if k + 1 == len {
             break;
         }
+        // The linear step plus P₀ f[k] (fixed over the passes), then P₁ f[k+1] per pass.
         stepper.step(k, inputs, &x, &mut xl);
+        for (r, v) in xl.iter_mut().enumerate() {
+            *v += row(&nl.p0, r, &fk);
+        }
         f1.copy_from_slice(&fk);
         for _ in 0..3 {
             for (r, xr) in x.iter_mut().enumerate() {
-                let (r0, r1) = (&nl.p0[r * m..(r + 1) * m], &nl.p1[r * m..(r + 1) * m]);
-                let mut acc = xl[r];
-                for c in 0..m {
-                    acc += r0[c] * fk[c] + r1[c] * f1[c];
-                }
-                *xr = acc;
+                *xr = xl[r] + row(&nl.p1, r, &f1);
             }
             nl.forces(&x, &mut f1);
         }

@@ -71,49 +71,60 @@ pub fn default_warmup(tf: &TransferFunction) -> Result<f64, SignalError> {
     })
 }
 
+impl NoiseSettings {
+    /// Checks the settings that do not depend on the filter (rate, duration, channels,
+    /// warm-up; 16 to 5e8 samples); returns the record length, samples.
+    pub fn validate(&self) -> Result<usize, SignalError> {
+        if !(self.rate_hz.is_finite() && self.rate_hz > 0.0) {
+            return Err(SignalError::Invalid(format!(
+                "rate must be positive (Hz), got {}",
+                self.rate_hz
+            )));
+        }
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
+            return Err(SignalError::Invalid(format!(
+                "duration must be positive (s), got {}",
+                self.duration_s
+            )));
+        }
+        if self.channels == 0 {
+            return Err(SignalError::Invalid("need at least one channel".into()));
+        }
+        let len = (self.duration_s * self.rate_hz).round() as usize;
+        if len < 16 {
+            return Err(SignalError::TooShort {
+                what: "a noise record (duration × rate)",
+                needed: 16,
+                got: len,
+            });
+        }
+        if len > 500_000_000 {
+            return Err(SignalError::Invalid(format!(
+                "duration × rate gives {len} samples, more than the 5e8 supported"
+            )));
+        }
+        if let Some(w) = self.warmup_s {
+            if !(w.is_finite() && w >= 0.0) {
+                return Err(SignalError::Invalid(format!(
+                    "warm-up must be non-negative (s), got {w}"
+                )));
+            }
+        }
+        Ok(len)
+    }
+}
+
 /// Seeded white noise through `tf` (see the module documentation). `tf` must be stable.
 pub fn filtered_noise(
     tf: &TransferFunction,
     s: &NoiseSettings,
 ) -> Result<NoiseRecord, SignalError> {
-    if !(s.rate_hz.is_finite() && s.rate_hz > 0.0) {
-        return Err(SignalError::Invalid(format!(
-            "rate must be positive (Hz), got {}",
-            s.rate_hz
-        )));
-    }
-    if !(s.duration_s.is_finite() && s.duration_s > 0.0) {
-        return Err(SignalError::Invalid(format!(
-            "duration must be positive (s), got {}",
-            s.duration_s
-        )));
-    }
-    if s.channels == 0 {
-        return Err(SignalError::Invalid("need at least one channel".into()));
-    }
-    let len = (s.duration_s * s.rate_hz).round() as usize;
-    if len < 16 {
-        return Err(SignalError::TooShort {
-            what: "a noise record (duration × rate)",
-            needed: 16,
-            got: len,
-        });
-    }
-    if len > 500_000_000 {
-        return Err(SignalError::Invalid(format!(
-            "duration × rate gives {len} samples, more than the 5e8 supported"
-        )));
-    }
+    let len = s.validate()?;
     if let Some(p) = tf.poles()?.iter().find(|p| p.re >= 0.0) {
         return Err(SignalError::Unstable { re: p.re, im: p.im });
     }
     let warmup_s = match s.warmup_s {
-        Some(w) if w.is_finite() && w >= 0.0 => w,
-        Some(w) => {
-            return Err(SignalError::Invalid(format!(
-                "warm-up must be non-negative (s), got {w}"
-            )))
-        }
+        Some(w) => w,
         None => default_warmup(tf)?,
     };
     let skip = (warmup_s * s.rate_hz).round() as usize;

@@ -1307,15 +1307,15 @@ impl GroupData {
             }
         }
         let cd = 12 + 2 * n;
-        self.dacc.resize(3 * cd, 0.0);
+        let mut dacc = vec![0.0; 3 * cd];
         for (r, alr) in al.iter().enumerate() {
             for (c, dal) in p.dal[r].iter().enumerate() {
-                self.dacc[c * 3 + r] = alr.iter().zip(t).map(|(a, tj)| a * tj[c]).sum();
-                self.dacc[(6 + c) * 3 + r] = *dal;
+                dacc[c * 3 + r] = alr.iter().zip(t).map(|(a, tj)| a * tj[c]).sum();
+                dacc[(6 + c) * 3 + r] = *dal;
             }
             for c in 0..n {
-                self.dacc[(12 + c) * 3 + r] = p.dbl[r * n + c];
-                self.dacc[(12 + n + c) * 3 + r] = p.del[r * n + c];
+                dacc[(12 + c) * 3 + r] = p.dbl[r * n + c];
+                dacc[(12 + n + c) * 3 + r] = p.del[r * n + c];
             }
         }
         self.s0 = std::array::from_fn(|r| (0..6).map(|j| tinv[r][j] * p.s0[j]).sum());
@@ -1323,7 +1323,7 @@ impl GroupData {
         // most parameters act through one corner force or one inertia, so D has rank one or
         // two and the channels need only that many signals ψ. Full rank keeps a_k = e_k.
         let kd = cd - 6;
-        let dm = DMatrix::from_fn(3, kd, |r, c| self.dacc[(6 + c) * 3 + r]);
+        let dm = DMatrix::from_fn(3, kd, |r, c| dacc[(6 + c) * 3 + r]);
         let (a_k, b_k) = low_rank(&dm);
         let rank = a_k.len();
         self.psi_m.clear();
@@ -1355,7 +1355,7 @@ impl GroupData {
                         .map(|q| {
                             sc[q]
                                 * match (tile.acc, c) {
-                                    (true, 0..6) => self.dacc[c * 3 + q],
+                                    (true, 0..6) => dacc[c * 3 + q],
                                     (true, _) => a_k[c - 6][q],
                                     (false, _) => t[q][c],
                                 }
@@ -1496,8 +1496,6 @@ struct GroupData {
     /// Forcing `T⁻¹ [W_p | Φ_p]` per interval kind (column-major 6 × (4n + 6)), in the
     /// recursion's basis.
     forcing: [Vec<f64>; 3],
-    /// `[A_l T | ∂A_l | ∂B_l | ∂E_l]`, column-major 3 × (12 + 2n): ∂q̈ from (s̃, x, u, u̇).
-    dacc: Vec<f64>,
     /// Start state in the recursion's basis.
     s0: [f64; 6],
     /// `[b_1 … b_r]ᵀ`, column-major r × (6 + 2n): the signals ψ of the direct part of ∂q̈

@@ -167,7 +167,7 @@ pub fn simulate(
         )));
     }
     for (c, col) in u.iter().enumerate() {
-        if let Some(k) = col.iter().position(|v| !v.is_finite()) {
+        if let Some(k) = model::first_non_finite(col) {
             return Err(VehicleError::Input(format!(
                 "input u_{} is not finite at sample {k}",
                 vehicle.corners()[c].name
