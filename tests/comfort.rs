@@ -14,6 +14,20 @@ fn fixture() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/m151.toml")
 }
 
+/// Study options for the local results only: 3-point sweeps, no Sobol, no Morris.
+const LOCAL_ONLY: &[&str] = &["--sweep-points", "3", "--no-sobol", "--no-morris"];
+
+/// `roadsim sensitivity` on the M151 fixture: `source` (e.g. `["--excitation", path]`), the
+/// output folder, then `extra` options.
+fn sensitivity(source: &[&str], out: &Path, extra: &[&str]) -> Output {
+    let v = fixture();
+    let mut a = vec!["sensitivity", "--vehicle", v.to_str().unwrap()];
+    a.extend_from_slice(source);
+    a.extend_from_slice(&["--out", out.to_str().unwrap()]);
+    a.extend_from_slice(extra);
+    roadsim(&a)
+}
+
 /// A CSV with `t`, the given columns.
 fn write_csv(path: &Path, fs: f64, cols: &[(&str, Vec<f64>)]) {
     let n = cols[0].1.len();
@@ -163,25 +177,25 @@ fn sensitivity_writes_contract_json_tables_and_figures() {
     let exc = dir.path().join("exc.csv");
     excitation(&exc, 200.0, 12.0);
     let out = dir.path().join("sens");
-    let o = roadsim(&[
-        "sensitivity",
-        "--vehicle",
-        fixture().to_str().unwrap(),
-        "--excitation",
-        exc.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--params",
-        "corner.fl.spring,corner.fl.damper,body.iyy",
-        "--sweep-points",
-        "7",
-        "--sobol-samples",
-        "32",
-        "--bootstrap",
-        "50",
-        "--morris-trajectories",
-        "4",
-    ]);
+    let run = |out: &Path| {
+        sensitivity(
+            &["--excitation", exc.to_str().unwrap()],
+            out,
+            &[
+                "--params",
+                "corner.fl.spring,corner.fl.damper,body.iyy",
+                "--sweep-points",
+                "7",
+                "--sobol-samples",
+                "32",
+                "--bootstrap",
+                "50",
+                "--morris-trajectories",
+                "4",
+            ],
+        )
+    };
+    let o = run(&out);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("sensitivity.json")).unwrap()).unwrap();
@@ -226,25 +240,7 @@ fn sensitivity_writes_contract_json_tables_and_figures() {
     }
     // Same inputs, same bytes.
     let out2 = dir.path().join("sens2");
-    let o = roadsim(&[
-        "sensitivity",
-        "--vehicle",
-        fixture().to_str().unwrap(),
-        "--excitation",
-        exc.to_str().unwrap(),
-        "--out",
-        out2.to_str().unwrap(),
-        "--params",
-        "corner.fl.spring,corner.fl.damper,body.iyy",
-        "--sweep-points",
-        "7",
-        "--sobol-samples",
-        "32",
-        "--bootstrap",
-        "50",
-        "--morris-trajectories",
-        "4",
-    ]);
+    let o = run(&out2);
     assert!(o.status.success());
     assert_eq!(
         std::fs::read(out.join("sensitivity.json")).unwrap(),
@@ -390,10 +386,7 @@ fn optimize_reports_optimum_active_constraints_and_pareto_front() {
 fn terrain_path_sources_drive_sensitivity_and_road_holding_design() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sens");
-    let o = roadsim(&[
-        "sensitivity",
-        "--vehicle",
-        fixture().to_str().unwrap(),
+    let road = [
         "--road-class",
         "C",
         "--length",
@@ -402,42 +395,43 @@ fn terrain_path_sources_drive_sensitivity_and_road_holding_design() {
         "10",
         "--rate",
         "200",
-        "--out",
-        out.to_str().unwrap(),
-        "--params",
-        "corner.rl.spring,corner.rl.damper",
-        "--sweep-points",
-        "5",
-        "--no-sobol",
-        "--no-morris",
-    ]);
+    ];
+    let o = sensitivity(
+        &road,
+        &out,
+        &[
+            "--params",
+            "corner.rl.spring,corner.rl.damper",
+            "--sweep-points",
+            "5",
+            "--no-sobol",
+            "--no-morris",
+        ],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("sensitivity.json")).unwrap()).unwrap();
     assert!(v["nominal"].as_f64().unwrap() > 0.0);
 
     let out = dir.path().join("opt");
-    let o = roadsim(&[
-        "optimize",
-        "--vehicle",
-        fixture().to_str().unwrap(),
-        "--road-class",
-        "C",
-        "--length",
-        "60",
-        "--speed",
-        "10",
-        "--rate",
-        "200",
-        "--out",
-        out.to_str().unwrap(),
-        "--params",
-        "corner.fl.damper,corner.rl.damper",
-        "--pareto-points",
-        "0",
-        "--max-iterations",
-        "8",
-    ]);
+    let v = fixture();
+    let o = roadsim(
+        &[
+            &["optimize", "--vehicle", v.to_str().unwrap()],
+            &road[..],
+            &[
+                "--out",
+                out.to_str().unwrap(),
+                "--params",
+                "corner.fl.damper,corner.rl.damper",
+                "--pareto-points",
+                "0",
+                "--max-iterations",
+                "8",
+            ],
+        ]
+        .concat(),
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("optimize.json")).unwrap()).unwrap();
@@ -463,15 +457,7 @@ fn terrain_path_sources_drive_sensitivity_and_road_holding_design() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert_one_line_error(
-        &roadsim(&[
-            "sensitivity",
-            "--vehicle",
-            fixture().to_str().unwrap(),
-            "--road-class",
-            "Q",
-            "--out",
-            dir.path().join("z").to_str().unwrap(),
-        ]),
+        &sensitivity(&["--road-class", "Q"], &dir.path().join("z"), &[]),
         "Q",
     );
 }
@@ -1001,4 +987,106 @@ fn m151_terrain_design_is_feasible_and_first_order_to_the_noise_floor() {
         .constraints
         .iter()
         .any(|c| c.name.starts_with("tire_load") && c.active));
+}
+
+/// The terrain path re-drives the road for every parameter vector: J0 and the elasticities
+/// of `roadsim sensitivity --profile` (tire and unsprung parameters included) against the
+/// SciPy full-model reference of `tests/reference/terrain_comfort.py` (DOP853 on the
+/// continuous model and the analog Wk filter, central differences of its J).
+#[test]
+fn terrain_path_index_and_elasticities_match_the_scipy_reference() {
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(support::data_path("terrain_comfort.json")).unwrap())
+            .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s");
+    let names: Vec<&str> = r["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["name"].as_str().unwrap())
+        .collect();
+    let (speed, rate) = (r["speed"].to_string(), r["rate"].to_string());
+    let list = names.join(",");
+    let profile = support::data_path("terrain_comfort_profile.csv");
+    let o = sensitivity(
+        &[
+            "--profile",
+            profile.to_str().unwrap(),
+            "--speed",
+            &speed,
+            "--rate",
+            &rate,
+        ],
+        &out,
+        &[&["--params", &list], LOCAL_ONLY].concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("warning"), "{}", stderr(&o));
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("sensitivity.json")).unwrap()).unwrap();
+    let (j0, want) = (v["nominal"].as_f64().unwrap(), r["index"].as_f64().unwrap());
+    eprintln!("J0 {j0} vs {want}");
+    // Measured: 1.3e-7 relative (roadsim's RK4 traverse at 1 kHz, PCHIP road, discrete Wk).
+    assert!((j0 / want - 1.0).abs() < 5e-7, "J0 {j0} vs {want}");
+    for p in r["parameters"].as_array().unwrap() {
+        let name = p["name"].as_str().unwrap();
+        let got = v["parameters"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|q| q["name"] == name)
+            .unwrap();
+        let want = p["elasticity"].as_f64().unwrap();
+        for key in ["elasticity", "elasticity_fd"] {
+            let e = got[key].as_f64().unwrap();
+            eprintln!(
+                "{name:26} {key:14} {e:+.5} vs {want:+.5} ({:.1e})",
+                e - want
+            );
+            // Measured: at most 6.9e-7 (the study's 1e-4 step, for body.mass).
+            assert!((e - want).abs() < 3e-6, "{name} {key}: {e} vs {want}");
+        }
+    }
+}
+
+/// On a rig file the spindles are driven, so tire and unsprung parameters cannot change the
+/// body's response: their sensitivity is exactly zero, and `sensitivity` says so in one
+/// warning line (exit 0, outputs written).
+#[test]
+fn rig_test_of_tire_parameters_warns_and_gives_zero_sensitivity() {
+    let dir = tempfile::tempdir().unwrap();
+    let exc = dir.path().join("exc.csv");
+    excitation(&exc, 200.0, 10.0);
+    let out = dir.path().join("s");
+    let o = sensitivity(
+        &["--excitation", exc.to_str().unwrap()],
+        &out,
+        &[
+            &[
+                "--params",
+                "corner.fl.tire_stiffness,corner.rl.unsprung_mass,body.mass",
+            ],
+            LOCAL_ONLY,
+        ]
+        .concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.starts_with("warning: "), "{err}");
+    assert!(
+        err.contains("corner.fl.tire_stiffness, corner.rl.unsprung_mass;"),
+        "{err}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("sensitivity.json")).unwrap()).unwrap();
+    for p in v["parameters"].as_array().unwrap() {
+        let e = p["elasticity"].as_f64().unwrap();
+        if p["name"] == "body.mass" {
+            assert!(e < -0.1, "{e}");
+        } else {
+            assert_eq!(e, 0.0, "{}", p["name"]);
+        }
+    }
 }

@@ -8,9 +8,7 @@ use roadsim::io::OutputSet;
 use roadsim::sensitivity::morris::MorrisSettings;
 use roadsim::sensitivity::sobol::SobolSettings;
 use roadsim::sensitivity::study::{run_study, StudySettings};
-use roadsim::sensitivity::vehicle::{
-    iso8608_profile, terrain_excitation, ComfortIndex, Excitation,
-};
+use roadsim::sensitivity::vehicle::{iso8608_profile, terrain_study, ComfortIndex, Excitation};
 use roadsim::sensitivity::Progress;
 use roadsim::vehicle::params::ParamId;
 use roadsim::vehicle::terrain::{Profile, TerrainSettings};
@@ -71,7 +69,8 @@ pub(crate) struct SourceArgs {
     #[arg(long, value_name = "E.csv", group = "source")]
     pub excitation: Option<PathBuf>,
     /// Terrain profile (columns `x` and `z`, or `z_left` and `z_right`, m) driven over at
-    /// `--speed`; its spindle motion is the excitation (the terrain path).
+    /// `--speed` (the terrain path). `sensitivity` drives every parameter vector over it
+    /// (a road test: tire and unsprung parameters count); `optimize` likewise.
     #[arg(long, value_name = "P.csv", group = "source")]
     pub profile: Option<PathBuf>,
     /// An ISO 8608 road class (A–H) generated with `--length` and `--road-seed`, driven over
@@ -139,16 +138,6 @@ impl SourceArgs {
             iso8608_profile(class, self.length, dx, self.road_seed)?
         };
         Ok(Source::Terrain(profile, settings))
-    }
-}
-
-impl Source {
-    /// The spindle excitation (for the terrain path: the nominal vehicle's traverse).
-    pub(crate) fn excitation(&self, vehicle: &Vehicle) -> roadsim::Result<Excitation> {
-        match self {
-            Source::Rig(e) => Ok(e.clone()),
-            Source::Terrain(p, s) => Ok(terrain_excitation(vehicle, p, s)?),
-        }
     }
 }
 
@@ -290,8 +279,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     let defaults = default_study_params(&vehicle);
     let defaults: Vec<&str> = defaults.iter().map(String::as_str).collect();
     let params = resolve_params(&vehicle, args.params.as_deref(), "--params", &defaults)?;
-    let excitation = args.source.resolve(&vehicle)?.excitation(&vehicle)?;
-    let index = ComfortIndex::new(&vehicle, &params, &args.sensor, &excitation)?;
+    let source = args.source.resolve(&vehicle)?;
     let settings = StudySettings {
         limit: args.limit,
         sweep_points: args.sweep_points,
@@ -308,14 +296,43 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         ..StudySettings::default()
     };
     let progress = BarProgress::new();
-    let report = run_study(
-        &index,
-        &index.nominal(),
-        &index.ranges()?,
-        index.sensor(),
-        &settings,
-        &progress,
-    )?;
+    let report = match &source {
+        // A rig test: the model driven by the file's spindle motion.
+        Source::Rig(excitation) => {
+            let tire: Vec<String> = params
+                .iter()
+                .filter(|p| matches!(p, ParamId::Corner { field, .. } if field.is_terrain_only()))
+                .map(|&p| vehicle.param_name(p))
+                .collect();
+            if !tire.is_empty() {
+                eprintln!(
+                    "warning: tire and unsprung parameters do not enter a rig test (the spindles \
+                     are driven), so these have zero sensitivity: {}; give --profile or \
+                     --road-class for a road test",
+                    tire.join(", ")
+                );
+            }
+            let index = ComfortIndex::new(&vehicle, &params, &args.sensor, excitation)?;
+            run_study(
+                &index,
+                &index.nominal(),
+                &index.ranges()?,
+                index.sensor(),
+                &settings,
+                &progress,
+            )?
+        }
+        // A road test: every evaluation drives the vehicle over the road again.
+        Source::Terrain(profile, terrain) => terrain_study(
+            &vehicle,
+            &params,
+            &args.sensor,
+            profile,
+            terrain,
+            &settings,
+            &progress,
+        )?,
+    };
     let mut out = OutputSet::new();
     out.add_json("sensitivity.json", &report)?;
     for (stem, cols) in report.tables() {

@@ -10,6 +10,12 @@
 //! rest), so the excitation is weighted once, W∗(u − u[0]), and every evaluation simulates
 //! the model on the weighted input: its sensor acceleration *is* W∗a. Non-linear corners
 //! fall back to weighting the simulated acceleration.
+//!
+//! Two studies: [`vehicle_study`] of a rig test (the body driven by a fixed spindle motion,
+//! [`ComfortIndex`]) and [`terrain_study`] of a road test ([`TerrainDesign`]: every parameter
+//! vector is driven over the road again, through its tires and unsprung masses, so tire and
+//! unsprung parameters and the body's feedback on the spindle motion are in J; gradient by
+//! central differences).
 
 use std::sync::{Arc, Mutex};
 
@@ -649,11 +655,22 @@ pub fn iso8608_profile(
     road::generate(&RoadSettings::new(c, length, dx, seed)).map_err(terr)
 }
 
-/// Terrain-path design evaluation: for each parameter vector the vehicle is driven over the
-/// profile (tire and unsprung dynamics included); the comfort index comes from the rig-mode
-/// model driven by the resulting spindle motion (the paper's terrain → spindle → rig chain;
-/// the body sees only the spindles), the travel from body and spindle motion, and the road
-/// holding from the tire contact forces: r.m.s. of (force − static load) over the static load.
+/// Relative step of the terrain path's central-difference gradient ([`TerrainDesign`]).
+pub const TERRAIN_GRADIENT_STEP: f64 = 1e-3;
+
+/// The terrain path as a design model and as a comfort index: for each parameter vector the
+/// vehicle is driven over the profile (tire and unsprung dynamics included, so tire,
+/// unsprung and body parameters all change the spindle motion); the comfort index comes from
+/// the rig-mode model driven by the resulting spindle motion (the paper's terrain → spindle
+/// → rig chain; the body sees only the spindles), the travel from body and spindle motion,
+/// and the road holding from the tire contact forces: r.m.s. of (force − static load) over
+/// the static load.
+///
+/// As an [`Index`], J(p) is that chain's a_w, the index of a road test. (The fixed-spindle
+/// index of a rig test on the nominal traverse's spindle motion is a [`ComfortIndex`] on
+/// [`terrain_excitation`].) Its gradient is by central differences with relative step
+/// [`TERRAIN_GRADIENT_STEP`]: the traverse's tires lift off, a non-smooth non-linearity
+/// that forward sensitivities would not follow.
 #[derive(Debug, Clone)]
 pub struct TerrainDesign {
     index: ComfortIndex,
@@ -663,8 +680,18 @@ pub struct TerrainDesign {
     corners: Vec<String>,
 }
 
+/// One evaluation of the terrain chain.
+struct TerrainRun {
+    vehicle: Vehicle,
+    record: crate::vehicle::terrain::SpindleRecord,
+    statics: Vec<f64>,
+    /// a_w of the sensor, m/s².
+    index: f64,
+}
+
 impl TerrainDesign {
-    /// Prepares the evaluation; the comfort index's excitation is the nominal traverse.
+    /// Prepares the evaluation; the wrapped [`ComfortIndex`] (names, nominal values, ranges)
+    /// is the fixed-spindle index on the nominal traverse.
     pub fn new(
         vehicle: &Vehicle,
         params: &[ParamId],
@@ -683,9 +710,56 @@ impl TerrainDesign {
         })
     }
 
-    /// The comfort index (rig mode on the nominal traverse's spindle motion).
+    /// The fixed-spindle comfort index (rig mode on the nominal traverse's spindle motion).
     pub fn comfort_index(&self) -> &ComfortIndex {
         &self.index
+    }
+
+    /// The traverse and the sensor's a_w at `p`.
+    fn run(&self, p: &[f64]) -> Result<TerrainRun, SensitivityError> {
+        let vehicle = self.index.vehicle_at(p)?;
+        let at = || describe(self.index.names(), p);
+        let terr = |e: crate::vehicle::terrain::TerrainError| SensitivityError::Evaluation {
+            at: at(),
+            msg: e.to_string(),
+        };
+        let tm = TerrainModel::new(vehicle.file()).map_err(terr)?;
+        let statics: Vec<f64> = tm.tires().map(|t| t.static_force).collect();
+        let record = tm.traverse(&self.profile, &self.settings).map_err(terr)?;
+        let u: Vec<&[f64]> = record.u.iter().map(Vec::as_slice).collect();
+        let mut az =
+            model::simulate(&vehicle, self.index.dt, &u, &[self.index.sensor]).map_err(|e| {
+                SensitivityError::Evaluation {
+                    at: at(),
+                    msg: e.to_string(),
+                }
+            })?;
+        let aw = self.weighting.apply(&az.pop().unwrap_or_default())?;
+        Ok(TerrainRun {
+            vehicle,
+            record,
+            statics,
+            index: mean_square(&aw).sqrt(),
+        })
+    }
+}
+
+impl Index for TerrainDesign {
+    fn names(&self) -> &[String] {
+        self.index.names()
+    }
+    fn evaluate(&self, p: &[f64]) -> Result<f64, SensitivityError> {
+        Ok(self.run(p)?.index)
+    }
+}
+
+impl IndexWithGradient for TerrainDesign {
+    /// `(J, ∂J/∂p)`, the gradient by central differences with relative step
+    /// [`TERRAIN_GRADIENT_STEP`] (2d traverses, in parallel).
+    fn evaluate_with_gradient(&self, p: &[f64]) -> Result<(f64, Vec<f64>), SensitivityError> {
+        let j = self.evaluate(p)?;
+        let g = super::local::central_differences(self, p, TERRAIN_GRADIENT_STEP)?;
+        Ok((j, g))
     }
 }
 
@@ -697,23 +771,12 @@ impl super::design::DesignModel for TerrainDesign {
         &self.corners
     }
     fn respond(&self, p: &[f64]) -> Result<super::design::DesignResponse, SensitivityError> {
-        let v = self.index.vehicle_at(p)?;
-        let at = || describe(self.index.names(), p);
-        let terr = |e: crate::vehicle::terrain::TerrainError| SensitivityError::Evaluation {
-            at: at(),
-            msg: e.to_string(),
-        };
-        let tm = TerrainModel::new(v.file()).map_err(terr)?;
-        let statics: Vec<f64> = tm.tires().map(|t| t.static_force).collect();
-        let rec = tm.traverse(&self.profile, &self.settings).map_err(terr)?;
-        let u: Vec<&[f64]> = rec.u.iter().map(Vec::as_slice).collect();
-        let mut az = model::simulate(&v, self.index.dt, &u, &[self.index.sensor]).map_err(|e| {
-            SensitivityError::Evaluation {
-                at: at(),
-                msg: e.to_string(),
-            }
-        })?;
-        let aw = self.weighting.apply(&az.pop().unwrap_or_default())?;
+        let TerrainRun {
+            vehicle: v,
+            record: rec,
+            statics,
+            index,
+        } = self.run(p)?;
         let (travel_peak, travel_rms, travel_samples) =
             deflections(&v, &rec.u, &rec.bounce, &rec.pitch, &rec.roll);
         let tire_load_ratio = rec
@@ -726,13 +789,39 @@ impl super::design::DesignModel for TerrainDesign {
             })
             .collect();
         Ok(super::design::DesignResponse {
-            index: mean_square(&aw).sqrt(),
+            index,
             travel_peak,
             travel_rms,
             tire_load_ratio,
             travel_samples,
         })
     }
+}
+
+/// The sensitivity study of the terrain path ([`TerrainDesign`] as the index): every
+/// evaluation drives the vehicle over `profile` again, so tire and unsprung parameters, and
+/// the body's feedback on the spindle motion, are in J. Sweep ranges and nominal values as
+/// [`vehicle_study`].
+#[allow(clippy::too_many_arguments)]
+pub fn terrain_study(
+    vehicle: &Vehicle,
+    params: &[ParamId],
+    sensor: &str,
+    profile: &Profile,
+    terrain: &TerrainSettings,
+    settings: &super::study::StudySettings,
+    progress: &dyn super::Progress,
+) -> Result<super::study::StudyReport, SensitivityError> {
+    let design = TerrainDesign::new(vehicle, params, sensor, profile, terrain)?;
+    let index = design.comfort_index();
+    super::study::run_study(
+        &design,
+        &index.nominal(),
+        &index.ranges()?,
+        sensor,
+        settings,
+        progress,
+    )
 }
 
 #[cfg(test)]

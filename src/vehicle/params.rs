@@ -95,6 +95,15 @@ impl BodyField {
 }
 
 impl CornerField {
+    /// Whether the field belongs to the tire or the unsprung mass, which only the terrain
+    /// path models (a rig drives the spindles, so they do not enter the rig-mode model).
+    pub fn is_terrain_only(self) -> bool {
+        matches!(
+            self,
+            Self::UnsprungMass | Self::TireStiffness | Self::TireDamping | Self::TireCubic
+        )
+    }
+
     /// Every corner field, in canonical order.
     pub const ALL: [CornerField; 12] = [
         Self::X,
