@@ -33,8 +33,7 @@ pub type LmState = IterState<Vec<f64>, Vec<f64>, (), (), (), f64>;
 const STALLED: &str = "stalled: no acceptable step";
 
 /// How a fit ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LmStatus {
     /// A convergence test was met.
     Converged,
@@ -52,6 +51,13 @@ impl LmStatus {
             Self::MaxIterations => "max_iterations",
             Self::Stalled => "stalled",
         }
+    }
+}
+
+/// Serialised as [`LmStatus::as_str`], the one place the names are spelled.
+impl serde::Serialize for LmStatus {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.as_str())
     }
 }
 
@@ -529,6 +535,27 @@ pub fn minimize<P: LeastSquaresProblem>(
 pub(crate) mod tests {
     use super::*;
     use crate::ident::problem::JacobianSink;
+
+    /// Both status enums serialise as their `as_str` names (the contract's spellings).
+    #[test]
+    fn statuses_serialise_as_their_contract_names() {
+        for (st, name) in [
+            (LmStatus::Converged, "converged"),
+            (LmStatus::MaxIterations, "max_iterations"),
+            (LmStatus::Stalled, "stalled"),
+        ] {
+            assert_eq!(serde_json::to_value(st).unwrap(), name);
+            assert_eq!(st.as_str(), name);
+        }
+        for (st, name) in [
+            (crate::rig::IterationStatus::Converged, "converged"),
+            (crate::rig::IterationStatus::MaxIterations, "max_iterations"),
+            (crate::rig::IterationStatus::Stalled, "stalled"),
+        ] {
+            assert_eq!(serde_json::to_value(st).unwrap(), name);
+            assert_eq!(st.as_str(), name);
+        }
+    }
 
     /// y = a exp(-b t) + c sampled, exact data: the solver recovers (a, b, c).
     pub struct ExpDecay {

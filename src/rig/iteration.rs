@@ -124,8 +124,7 @@ impl IterationSettings {
 }
 
 /// How drive iteration ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum IterationStatus {
     /// The error reached the tolerance.
     Converged,
@@ -136,13 +135,20 @@ pub enum IterationStatus {
 }
 
 impl IterationStatus {
-    /// The name used in `rig.json`.
+    /// The name used in `rig.json` (`converged`, `max_iterations`, `stalled`).
     pub fn as_str(self) -> &'static str {
         match self {
             Self::Converged => "converged",
             Self::MaxIterations => "max_iterations",
             Self::Stalled => "stalled",
         }
+    }
+}
+
+/// Serialised as [`IterationStatus::as_str`], the one place the names are spelled.
+impl serde::Serialize for IterationStatus {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.as_str())
     }
 }
 
