@@ -715,6 +715,41 @@ impl TerrainDesign {
         &self.index
     }
 
+    /// The sweep / sampling ranges of the road test: the [`ComfortIndex::ranges`], each end
+    /// that leaves some corner without a positive static load (the tires could not carry the
+    /// body; e.g. `body.cg_x` at an axle) moved in to 95 % of the way from the nominal value
+    /// to that feasibility boundary (found by bisection, the other parameters nominal).
+    pub fn ranges(&self) -> Result<Bounds, SensitivityError> {
+        let mut b = self.index.ranges()?;
+        let p0 = self.index.nominal();
+        let feasible = |i: usize, x: f64| {
+            let mut p = p0.clone();
+            p[i] = x;
+            self.index
+                .vehicle_at(&p)
+                .is_ok_and(|v| TerrainModel::new(v.file()).is_ok())
+        };
+        for (i, (lo, hi)) in b.lo.iter_mut().zip(b.hi.iter_mut()).enumerate() {
+            for end in [lo, hi] {
+                if feasible(i, *end) {
+                    continue;
+                }
+                // Invariant: `inside` feasible, `outside` not.
+                let (mut inside, mut outside) = (p0[i], *end);
+                for _ in 0..60 {
+                    let mid = 0.5 * (inside + outside);
+                    if feasible(i, mid) {
+                        inside = mid;
+                    } else {
+                        outside = mid;
+                    }
+                }
+                *end = p0[i] + 0.95 * (inside - p0[i]);
+            }
+        }
+        Bounds::new(self.index.names(), b.lo, b.hi)
+    }
+
     /// The traverse and the sensor's a_w at `p`.
     fn run(&self, p: &[f64]) -> Result<TerrainRun, SensitivityError> {
         let vehicle = self.index.vehicle_at(p)?;
@@ -800,8 +835,8 @@ impl super::design::DesignModel for TerrainDesign {
 
 /// The sensitivity study of the terrain path ([`TerrainDesign`] as the index): every
 /// evaluation drives the vehicle over `profile` again, so tire and unsprung parameters, and
-/// the body's feedback on the spindle motion, are in J. Sweep ranges and nominal values as
-/// [`vehicle_study`].
+/// the body's feedback on the spindle motion, are in J. Nominal values as [`vehicle_study`],
+/// ranges from [`TerrainDesign::ranges`].
 #[allow(clippy::too_many_arguments)]
 pub fn terrain_study(
     vehicle: &Vehicle,
@@ -813,11 +848,10 @@ pub fn terrain_study(
     progress: &dyn super::Progress,
 ) -> Result<super::study::StudyReport, SensitivityError> {
     let design = TerrainDesign::new(vehicle, params, sensor, profile, terrain)?;
-    let index = design.comfort_index();
     super::study::run_study(
         &design,
-        &index.nominal(),
-        &index.ranges()?,
+        &design.comfort_index().nominal(),
+        &design.ranges()?,
         sensor,
         settings,
         progress,
@@ -954,5 +988,31 @@ mod tests {
             }
         }
         assert!(checked >= 2, "only {checked} interior ends");
+    }
+
+    /// Road-test ranges stop where a tire would have to pull: `body.cg_x` in [−3, 1] m
+    /// (through both axles) is clipped to 95 % of the way to the CG positions where the rear
+    /// (resp. front) tires carry nothing — a rear sprung load per corner of
+    /// `−W cg_x / (2 L)` against the rear unsprung weight gives `cg_x = 2 L m_u,r / m`, and
+    /// likewise `x_r − 2 L m_u,f / m` behind — while a range inside them is kept.
+    #[test]
+    fn terrain_ranges_stop_where_the_tires_would_pull() {
+        let mut f = m151().file().clone();
+        let bounds = f.fit.as_mut().unwrap();
+        bounds.free = vec!["body.cg_x".into(), "body.iyy".into()];
+        bounds.bounds.insert("body.cg_x".into(), [-3.0, 1.0]);
+        let v = Vehicle::new(f, Path::new("m151-wide.toml")).unwrap();
+        let params = vec![v.param("body.cg_x").unwrap(), v.param("body.iyy").unwrap()];
+        let x: Vec<f64> = (0..401).map(|i| i as f64 * 0.05).collect();
+        let profile = Profile::both("flat.csv", x.clone(), vec![0.0; x.len()]).unwrap();
+        let settings = TerrainSettings::new(10.0, 200.0).unwrap();
+        let d = TerrainDesign::new(&v, &params, "seat", &profile, &settings).unwrap();
+        let r = d.ranges().unwrap();
+        let (l, m, x0) = (2.159, 1050.0, -1.02);
+        let hi = x0 + 0.95 * (2.0 * l * 60.0 / m - x0);
+        let lo = x0 + 0.95 * (-l - 2.0 * l * 55.0 / m - x0);
+        assert!((r.hi[0] - hi).abs() < 1e-9, "{} vs {hi}", r.hi[0]);
+        assert!((r.lo[0] - lo).abs() < 1e-9, "{} vs {lo}", r.lo[0]);
+        assert_eq!((r.lo[1], r.hi[1]), (200.0, 8000.0));
     }
 }

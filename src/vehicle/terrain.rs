@@ -41,8 +41,9 @@
 //! ```
 //!
 //! (gravity and the static preloads balance at equilibrium; the static tire load is the
-//! corner's share of the sprung weight from the CG position, [`super::tire::static_sprung_loads`],
-//! plus the unsprung weight). The spindle displacement `u_i = z_u,i` is the rig's control
+//! corner's share of the sprung weight from the CG position, [`super::tire::static_ground_loads`],
+//! plus the unsprung weight; a wheel that the elastic solution would make pull hangs at rest,
+//! with zero tire load and `lift_i = 1` until the road reaches it). The spindle displacement `u_i = z_u,i` is the rig's control
 //! signal; `lift_i = 1` while the tire deflection `δ₀ + y − z_u` is not positive.
 //!
 //! # Integration and accuracy
@@ -59,7 +60,7 @@
 use thiserror::Error;
 
 use super::file::VehicleFile;
-use super::tire::{static_sprung_loads, Tire, GRAVITY};
+use super::tire::{static_ground_loads, Tire, GRAVITY};
 use crate::io::Table;
 
 /// Errors of the terrain path and road generator (part of the `vehicle` layer).
@@ -81,9 +82,9 @@ pub enum TerrainError {
         /// What is wrong.
         msg: String,
     },
-    /// A static corner load that is not positive.
+    /// A static tire load (sprung load plus unsprung weight) that is not positive.
     #[error(
-        "corner {corner}: static load {load} N is not positive (is the CG outside the corners?)"
+        "corner {corner}: static tire load {load} N is not positive (is the CG outside the corners?)"
     )]
     StaticLoad {
         /// The corner.
@@ -440,7 +441,7 @@ impl TerrainModel {
                 })
             }
         };
-        let loads = static_sprung_loads(vehicle)?;
+        let loads = static_ground_loads(vehicle)?;
         let x_front = vehicle
             .corners
             .iter()

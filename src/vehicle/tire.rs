@@ -40,7 +40,8 @@ pub struct Tire {
 
 impl Tire {
     /// A tire of stiffness `k` (N/m), cubic term `k3` (N/m³, ≥ 0), damping `c` (N s/m, ≥ 0)
-    /// carrying `static_load` (N, > 0). `corner` names the corner in errors.
+    /// carrying `static_load` (N, ≥ 0; zero for a wheel that hangs at rest). `corner` names the
+    /// corner in errors.
     pub fn new(
         corner: &str,
         k: f64,
@@ -61,7 +62,7 @@ impl Tire {
         if !(c.is_finite() && c >= 0.0) {
             return Err(bad("tire_damping", c));
         }
-        if !(static_load.is_finite() && static_load > 0.0) {
+        if !(static_load.is_finite() && static_load >= 0.0) {
             return Err(TerrainError::StaticLoad {
                 corner: corner.to_string(),
                 load: static_load,
@@ -100,7 +101,8 @@ impl Tire {
     }
 }
 
-/// Static vertical loads (N) that the sprung mass puts on each corner, from the CG position.
+/// Static vertical loads (N) that the sprung mass puts on each corner, from the CG position,
+/// with every tire on the ground (the rig: wheels bolted to the actuators).
 ///
 /// The body is a rigid plate on one spring per corner (suspension and tire in series); with
 /// weight `m g` at the CG, vertical force and pitch/roll moment equilibrium give three
@@ -109,11 +111,27 @@ impl Tire {
 /// vehicle is the lever rule: front axle load `m g (cg_x − x_r)/(x_f − x_r)`, split equally.
 /// Corners on one line (e.g. two corners on the centre line) use the minimum-norm solution.
 ///
-/// Errors when a load is not positive (the CG lies outside the corners' support).
+/// A sprung load may be negative (the suspension then holds the wheel up); it is an error when
+/// a corner's static *tire* load, sprung load plus unsprung weight, is not positive (the CG
+/// lies outside the corners' support).
 pub fn static_sprung_loads(vehicle: &VehicleFile) -> Result<Vec<f64>, TerrainError> {
+    static_loads(vehicle, false)
+}
+
+/// [`static_sprung_loads`] on flat ground, where a tire cannot pull: when the elastic
+/// solution asks a tire for a negative load (a very uneven spring set makes the plate rock
+/// onto three wheels), that wheel hangs — its tire load is zero and its suspension holds
+/// the unsprung weight (sprung load `−m_u g`) — and the others are solved again, the most
+/// negative first, one wheel at a time, until every tire load is ≥ 0 (an active-set
+/// solution of the unilateral contact problem). Errors when the remaining wheels cannot carry the body (the CG outside
+/// their support).
+pub fn static_ground_loads(vehicle: &VehicleFile) -> Result<Vec<f64>, TerrainError> {
+    static_loads(vehicle, true)
+}
+
+fn static_loads(vehicle: &VehicleFile, unilateral: bool) -> Result<Vec<f64>, TerrainError> {
     let body = &vehicle.body;
     let weight = body.mass * GRAVITY;
-    let mut kmat = Matrix3::<f64>::zeros();
     let mut geo = Vec::with_capacity(vehicle.corners.len());
     for c in &vehicle.corners {
         let ks = c.spring;
@@ -127,27 +145,73 @@ pub fn static_sprung_loads(vehicle: &VehicleFile) -> Result<Vec<f64>, TerrainErr
             });
         };
         let g = Vector3::new(1.0, -(c.x - body.cg_x), c.y - body.cg_y);
-        kmat += g * g.transpose() * keff;
-        geo.push((g, keff));
+        geo.push((g, keff, c.unsprung_mass * GRAVITY));
     }
-    let rhs = Vector3::new(weight, 0.0, 0.0);
-    let svd = kmat.svd(true, true);
-    let q = svd
-        .solve(&rhs, 1e-12 * svd.singular_values.max())
-        .map_err(|e| TerrainError::Parameter {
-            key: "corner".into(),
-            msg: format!("static loads cannot be solved: {e}"),
-        })?;
-    let loads: Vec<f64> = geo.iter().map(|(g, k)| k * g.dot(&q)).collect();
-    for (c, &w) in vehicle.corners.iter().zip(&loads) {
-        if !(w.is_finite() && w > 0.0) {
-            return Err(TerrainError::StaticLoad {
-                corner: c.name.clone(),
-                load: w,
-            });
+    let n = geo.len();
+    let mut ground = vec![true; n];
+    // The first failure of the all-wheels solution is the one reported.
+    let mut first: Option<(usize, f64)> = None;
+    for _ in 0..n {
+        let mut kmat = Matrix3::<f64>::zeros();
+        let mut rhs = Vector3::new(weight, 0.0, 0.0);
+        for (&(g, k, wu), &on) in geo.iter().zip(&ground) {
+            if on {
+                kmat += g * g.transpose() * k;
+            } else {
+                rhs += g * wu;
+            }
+        }
+        let svd = kmat.svd(true, true);
+        let q = svd
+            .solve(&rhs, 1e-12 * svd.singular_values.max())
+            .map_err(|e| TerrainError::Parameter {
+                key: "corner".into(),
+                msg: format!("static loads cannot be solved: {e}"),
+            })?;
+        let loads: Vec<f64> = geo
+            .iter()
+            .zip(&ground)
+            .map(|(&(g, k, wu), &on)| if on { k * g.dot(&q) } else { -wu })
+            .collect();
+        // The most negative tire load of the wheels on the ground.
+        let mut worst: Option<(usize, f64)> = None;
+        for (i, (&w, &(_, _, wu))) in loads.iter().zip(&geo).enumerate() {
+            let tire = w + wu;
+            if ground[i] && !(w.is_finite() && tire > 0.0) && worst.is_none_or(|(_, t)| tire < t) {
+                worst = Some((i, tire));
+            }
+        }
+        // Balanced: Σ w_i g_i = (m g, 0, 0) (a support too small fails this).
+        let mut sum = Vector3::zeros();
+        for (&w, &(g, _, _)) in loads.iter().zip(&geo) {
+            sum += g * w;
+        }
+        let balanced = (sum - Vector3::new(weight, 0.0, 0.0)).norm() <= 1e-9 * weight;
+        match worst {
+            None if balanced => return Ok(loads),
+            Some((i, tire)) if unilateral && balanced => {
+                first.get_or_insert((i, tire));
+                ground[i] = false;
+            }
+            Some((i, tire)) => {
+                let (i, tire) = first.unwrap_or((i, tire));
+                return Err(static_load_error(vehicle, i, tire));
+            }
+            None => break,
         }
     }
-    Ok(loads)
+    let (i, tire) = first.unwrap_or((0, f64::NAN));
+    Err(static_load_error(vehicle, i, tire))
+}
+
+fn static_load_error(vehicle: &VehicleFile, i: usize, tire: f64) -> TerrainError {
+    TerrainError::StaticLoad {
+        corner: vehicle
+            .corners
+            .get(i)
+            .map_or_else(String::new, |c| c.name.clone()),
+        load: tire,
+    }
 }
 
 #[cfg(test)]
@@ -176,6 +240,68 @@ mod tests {
         v.body.cg_x = 0.5;
         let e = static_sprung_loads(&v).unwrap_err().to_string();
         assert!(e.contains("corner rl") || e.contains("corner rr"), "{e}");
+    }
+
+    /// With the CG over the front axle the rear sprung loads are zero (lever rule) and the
+    /// rear tires carry only their unsprung weight: a valid state. Just behind it (the CG
+    /// 0.05 m ahead of the axle) the rear sprung load is −W·0.05/2.159/2 ≈ −119 N, still
+    /// less than the rear unsprung weight (589 N); 0.3 m ahead it is −715 N and the rear
+    /// tires would have to pull.
+    #[test]
+    fn negative_sprung_loads_are_valid_while_the_tires_carry_load() {
+        let mut v = m151();
+        let w = v.body.mass * GRAVITY;
+        for (cg_x, ok) in [(0.0, true), (0.05, true), (0.3, false)] {
+            v.body.cg_x = cg_x;
+            let r = static_sprung_loads(&v);
+            assert_eq!(r.is_ok(), ok, "cg_x {cg_x}: {r:?}");
+            if let Ok(loads) = r {
+                let rear = -w * cg_x / 2.159 / 2.0;
+                assert!((loads[2] - rear).abs() < 1e-9 * w, "{} vs {rear}", loads[2]);
+            }
+        }
+    }
+
+    /// A spring set so uneven that the elastic plate would need the rr tire to pull: on the
+    /// ground the rr wheel hangs (tire load 0, sprung load −m_u g) and the other three carry
+    /// the body — statically determinate, so their loads solve the three balance equations
+    /// directly, whatever the springs. With every wheel bolted down (the rig) the elastic
+    /// solution is an error; with the CG ahead of the front axle both are.
+    #[test]
+    fn a_wheel_that_would_pull_hangs_on_the_ground() {
+        let mut v = m151();
+        v.body.cg_x = -0.5013;
+        for (c, k) in v
+            .corners
+            .iter_mut()
+            .zip([9000.0, 126077.0, 93874.0, 57671.0])
+        {
+            c.spring = k;
+        }
+        let e = static_sprung_loads(&v).unwrap_err().to_string();
+        assert!(e.contains("corner rr"), "{e}");
+        let w = static_ground_loads(&v).unwrap();
+        let wu = v.corners[3].unsprung_mass * GRAVITY;
+        assert_eq!(w[3], -wu);
+        let g = |i: usize| {
+            let c = &v.corners[i];
+            Vector3::new(1.0, -(c.x - v.body.cg_x), c.y - v.body.cg_y)
+        };
+        let m = Matrix3::from_columns(&[g(0), g(1), g(2)]);
+        let rhs = Vector3::new(v.body.mass * GRAVITY, 0.0, 0.0) + g(3) * wu;
+        let want = m.lu().solve(&rhs).unwrap();
+        for i in 0..3 {
+            assert!(
+                (w[i] - want[i]).abs() < 1e-9 * want[i].abs(),
+                "{i}: {} vs {}",
+                w[i],
+                want[i]
+            );
+            assert!(w[i] + v.corners[i].unsprung_mass * GRAVITY > 0.0);
+        }
+        v.body.cg_x = 0.5;
+        let e = static_ground_loads(&v).unwrap_err().to_string();
+        assert!(e.contains("is not positive"), "{e}");
     }
 
     #[test]
