@@ -884,6 +884,50 @@ mod tests {
         assert!(max_roll > -min_roll, "roll {min_roll}..{max_roll}");
     }
 
+    /// A spring set so uneven that the rr wheel hangs at rest (see
+    /// `tire::tests::a_wheel_that_would_pull_hangs_on_the_ground`): on a flat road that is an
+    /// equilibrium too — nothing moves, rr is lifted throughout with zero tire force, and the
+    /// other tires carry their static loads. A bump under the right track brings rr down onto
+    /// the road: it makes contact (force > 0) and lifts off again.
+    #[test]
+    fn a_hanging_wheel_is_at_rest_on_a_flat_road_and_touches_down_on_a_bump() {
+        let mut v = m151();
+        v.body.cg_x = -0.5013;
+        for (c, k) in v
+            .corners
+            .iter_mut()
+            .zip([9000.0, 126077.0, 93874.0, 57671.0])
+        {
+            c.spring = k;
+        }
+        let model = TerrainModel::new(&v).unwrap();
+        let s = TerrainSettings::new(10.0, 500.0).unwrap();
+        let rec = model.traverse(&flat(), &s).unwrap();
+        for i in 0..4 {
+            assert!(rec.u[i].iter().all(|&u| u == 0.0), "{i}");
+            let hanging = i == 3;
+            assert!(
+                rec.lift[i]
+                    .iter()
+                    .all(|&l| l == f64::from(u8::from(hanging))),
+                "{i}"
+            );
+            assert!(
+                rec.tire_force[i].iter().all(|&f| (f == 0.0) == hanging),
+                "{i}"
+            );
+        }
+        assert!(rec.bounce.iter().all(|&b| b == 0.0));
+        let bump = bump(0.03, 1.0);
+        let x = bump.x().to_vec();
+        let zr = bump.z(Track::Right).to_vec();
+        let right_only = Profile::new("right bump", x.clone(), vec![0.0; x.len()], zr).unwrap();
+        let rec = model.traverse(&right_only, &s).unwrap();
+        let touched = rec.lift[3].iter().filter(|&&l| l == 0.0).count();
+        assert!(touched > 0 && rec.lift[3][0] == 1.0 && *rec.lift[3].last().unwrap() == 1.0);
+        assert!(rec.tire_force[3].iter().any(|&f| f > 0.0));
+    }
+
     #[test]
     fn small_bump_keeps_contact_large_bump_lifts_off() {
         let model = TerrainModel::new(&m151()).unwrap();
