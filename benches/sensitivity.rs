@@ -6,6 +6,13 @@
 //! concurrent builds): one evaluation 2.0–3.2 ms, gradient of 10 parameters 24 ms, the Sobol
 //! study 39 s; the CPU time of the same 12 288 runs (20 s records) was 6.8 s, i.e. about
 //! 5–7 s of wall time on two idle cores for 30 s records.
+//!
+//! `road_test`: one evaluation of the terrain-path index (`sensitivity --profile`): the M151
+//! driven over the 100 m Belgian block at 10 m/s (10.2 s, RK4 at the default 0.25 ms
+//! sub-step), then the body simulated on its spindle motion at 200 Hz. Measured 2026-12-17
+//! on an AVX2-only AMD EPYC, one core: 14 ms best, up to 25 ms as the shared host's load
+//! varies, so the default road-test study of the M151 fixture (10 parameters, 3523
+//! evaluations) takes about 30 s on two cores.
 
 use std::f64::consts::PI;
 use std::path::Path;
@@ -14,8 +21,9 @@ use std::time::Duration;
 use criterion::{criterion_group, criterion_main, Criterion};
 use roadsim::sensitivity::problem::{Index, IndexWithGradient};
 use roadsim::sensitivity::sobol::{sobol_indices, SobolSettings};
-use roadsim::sensitivity::vehicle::{ComfortIndex, Excitation};
+use roadsim::sensitivity::vehicle::{ComfortIndex, Excitation, TerrainDesign};
 use roadsim::sensitivity::NoProgress;
+use roadsim::vehicle::terrain::{Profile, TerrainSettings};
 use roadsim::vehicle::Vehicle;
 
 fn setup() -> ComfortIndex {
@@ -81,6 +89,33 @@ fn benches(c: &mut Criterion) {
         b.iter(|| sobol_indices(&index, &ranges, &settings, &NoProgress).unwrap())
     });
     g.finish();
+    // The road test: one evaluation drives the vehicle over the Belgian block (the
+    // `sensitivity --profile` default rate, 200 Hz) and simulates the body on its spindles.
+    let road = road_test();
+    let p0 = road.comfort_index().nominal();
+    let mut g = c.benchmark_group("road_test");
+    g.sample_size(20).measurement_time(Duration::from_secs(3));
+    g.bench_function("evaluate_belgian_block_10m_s_200hz", |b| {
+        b.iter(|| road.evaluate(&p0).unwrap())
+    });
+    g.finish();
+}
+
+fn road_test() -> TerrainDesign {
+    let path = Path::new("fixtures/m151.toml");
+    let vehicle = Vehicle::from_toml(include_str!("../fixtures/m151.toml"), path).unwrap();
+    let profile_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/belgian_block.csv");
+    let table = roadsim::io::read_table_with(&profile_path, &["x"], Profile::COLUMNS).unwrap();
+    let profile = Profile::from_table(&table).unwrap();
+    let free: Vec<_> = vehicle
+        .fit()
+        .unwrap()
+        .free
+        .iter()
+        .flat_map(|p| vehicle.expand(p, "bench").unwrap())
+        .collect();
+    let settings = TerrainSettings::new(10.0, 200.0).unwrap();
+    TerrainDesign::new(&vehicle, &free, "seat", &profile, &settings).unwrap()
 }
 
 criterion_group!(sensitivity, benches);
