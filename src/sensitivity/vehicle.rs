@@ -516,8 +516,9 @@ pub enum DesignSource<'a> {
     },
 }
 
-/// Comfort-optimal design of `params` within their ranges on `source` (rig mode: travel
-/// only; terrain path: travel and tire loads), the travel limit defaulting (NaN) to the
+/// Comfort-optimal design of `params` within their ranges ([`ComfortIndex::ranges`]; on the
+/// terrain path [`TerrainDesign::ranges`]) on `source` (rig mode: travel only; terrain path:
+/// travel and tire loads), the travel limit defaulting (NaN) to the
 /// nominal design's travel; plus the Pareto front over `pareto_points` travel limits from
 /// 60 % to 140 % of it.
 #[allow(clippy::too_many_arguments)]
@@ -537,6 +538,7 @@ pub fn design_study(
             run_design(
                 &model,
                 model.comfort_index(),
+                model.comfort_index().ranges()?,
                 sensor,
                 limits,
                 pareto_points,
@@ -552,6 +554,7 @@ pub fn design_study(
             run_design(
                 &model,
                 model.comfort_index(),
+                model.ranges()?,
                 sensor,
                 limits,
                 pareto_points,
@@ -562,9 +565,11 @@ pub fn design_study(
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run_design<M: crate::sensitivity::design::DesignModel>(
     model: &M,
     index: &ComfortIndex,
+    bounds: Bounds,
     sensor: &str,
     limits: &crate::sensitivity::design::DesignLimits,
     pareto_points: usize,
@@ -573,7 +578,6 @@ fn run_design<M: crate::sensitivity::design::DesignModel>(
 ) -> Result<DesignStudy, SensitivityError> {
     use crate::sensitivity::design::{optimize, pareto_front, TravelMeasure};
     let p0 = index.nominal();
-    let bounds = index.ranges()?;
     let r0 = model.respond(&p0)?;
     let travel0 = match limits.measure {
         TravelMeasure::Peak => &r0.travel_peak,
