@@ -11,7 +11,7 @@
 //! driven over the 100 m Belgian block at 10 m/s (10.2 s, RK4 at the default 0.25 ms
 //! sub-step), then the body simulated on its spindle motion at 200 Hz. Measured 2026-12-17
 //! on an AVX2-only AMD EPYC, one core: 14 ms best, up to 25 ms as the shared host's load
-//! varies, so the default road-test study of the M151 fixture (10 parameters, 3523
+//! varies, so the default road-test study of the M151 fixture (10 parameters, 3579
 //! evaluations) takes about 30 s on two cores.
 
 use std::f64::consts::PI;

@@ -16,6 +16,11 @@ pub trait Index: Sync {
 pub trait IndexWithGradient: Index {
     /// `(J(p), ∂J/∂p)`.
     fn evaluate_with_gradient(&self, p: &[f64]) -> Result<(f64, Vec<f64>), SensitivityError>;
+    /// Model evaluations one [`IndexWithGradient::evaluate_with_gradient`] costs beyond the
+    /// first (0 for forward sensitivities; 2d for central differences), for study counts.
+    fn gradient_evaluations(&self) -> usize {
+        0
+    }
 }
 
 /// Box bounds of the parameters: `lo[i] < hi[i]`, all finite.

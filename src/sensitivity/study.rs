@@ -8,7 +8,9 @@ use serde::Serialize;
 
 use super::local::{acceptable_interval, central_differences, elasticities, sweeps, Sweep};
 use super::morris::{morris, MorrisIndex, MorrisSettings};
-use super::problem::{Bounds, IndexWithGradient};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use super::problem::{Bounds, Index, IndexWithGradient};
 use super::sobol::{sobol_indices, SobolIndex, SobolSettings};
 use super::{Progress, SensitivityError};
 use crate::comfort::metrics::{comfort_boundaries, comfort_label};
@@ -199,7 +201,11 @@ pub fn run_study<I: IndexWithGradient + ?Sized>(
             expected: "at least 3",
         });
     }
-    let mut evaluations = 0usize;
+    let counted = Counted {
+        index,
+        count: AtomicUsize::new(0),
+    };
+    let index = &counted;
     progress.start(
         "nominal, elasticities, finite differences",
         1 + 2 * d as u64,
@@ -209,7 +215,6 @@ pub fn run_study<I: IndexWithGradient + ?Sized>(
     let fd = central_differences(index, nominal, settings.fd_step)?;
     progress.advance(2 * d as u64);
     progress.finish();
-    evaluations += 1 + 2 * d;
     let limit = settings.limit.unwrap_or_else(|| default_limit(j0));
     if !(limit.is_finite() && limit > 0.0) {
         return Err(SensitivityError::Invalid(format!(
@@ -217,7 +222,6 @@ pub fn run_study<I: IndexWithGradient + ?Sized>(
         )));
     }
     let sw = sweeps(index, nominal, ranges, settings.sweep_points, progress)?;
-    evaluations += sw.iter().map(|s| s.values.len()).sum::<usize>();
     progress.start("acceptable intervals (bisection)", d as u64);
     let intervals: Vec<Option<[f64; 2]>> = {
         use rayon::prelude::*;
@@ -253,16 +257,12 @@ pub fn run_study<I: IndexWithGradient + ?Sized>(
     let (sobol, sobol_samples) = match &settings.sobol {
         Some(s) => {
             let r = sobol_indices(index, ranges, s, progress)?;
-            evaluations += r.evaluations;
             (r.indices, s.samples)
         }
         None => (Vec::new(), 0),
     };
     let morris_res = match &settings.morris {
-        Some(m) => {
-            evaluations += m.trajectories * (d + 1);
-            morris(index, ranges, m, progress)?
-        }
+        Some(m) => morris(index, ranges, m, progress)?,
         None => Vec::new(),
     };
     Ok(StudyReport {
@@ -275,6 +275,106 @@ pub fn run_study<I: IndexWithGradient + ?Sized>(
         sobol,
         sobol_samples,
         morris: morris_res,
-        evaluations,
+        evaluations: counted.count.load(Ordering::Relaxed),
     })
+}
+
+/// An index that counts the model evaluations made through it (a gradient counts
+/// `1 + gradient_evaluations()`), so that a study reports what it actually ran.
+struct Counted<'a, I: ?Sized> {
+    index: &'a I,
+    count: AtomicUsize,
+}
+
+impl<I: IndexWithGradient + ?Sized> Index for Counted<'_, I> {
+    fn names(&self) -> &[String] {
+        self.index.names()
+    }
+    fn evaluate(&self, p: &[f64]) -> Result<f64, SensitivityError> {
+        self.count.fetch_add(1, Ordering::Relaxed);
+        self.index.evaluate(p)
+    }
+}
+
+impl<I: IndexWithGradient + ?Sized> IndexWithGradient for Counted<'_, I> {
+    fn evaluate_with_gradient(&self, p: &[f64]) -> Result<(f64, Vec<f64>), SensitivityError> {
+        self.count
+            .fetch_add(1 + self.index.gradient_evaluations(), Ordering::Relaxed);
+        self.index.evaluate_with_gradient(p)
+    }
+    fn gradient_evaluations(&self) -> usize {
+        self.index.gradient_evaluations()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sensitivity::NoProgress;
+
+    /// J = 1 + Σ (i + 1) p_i², with its own call counter (a gradient by central differences
+    /// that costs 2d calls, reported through `gradient_evaluations`).
+    struct Quadratic {
+        names: Vec<String>,
+        calls: AtomicUsize,
+    }
+
+    impl Index for Quadratic {
+        fn names(&self) -> &[String] {
+            &self.names
+        }
+        fn evaluate(&self, p: &[f64]) -> Result<f64, SensitivityError> {
+            self.calls.fetch_add(1, Ordering::Relaxed);
+            Ok(1.0
+                + p.iter()
+                    .enumerate()
+                    .map(|(i, x)| (i + 1) as f64 * x * x)
+                    .sum::<f64>())
+        }
+    }
+
+    impl IndexWithGradient for Quadratic {
+        fn evaluate_with_gradient(&self, p: &[f64]) -> Result<(f64, Vec<f64>), SensitivityError> {
+            let j = self.evaluate(p)?;
+            Ok((
+                j,
+                crate::sensitivity::local::central_differences(self, p, 1e-3)?,
+            ))
+        }
+        fn gradient_evaluations(&self) -> usize {
+            2 * self.names.len()
+        }
+    }
+
+    /// The report's `evaluations` is every model run of every stage (bisections included),
+    /// as the index itself counted them.
+    #[test]
+    fn evaluations_count_every_model_run() {
+        let q = Quadratic {
+            names: vec!["a".into(), "b".into(), "c".into()],
+            calls: AtomicUsize::new(0),
+        };
+        let ranges = Bounds::new(&q.names, vec![0.2; 3], vec![2.0; 3]).unwrap();
+        let settings = StudySettings {
+            limit: Some(8.0),
+            sweep_points: 5,
+            sobol: Some(SobolSettings {
+                samples: 16,
+                bootstrap: 10,
+                seed: 1,
+            }),
+            morris: Some(MorrisSettings {
+                trajectories: 3,
+                levels: 4,
+                seed: 1,
+            }),
+            ..StudySettings::default()
+        };
+        let r = run_study(&q, &[1.0; 3], &ranges, "seat", &settings, &NoProgress).unwrap();
+        let calls = q.calls.load(Ordering::Relaxed);
+        // At least: nominal and its gradient (1 + 6), the check differences (6), sweeps
+        // (3 × 5), Sobol 16 (3 + 2), Morris 3 (3 + 1) — and bisections on top.
+        assert!(calls > 7 + 6 + 15 + 80 + 12, "{calls}");
+        assert_eq!(r.evaluations, calls);
+    }
 }

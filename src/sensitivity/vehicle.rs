@@ -800,6 +800,9 @@ impl IndexWithGradient for TerrainDesign {
         let g = super::local::central_differences(self, p, TERRAIN_GRADIENT_STEP)?;
         Ok((j, g))
     }
+    fn gradient_evaluations(&self) -> usize {
+        2 * self.index.names().len()
+    }
 }
 
 impl super::design::DesignModel for TerrainDesign {
