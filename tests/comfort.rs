@@ -992,7 +992,8 @@ fn m151_terrain_design_is_feasible_and_first_order_to_the_noise_floor() {
 /// The terrain path re-drives the road for every parameter vector: J0 and the elasticities
 /// of `roadsim sensitivity --profile` (tire and unsprung parameters included) against the
 /// SciPy full-model reference of `tests/reference/terrain_comfort.py` (DOP853 on the
-/// continuous model and the analog Wk filter, central differences of its J).
+/// continuous model and the analog Wk filter, central differences of its J at the same
+/// relative steps).
 #[test]
 fn terrain_path_index_and_elasticities_match_the_scipy_reference() {
     let r: serde_json::Value =
@@ -1037,15 +1038,17 @@ fn terrain_path_index_and_elasticities_match_the_scipy_reference() {
             .iter()
             .find(|q| q["name"] == name)
             .unwrap();
-        let want = p["elasticity"].as_f64().unwrap();
+        // Like with like: the reference's central differences at roadsim's gradient step
+        // (1e-2) and at its check step (5e-3).
         for key in ["elasticity", "elasticity_fd"] {
+            let want = p[key].as_f64().unwrap();
             let e = got[key].as_f64().unwrap();
             eprintln!(
                 "{name:26} {key:14} {e:+.5} vs {want:+.5} ({:.1e})",
                 e - want
             );
-            // Measured: at most 6.9e-7 (the study's 1e-4 step, for body.mass).
-            assert!((e - want).abs() < 3e-6, "{name} {key}: {e} vs {want}");
+            // Measured: at most 2.7e-7 (corner.rl.tire_stiffness).
+            assert!((e - want).abs() < 1e-6, "{name} {key}: {e} vs {want}");
         }
     }
 }

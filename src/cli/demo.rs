@@ -129,6 +129,10 @@ pub const STEPS: &[Step] = &[
         run: sensitivity_study,
     },
     Step {
+        name: "road-test sensitivity",
+        run: road_test_sensitivity,
+    },
+    Step {
         name: "design",
         run: comfort_design,
     },
@@ -970,6 +974,29 @@ fn sensitivity_study(ctx: &Context) -> roadsim::Result<StepOutput> {
         &settings,
         &NoProgress,
     )?;
+    let intro = "Sensitivity of the identified model's comfort index J = a_w (Wk) at the seat, \
+         driven by the rig run's spindle motion (a rig test). Elasticities come from the \
+         model's forward sensitivities and are checked against central differences (both \
+         columns).";
+    study_output(
+        &r,
+        "Sensitivity of ride comfort to the identified parameters",
+        intro,
+        "sensitivity",
+        settings.morris.map_or(0, |m| m.trajectories),
+    )
+}
+
+/// The demo section of a sensitivity study: the parameter table, a caption that starts
+/// with `intro`, the study figures as `<prefix>_<figure>.svg` and the report as
+/// `<prefix>.json`.
+fn study_output(
+    r: &roadsim::sensitivity::study::StudyReport,
+    title: &str,
+    intro: &str,
+    prefix: &str,
+    morris_trajectories: usize,
+) -> roadsim::Result<StepOutput> {
     let mut rows = vec![vec![
         "parameter".to_string(),
         "identified value".into(),
@@ -1010,17 +1037,27 @@ fn sensitivity_study(ctx: &Context) -> roadsim::Result<StepOutput> {
         .filter(|p| p.acceptable != Some(p.range))
         .map(|p| format!("{} {}", p.name, interval(p.acceptable)))
         .collect();
+    let global = if r.sobol.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " Global: Sobol indices from N = {} Saltelli samples (Jansen / Saltelli-2010 \
+             estimators, bootstrap 95 % intervals), largest total index {}; Morris screening \
+             with {} trajectories.",
+            r.sobol_samples,
+            top_s.map_or_else(
+                || "—".into(),
+                |s| format!("{} (ST = {:.3}, S1 = {:.3})", s.name, s.st, s.s1)
+            ),
+            morris_trajectories,
+        )
+    };
     let caption = format!(
-        "Sensitivity of the identified model's comfort index J = a_w (Wk) at the seat, driven \
-         by the rig run's spindle motion: nominal J = {} m/s² (\"{}\"); comfort limit for the \
-         acceptable ranges {} m/s² (upper boundary of that ISO 2631-1 comfort class). \
-         Elasticities come from the model's forward sensitivities and are checked against \
-         central differences (both columns). The acceptable range of each parameter (others \
-         at their identified values) is located to 0.1 % by bisection; parameters restricted \
-         inside their swept range: {}. Largest elasticity: {}. Global: Sobol indices from \
-         N = {} Saltelli samples (Jansen / Saltelli-2010 estimators, bootstrap 95 % \
-         intervals), largest total index {}; Morris screening with {} trajectories. {} model \
-         runs in all.",
+        "{intro} Nominal J = {} m/s² (\"{}\"); comfort limit for the acceptable ranges {} \
+         m/s² (upper boundary of that ISO 2631-1 comfort class). The acceptable range of each \
+         parameter (others at their identified values) is located to 0.1 % by bisection; \
+         parameters restricted inside their swept range: {}. Largest elasticity: {}.{global} \
+         {} model runs in all.",
         num(r.nominal),
         r.comfort,
         num(r.limit),
@@ -1033,22 +1070,12 @@ fn sensitivity_study(ctx: &Context) -> roadsim::Result<StepOutput> {
             || "—".into(),
             |p| format!("{} ({:+.3})", p.name, p.elasticity)
         ),
-        r.sobol_samples,
-        top_s.map_or_else(
-            || "—".into(),
-            |s| format!("{} (ST = {:.3}, S1 = {:.3})", s.name, s.st, s.s1)
-        ),
-        settings.morris.map_or(0, |m| m.trajectories),
         r.evaluations,
     );
-    let mut section = Section::new(
-        "Sensitivity of ride comfort to the identified parameters",
-        caption,
-    )
-    .with_table(rows);
+    let mut section = Section::new(title, caption).with_table(rows);
     let mut figures = Vec::new();
-    for (name, svg) in report::sensitivity::study_figures(&r)? {
-        let file = format!("sensitivity_{name}");
+    for (name, svg) in report::sensitivity::study_figures(r)? {
+        let file = format!("{prefix}_{name}");
         let what = match name.as_str() {
             "tornado.svg" => top_e.map_or_else(String::new, |p| {
                 format!(
@@ -1077,12 +1104,72 @@ fn sensitivity_study(ctx: &Context) -> roadsim::Result<StepOutput> {
         figures.push((file, svg));
     }
     let mut files = OutputSet::new();
-    files.add_json("sensitivity.json", &r)?;
+    files.add_json(format!("{prefix}.json"), r)?;
     Ok(StepOutput {
         figures,
         files,
         section,
     })
+}
+
+/// Step "road-test sensitivity": the parameters a rig test cannot see — tire stiffness and
+/// unsprung mass — with the springs, on the terrain path: every evaluation drives the
+/// identified model over the Belgian block again
+/// (`roadsim::sensitivity::vehicle::terrain_study`).
+fn road_test_sensitivity(ctx: &Context) -> roadsim::Result<StepOutput> {
+    use roadsim::sensitivity::morris::MorrisSettings;
+    use roadsim::sensitivity::study::StudySettings;
+    use roadsim::sensitivity::NoProgress;
+    use roadsim::vehicle::terrain::{Profile, TerrainSettings};
+    use roadsim::vehicle::VehicleError;
+    let vehicle = &ctx.fit()?.outcome.fitted;
+    let params = super::sensitivity::resolve_params(
+        vehicle,
+        Some("corner.*.tire_stiffness,corner.*.unsprung_mass,corner.*.spring"),
+        "--params",
+        &[],
+    )?;
+    let table = io::read_table(&ctx.fixtures.join(PROFILE), &["x"])?;
+    let profile = Profile::from_table(&table).map_err(VehicleError::from)?;
+    let rate = 200.0;
+    let traverse = TerrainSettings::new(TERRAIN_SPEED, rate).map_err(VehicleError::from)?;
+    let morris = MorrisSettings {
+        trajectories: if ctx.quick { 4 } else { 12 },
+        levels: 4,
+        seed: 1,
+    };
+    let settings = StudySettings {
+        sweep_points: if ctx.quick { 5 } else { 11 },
+        sobol: None,
+        morris: Some(morris),
+        ..StudySettings::default()
+    };
+    let r = roadsim::sensitivity::vehicle::terrain_study(
+        vehicle,
+        &params,
+        "seat",
+        &profile,
+        &traverse,
+        &settings,
+        &NoProgress,
+    )?;
+    let intro = format!(
+        "A road test of the identified model: a_w (Wk) at the seat with the vehicle driven at \
+         {TERRAIN_SPEED} m/s over the Belgian block (fixtures/{PROFILE}, {rate} Hz) through \
+         its tires and unsprung masses, the traverse run again for every parameter vector. \
+         Tire stiffness and unsprung mass change the spindle motion, so they matter here, \
+         where a rig test (the previous section) cannot see them. Elasticities are central \
+         differences of the whole chain (relative step 1e-2, checked at 5e-3: the tires leave \
+         the ground on this course, and the fixed-step traverse moves J in steps of about \
+         1e-5 as a parameter changes, so smaller steps would show that roughness)."
+    );
+    study_output(
+        &r,
+        "Road-test sensitivity: tires, unsprung masses and springs",
+        &intro,
+        "road_sensitivity",
+        morris.trajectories,
+    )
 }
 
 /// The parameter table of a design (identified, optimum, change, bounds) and the active

@@ -660,7 +660,18 @@ pub fn iso8608_profile(
 }
 
 /// Relative step of the terrain path's central-difference gradient ([`TerrainDesign`]).
-pub const TERRAIN_GRADIENT_STEP: f64 = 1e-3;
+///
+/// The fixed-step traverse moves J in steps of about 1e-5 relative as a parameter changes
+/// (each touchdown's damping-force jump falls between different sub-steps), so a difference
+/// over a relative step h carries an elasticity error of about 1e-5 / h: 5 % at h = 1e-3 on
+/// the Belgian block, 0.5 % here. The truncation error of a central difference, O(h²), is
+/// about 2e-4 of the elasticity at this step on the smooth reference road of the tests.
+pub const TERRAIN_GRADIENT_STEP: f64 = 1e-2;
+
+/// Relative step of a road-test study's check differences (`elasticity_fd`): half the
+/// gradient's, so that the two columns differ by the truncation error and the traverse's
+/// roughness, which is what they are there to show.
+pub const TERRAIN_CHECK_STEP: f64 = 5e-3;
 
 /// The terrain path as a design model and as a comfort index: for each parameter vector the
 /// vehicle is driven over the profile (tire and unsprung dynamics included, so tire,
@@ -843,7 +854,9 @@ impl super::design::DesignModel for TerrainDesign {
 /// The sensitivity study of the terrain path ([`TerrainDesign`] as the index): every
 /// evaluation drives the vehicle over `profile` again, so tire and unsprung parameters, and
 /// the body's feedback on the spindle motion, are in J. Nominal values as [`vehicle_study`],
-/// ranges from [`TerrainDesign::ranges`].
+/// ranges from [`TerrainDesign::ranges`]; the check differences use [`TERRAIN_CHECK_STEP`]
+/// instead of `settings.fd_step` (a step below the traverse's roughness would only show
+/// noise).
 #[allow(clippy::too_many_arguments)]
 pub fn terrain_study(
     vehicle: &Vehicle,
@@ -855,12 +868,16 @@ pub fn terrain_study(
     progress: &dyn super::Progress,
 ) -> Result<super::study::StudyReport, SensitivityError> {
     let design = TerrainDesign::new(vehicle, params, sensor, profile, terrain)?;
+    let settings = super::study::StudySettings {
+        fd_step: TERRAIN_CHECK_STEP,
+        ..settings.clone()
+    };
     super::study::run_study(
         &design,
         &design.comfort_index().nominal(),
         &design.ranges()?,
         sensor,
-        settings,
+        &settings,
         progress,
     )
 }

@@ -9,7 +9,8 @@ vertical acceleration is weighted by the ISO 2631-1 Wk filter (the analog sectio
 comfort_multisine.py, integrated as extra ODE states), all by SciPy solve_ivp (DOP853,
 rtol 1e-10), sampled at 1 kHz on roadsim's traverse grid. J = r.m.s. of the weighted
 acceleration over the samples; elasticities (dJ/dp)(p/J) by central differences of J with
-relative step 1e-3 (the model re-integrated for every value).
+roadsim's relative steps, 1e-2 (its gradient) and 5e-3 (its check column), the model
+re-integrated for every value.
 
 The reference integrates the analytic road; roadsim reads its samples every 5 mm
 (tests/data/terrain_comfort_profile.csv) and interpolates them by PCHIP. The tire deflection never reaches zero
@@ -50,7 +51,7 @@ NOMINAL = {
 SEAT = (-0.95, 0.35)
 SPEED = 10.0
 RATE = 1000.0
-STEP = 1e-3
+STEPS = {"elasticity": 1e-2, "elasticity_fd": 5e-3}  # roadsim's gradient and check steps
 # (roadsim name, setter)
 PARAMS = [
     ("body.mass", lambda v, x: v.__setitem__("mass", x), lambda v: v["mass"]),
@@ -173,20 +174,21 @@ def main():
             fh.write(f"{x:.3f},{track('left', x)[0]:.15e},{track('right', x)[0]:.15e}\n")
 
     j0, n = index(NOMINAL)
-    out = {"speed": SPEED, "rate": RATE, "samples": n, "step": STEP, "index": j0,
+    out = {"speed": SPEED, "rate": RATE, "samples": n, "steps": STEPS, "index": j0,
            "parameters": []}
     for name, setter, getter in PARAMS:
         p0 = getter(NOMINAL)
-        h = STEP * p0
-        vals = []
-        for x in (p0 + h, p0 - h):
-            v = copy.deepcopy(NOMINAL)
-            setter(v, x)
-            vals.append(index(v)[0])
-        grad = (vals[0] - vals[1]) / (2 * h)
-        out["parameters"].append({"name": name, "nominal": p0, "gradient": grad,
-                                  "elasticity": grad * p0 / j0})
-        print(name, grad * p0 / j0, flush=True)
+        row = {"name": name, "nominal": p0}
+        for key, step in STEPS.items():
+            h = step * p0
+            vals = []
+            for x in (p0 + h, p0 - h):
+                v = copy.deepcopy(NOMINAL)
+                setter(v, x)
+                vals.append(index(v)[0])
+            row[key] = (vals[0] - vals[1]) / (2 * h) * p0 / j0
+        out["parameters"].append(row)
+        print(row, flush=True)
     print("J0", j0, "samples", n)
     with open(os.path.join(DATA, "terrain_comfort.json"), "w") as fh:
         json.dump(out, fh, indent=1)
