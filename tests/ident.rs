@@ -14,6 +14,25 @@ use roadsim::ident::vehicle_fit::{Experiment, Weighting};
 use roadsim::vehicle::params::FreeSet;
 use roadsim::vehicle::Vehicle;
 
+/// `roadsim batch-merge shard… --out out`.
+fn merge(shards: &[&Path], out: &Path) -> std::process::Output {
+    let mut a = vec!["batch-merge"];
+    a.extend(shards.iter().map(|s| s.to_str().unwrap()));
+    a.extend_from_slice(&["--out", out.to_str().unwrap()]);
+    roadsim(&a)
+}
+
+/// `roadsim fit --vehicle veh --data d… --out out` then `extra` options.
+fn fit(veh: &Path, data: &[&Path], out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut a = vec!["fit", "--vehicle", veh.to_str().unwrap()];
+    for d in data {
+        a.extend_from_slice(&["--data", d.to_str().unwrap()]);
+    }
+    a.extend_from_slice(&["--out", out.to_str().unwrap()]);
+    a.extend_from_slice(extra);
+    roadsim(&a)
+}
+
 /// Start factors: 20–30 % off, alternating sign, in the free set's canonical order.
 const FACTORS: [f64; 9] = [1.25, 0.78, 1.28, 0.72, 1.22, 0.75, 1.3, 0.8, 1.2];
 
@@ -525,15 +544,7 @@ fn cli_fit_writes_the_contract_outputs() {
     let veh = start_vehicle(dir.path());
     let out = dir.path().join("fit");
     let d = data_path("ident_m151_acc.csv");
-    let o = roadsim(&[
-        "fit",
-        "--vehicle",
-        veh.to_str().unwrap(),
-        "--data",
-        d.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = fit(&veh, &[&d], &out, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
@@ -603,17 +614,7 @@ fn cli_fit_weighting_noise_reports_each_channels_noise_level() {
     let rec = load_record("m151_acc");
     let sigmas = |weighting: &str| -> Vec<f64> {
         let out = dir.path().join(weighting);
-        let o = roadsim(&[
-            "fit",
-            "--vehicle",
-            veh.to_str().unwrap(),
-            "--data",
-            d.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--weighting",
-            weighting,
-        ]);
+        let o = fit(&veh, &[&d], &out, &["--weighting", weighting]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let json: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
@@ -635,17 +636,12 @@ fn cli_fit_weighting_noise_reports_each_channels_noise_level() {
     for (s, want) in rms.iter().zip(rec.noisy.channel_rms()) {
         assert!((s / want - 1.0).abs() < 1e-12, "{s} vs {want}");
     }
-    let o = roadsim(&[
-        "fit",
-        "--vehicle",
-        veh.to_str().unwrap(),
-        "--data",
-        d.to_str().unwrap(),
-        "--out",
-        dir.path().join("never").to_str().unwrap(),
-        "--weighting",
-        "loud",
-    ]);
+    let o = fit(
+        &veh,
+        &[&d],
+        &dir.path().join("never"),
+        &["--weighting", "loud"],
+    );
     // a usage error (clap's exit status 2, as for every command)
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("loud"));
@@ -663,17 +659,12 @@ fn cli_fit_profile_intervals_match_student_t_on_a_near_linear_fit() {
     let veh = start_vehicle(dir.path());
     let d = data_path("ident_m151_acc.csv");
     let out = dir.path().join("prof");
-    let o = roadsim(&[
-        "fit",
-        "--vehicle",
-        veh.to_str().unwrap(),
-        "--data",
-        d.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--profile",
-        "body.iyy,corner.fl.spring,body.cg_x",
-    ]);
+    let o = fit(
+        &veh,
+        &[&d],
+        &out,
+        &["--profile", "body.iyy,corner.fl.spring,body.cg_x"],
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
@@ -710,19 +701,12 @@ fn cli_fit_profile_intervals_match_student_t_on_a_near_linear_fit() {
     }
     assert_eq!(profiled, 3);
     let never = dir.path().join("never");
-    let o = roadsim(&[
-        "fit",
-        "--vehicle",
-        veh.to_str().unwrap(),
-        "--data",
-        d.to_str().unwrap(),
-        "--out",
-        never.to_str().unwrap(),
-        "--free",
-        "corner.*.spring",
-        "--profile",
-        "body.iyy",
-    ]);
+    let o = fit(
+        &veh,
+        &[&d],
+        &never,
+        &["--free", "corner.*.spring", "--profile", "body.iyy"],
+    );
     assert_one_line_error(&o, "--profile: body.iyy is not a free parameter");
     assert!(!never.exists());
 }
@@ -736,19 +720,12 @@ fn cli_fit_free_override_and_two_experiments_share_one_cost() {
         data_path("ident_m151_acc.csv"),
         data_path("ident_m151_disp.csv"),
     );
-    let o = roadsim(&[
-        "fit",
-        "--vehicle",
-        veh.to_str().unwrap(),
-        "--data",
-        a.to_str().unwrap(),
-        "--data",
-        b.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--free",
-        "corner.*.spring,body.iyy",
-    ]);
+    let o = fit(
+        &veh,
+        &[&a, &b],
+        &out,
+        &["--free", "corner.*.spring,body.iyy"],
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
@@ -810,15 +787,7 @@ fn cli_fit_bad_requests_exit_1_and_leave_no_output() {
     assert_ne!(text, original, "bounds line not found in {original}");
     let bad = dir.path().join("bad_bounds.toml");
     std::fs::write(&bad, text).unwrap();
-    let o = roadsim(&[
-        "fit",
-        "--vehicle",
-        bad.to_str().unwrap(),
-        "--data",
-        d.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = fit(&bad, &[&d], &out, &[]);
     assert_one_line_error(&o, "body.iyy");
     assert!(!out.exists());
     // a data file without any response column
@@ -830,15 +799,7 @@ fn cli_fit_bad_requests_exit_1_and_leave_no_output() {
         .collect::<Vec<_>>()
         .join("\n");
     std::fs::write(&csv, trimmed + "\n").unwrap();
-    let o = roadsim(&[
-        "fit",
-        "--vehicle",
-        veh.to_str().unwrap(),
-        "--data",
-        csv.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = fit(&veh, &[&csv], &out, &[]);
     assert_one_line_error(&o, "no response column");
     assert!(!out.exists());
     // a typo in a response column: an error naming column and row, not a dropped channel
@@ -850,15 +811,7 @@ fn cli_fit_bad_requests_exit_1_and_leave_no_output() {
     cells[c] = "0.0o3".into();
     lines[40] = cells.join(",");
     std::fs::write(&typo, lines.join("\n") + "\n").unwrap();
-    let o = roadsim(&[
-        "fit",
-        "--vehicle",
-        veh.to_str().unwrap(),
-        "--data",
-        typo.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = fit(&veh, &[&typo], &out, &[]);
     assert_one_line_error(&o, "column 'pitch_acc', row 40: '0.0o3' is not a number");
     assert!(!out.exists());
 }
@@ -949,37 +902,19 @@ fn batch_runs_jobs_reports_failures_skips_finished_and_merges_shards() {
     assert_eq!(csv_rows(&s0).len(), 3); // jobs 0 and 2
     assert_eq!(csv_rows(&s1).len(), 2); // job 1
     let merged = dir.path().join("merged");
-    let o = roadsim(&[
-        "batch-merge",
-        s0.to_str().unwrap(),
-        s1.to_str().unwrap(),
-        "--out",
-        merged.to_str().unwrap(),
-    ]);
+    let o = merge(&[&s0, &s1], &merged);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let m = csv_rows(&dir.path().join("merged.csv"));
     assert_eq!(m, rows2);
     // `--out x.csv` is the prefix `x` (not x.csv.csv)
     let named = dir.path().join("named.csv");
-    let o = roadsim(&[
-        "batch-merge",
-        s0.to_str().unwrap(),
-        s1.to_str().unwrap(),
-        "--out",
-        named.to_str().unwrap(),
-    ]);
+    let o = merge(&[&s0, &s1], &named);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(csv_rows(&named), rows2);
     assert!(dir.path().join("named.parquet").exists());
     assert!(!dir.path().join("named.csv.csv").exists());
     // merging a shard twice is an error
-    let o = roadsim(&[
-        "batch-merge",
-        s0.to_str().unwrap(),
-        s0.to_str().unwrap(),
-        "--out",
-        merged.to_str().unwrap(),
-    ]);
+    let o = merge(&[&s0, &s0], &merged);
     assert_one_line_error(&o, "more than one shard");
     // the Parquet shards merge to the same table (CSV and Parquet outputs byte-identical to
     // the CSV merge's), and CSV and Parquet shards mix
@@ -987,13 +922,7 @@ fn batch_runs_jobs_reports_failures_skips_finished_and_merges_shards() {
     let p1 = dir.path().join("summary.shard-1-of-2.parquet");
     for (label, a, b) in [("pq", &p0, &p1), ("mixed", &p0, &s1)] {
         let prefix = dir.path().join(format!("merged_{label}"));
-        let o = roadsim(&[
-            "batch-merge",
-            a.to_str().unwrap(),
-            b.to_str().unwrap(),
-            "--out",
-            prefix.to_str().unwrap(),
-        ]);
+        let o = merge(&[a, b], &prefix);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         for ext in ["csv", "parquet"] {
             let got = std::fs::read(prefix.with_extension(ext)).unwrap();
@@ -1002,31 +931,15 @@ fn batch_runs_jobs_reports_failures_skips_finished_and_merges_shards() {
         }
     }
     // a Parquet shard given twice; a file that is not Parquet; an unknown extension
-    let o = roadsim(&[
-        "batch-merge",
-        p0.to_str().unwrap(),
-        s0.to_str().unwrap(),
-        "--out",
-        merged.to_str().unwrap(),
-    ]);
+    let o = merge(&[&p0, &s0], &merged);
     assert_one_line_error(&o, "more than one shard");
     let fake = dir.path().join("fake.parquet");
     std::fs::copy(&s1, &fake).unwrap();
-    let o = roadsim(&[
-        "batch-merge",
-        fake.to_str().unwrap(),
-        "--out",
-        dir.path().join("never").to_str().unwrap(),
-    ]);
+    let o = merge(&[&fake], &dir.path().join("never"));
     assert_one_line_error(&o, "fake.parquet: not a valid Parquet file");
     let json = dir.path().join("summary.json");
     std::fs::copy(&s1, &json).unwrap();
-    let o = roadsim(&[
-        "batch-merge",
-        json.to_str().unwrap(),
-        "--out",
-        dir.path().join("never").to_str().unwrap(),
-    ]);
+    let o = merge(&[&json], &dir.path().join("never"));
     assert_one_line_error(&o, "unsupported summary file type");
     assert!(!dir.path().join("never.csv").exists());
     // a bad shard spec
