@@ -50,6 +50,17 @@ fn col<'a>(names: &[String], cols: &'a [Vec<f64>], name: &str) -> &'a [f64] {
     &cols[names.iter().position(|n| n == name).unwrap()]
 }
 
+/// A vehicle's spindle inputs `u_<corner>` from a reference record and its sample interval.
+fn record_inputs<'a>(v: &Vehicle, names: &[String], cols: &'a [Vec<f64>]) -> (Vec<&'a [f64]>, f64) {
+    let t = col(names, cols, "t");
+    let u = v
+        .input_columns()
+        .iter()
+        .map(|c| col(names, cols, c))
+        .collect();
+    (u, t[1] - t[0])
+}
+
 fn rel_rms(a: &[f64], b: &[f64]) -> f64 {
     let e: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum();
     let r: f64 = b.iter().map(|y| y * y).sum();
@@ -66,13 +77,7 @@ fn rel_rms(a: &[f64], b: &[f64]) -> f64 {
 fn linear_model_matches_scipy_reference() {
     let v = load("vehicle_rk.toml");
     let (names, cols) = read_csv("vehicle_rk_linear.csv");
-    let t = col(&names, &cols, "t");
-    let dt = t[1] - t[0];
-    let u: Vec<&[f64]> = v
-        .input_columns()
-        .iter()
-        .map(|c| col(&names, &cols, c))
-        .collect();
+    let (u, dt) = record_inputs(&v, &names, &cols);
     let channels = Channel::all(&v);
     let y = model::simulate(&v, dt, &u, &channels).unwrap();
     for (ch, yi) in channels.iter().zip(&y) {
@@ -90,18 +95,12 @@ fn linear_model_matches_scipy_reference() {
 fn simulator_agrees_with_generic_cubic_hold_and_beats_naive_difference() {
     let v = load("vehicle_rk.toml");
     let (names, cols) = read_csv("vehicle_rk_linear.csv");
-    let t = col(&names, &cols, "t");
-    let dt = t[1] - t[0];
-    let u: Vec<&[f64]> = v
-        .input_columns()
-        .iter()
-        .map(|c| col(&names, &cols, c))
-        .collect();
+    let (u, dt) = record_inputs(&v, &names, &cols);
     let states = simulate_states(&v, dt, &u).unwrap();
     let m = RigModel::new(&v);
     let (a, b, e) = m.state_space();
     let sys = CubicHold::new(&a, &b, Some(&e), dt).unwrap();
-    let mut generic = vec![[0.0; 6]; t.len()];
+    let mut generic = vec![[0.0; 6]; u[0].len()];
     sys.simulate(&[0.0; 6], &u, |k, x| generic[k].copy_from_slice(x))
         .unwrap();
     for j in 0..3 {
@@ -125,7 +124,7 @@ fn simulator_agrees_with_generic_cubic_hold_and_beats_naive_difference() {
     let naive_sys = CubicHold::new(&a, &bb, None, dt).unwrap();
     let mut inputs: Vec<&[f64]> = u.clone();
     inputs.extend(ud.iter().map(Vec::as_slice));
-    let mut naive = vec![0.0; t.len()];
+    let mut naive = vec![0.0; u[0].len()];
     naive_sys
         .simulate(&[0.0; 6], &inputs, |k, x| naive[k] = x[0])
         .unwrap();
@@ -146,13 +145,7 @@ fn nonlinear_matches_scipy_reference() {
     let v = load("vehicle_rk_nonlinear.toml");
     assert!(!v.is_linear());
     let (names, cols) = read_csv("vehicle_rk_nonlinear.csv");
-    let t = col(&names, &cols, "t");
-    let dt = t[1] - t[0];
-    let u: Vec<&[f64]> = v
-        .input_columns()
-        .iter()
-        .map(|c| col(&names, &cols, c))
-        .collect();
+    let (u, dt) = record_inputs(&v, &names, &cols);
     // The bump stops do engage in this record (scipy's states).
     let m = RigModel::new(&v);
     let (b, p, r) = (
@@ -161,7 +154,7 @@ fn nonlinear_matches_scipy_reference() {
         col(&names, &cols, "roll"),
     );
     let mut engaged = 0;
-    for k in 0..t.len() {
+    for k in 0..u[0].len() {
         for (i, c) in v.corners().iter().enumerate() {
             let g = m.g[i];
             let delta = g[0] * b[k] + g[1] * p[k] + g[2] * r[k] - u[i][k];
@@ -715,12 +708,7 @@ fn sensitivities_match_central_differences_on_other_layouts() {
 fn simulator_is_reusable() {
     let v = load("vehicle_rk.toml");
     let (names, cols) = read_csv("vehicle_rk_linear.csv");
-    let dt = cols[0][1] - cols[0][0];
-    let u: Vec<&[f64]> = v
-        .input_columns()
-        .iter()
-        .map(|c| col(&names, &cols, c))
-        .collect();
+    let (u, dt) = record_inputs(&v, &names, &cols);
     let ch = Channel::all(&v);
     let groups = FreeSet::resolve(&m151_like(&v), None).unwrap().groups();
     let mut sim = Simulator::new(&v, dt, u[0].len(), &ch, &groups).unwrap();
