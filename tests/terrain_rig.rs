@@ -28,6 +28,22 @@ fn roadsim(args: &[&str]) -> (i32, String, String) {
     )
 }
 
+/// `roadsim rig` of the M151 fixture on `target` into `out`, then `extra` options.
+fn rig(target: &Path, out: &Path, extra: &[&str]) -> (i32, String, String) {
+    let m151 = fixture_path("m151.toml");
+    let mut a = vec![
+        "rig",
+        "--vehicle",
+        m151.to_str().unwrap(),
+        "--target",
+        target.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    a.extend_from_slice(extra);
+    roadsim(&a)
+}
+
 fn check_convergence(v: &VehicleFile, duration: f64) {
     let target = field_target(
         v,
@@ -317,7 +333,6 @@ fn cli_terrain_error_paths() {
 #[test]
 fn cli_rig_band_limits_targets_with_content_beyond_the_rig() {
     let dir = tempfile::tempdir().unwrap();
-    let m151 = fixture_path("m151.toml");
     let text = std::fs::read_to_string(fixture_path("rig_target.csv")).unwrap();
     let mut lines = text.lines();
     let header = lines.next().unwrap().to_string();
@@ -338,19 +353,7 @@ fn cli_rig_band_limits_targets_with_content_beyond_the_rig() {
     let noisy = write(dir.path(), "tone.csv", &out_text);
     let run = |name: &str, target: &Path, extra: &[&str]| {
         let out = dir.path().join(name);
-        let mut args = vec![
-            "rig",
-            "--vehicle",
-            m151.to_str().unwrap(),
-            "--target",
-            target.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--tolerance",
-            "0.05",
-        ];
-        args.extend_from_slice(extra);
-        let (code, _, err) = roadsim(&args);
+        let (code, _, err) = rig(target, &out, &[&["--tolerance", "0.05"], extra].concat());
         assert_eq!(code, 0, "{err}");
         let json: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("rig.json")).unwrap()).unwrap();
@@ -388,17 +391,7 @@ fn cli_rig_band_limits_targets_with_content_beyond_the_rig() {
     assert_eq!(narrow["band_hz"], serde_json::json!([1.0, 30.0]));
     // A reversed band is a one-line error and leaves no output.
     let never = dir.path().join("never");
-    let (code, _, err) = roadsim(&[
-        "rig",
-        "--vehicle",
-        m151.to_str().unwrap(),
-        "--target",
-        noisy.to_str().unwrap(),
-        "--out",
-        never.to_str().unwrap(),
-        "--band",
-        "30,1",
-    ]);
+    let (code, _, err) = rig(&noisy, &never, &["--band", "30,1"]);
     assert_eq!(code, 1);
     assert!(err.contains("--band 30,1"), "{err}");
     assert!(!never.exists());
@@ -407,17 +400,8 @@ fn cli_rig_band_limits_targets_with_content_beyond_the_rig() {
 #[test]
 fn cli_rig_runs_and_rejects_bad_targets() {
     let dir = tempfile::tempdir().unwrap();
-    let m151 = fixture_path("m151.toml");
     let out = dir.path().join("rig");
-    let (code, _, err) = roadsim(&[
-        "rig",
-        "--vehicle",
-        m151.to_str().unwrap(),
-        "--target",
-        fixture_path("rig_target.csv").to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (code, _, err) = rig(&fixture_path("rig_target.csv"), &out, &[]);
     assert_eq!(code, 0, "{err}");
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("rig.json")).unwrap()).unwrap();
@@ -444,15 +428,7 @@ fn cli_rig_runs_and_rejects_bad_targets() {
 
     // Same inputs and seed, same bytes.
     let again = dir.path().join("rig_again");
-    let (code, _, err) = roadsim(&[
-        "rig",
-        "--vehicle",
-        m151.to_str().unwrap(),
-        "--target",
-        fixture_path("rig_target.csv").to_str().unwrap(),
-        "--out",
-        again.to_str().unwrap(),
-    ]);
+    let (code, _, err) = rig(&fixture_path("rig_target.csv"), &again, &[]);
     assert_eq!(code, 0, "{err}");
     for f in ["drive.csv", "response.csv", "rig.json", "convergence.svg"] {
         assert_eq!(
@@ -473,30 +449,16 @@ fn cli_rig_runs_and_rejects_bad_targets() {
     }
     let bad = write(dir.path(), "bad.csv", &text);
     let out2 = dir.path().join("rig2");
-    let (code, _, err) = roadsim(&[
-        "rig",
-        "--vehicle",
-        m151.to_str().unwrap(),
-        "--target",
-        bad.to_str().unwrap(),
-        "--out",
-        out2.to_str().unwrap(),
-    ]);
+    let (code, _, err) = rig(&bad, &out2, &[]);
     assert_eq!(code, 1);
     assert!(err.contains("a_rr") && err.contains("bad.csv"), "{err}");
     assert!(!out2.exists());
     // A bad tolerance.
-    let (code, _, err) = roadsim(&[
-        "rig",
-        "--vehicle",
-        m151.to_str().unwrap(),
-        "--target",
-        fixture_path("rig_target.csv").to_str().unwrap(),
-        "--out",
-        out2.to_str().unwrap(),
-        "--tolerance",
-        "-1",
-    ]);
+    let (code, _, err) = rig(
+        &fixture_path("rig_target.csv"),
+        &out2,
+        &["--tolerance", "-1"],
+    );
     assert_eq!(code, 1);
     assert!(err.contains("tolerance"), "{err}");
     assert!(!out2.exists());
