@@ -17,15 +17,25 @@ fn fixture() -> PathBuf {
 /// Study options for the local results only: 3-point sweeps, no Sobol, no Morris.
 const LOCAL_ONLY: &[&str] = &["--sweep-points", "3", "--no-sobol", "--no-morris"];
 
-/// `roadsim sensitivity` on the M151 fixture: `source` (e.g. `["--excitation", path]`), the
+/// `roadsim <command>` on the M151 fixture: `source` (e.g. `["--excitation", path]`), the
 /// output folder, then `extra` options.
-fn sensitivity(source: &[&str], out: &Path, extra: &[&str]) -> Output {
+fn study(command: &str, source: &[&str], out: &Path, extra: &[&str]) -> Output {
     let v = fixture();
-    let mut a = vec!["sensitivity", "--vehicle", v.to_str().unwrap()];
+    let mut a = vec![command, "--vehicle", v.to_str().unwrap()];
     a.extend_from_slice(source);
     a.extend_from_slice(&["--out", out.to_str().unwrap()]);
     a.extend_from_slice(extra);
     roadsim(&a)
+}
+
+/// [`study`] of `roadsim sensitivity`.
+fn sensitivity(source: &[&str], out: &Path, extra: &[&str]) -> Output {
+    study("sensitivity", source, out, extra)
+}
+
+/// [`study`] of `roadsim optimize`.
+fn optimize(source: &[&str], out: &Path, extra: &[&str]) -> Output {
+    study("optimize", source, out, extra)
 }
 
 /// A CSV with `t`, the given columns.
@@ -300,21 +310,18 @@ fn optimize_reports_optimum_active_constraints_and_pareto_front() {
     let exc = dir.path().join("exc.csv");
     excitation(&exc, 200.0, 10.0);
     let out = dir.path().join("opt");
-    let o = roadsim(&[
-        "optimize",
-        "--vehicle",
-        fixture().to_str().unwrap(),
-        "--excitation",
-        exc.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--params",
-        "corner.*.damper",
-        "--pareto-points",
-        "3",
-        "--max-iterations",
-        "15",
-    ]);
+    let o = optimize(
+        &["--excitation", exc.to_str().unwrap()],
+        &out,
+        &[
+            "--params",
+            "corner.*.damper",
+            "--pareto-points",
+            "3",
+            "--max-iterations",
+            "15",
+        ],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("optimize.json")).unwrap()).unwrap();
@@ -351,32 +358,20 @@ fn optimize_reports_optimum_active_constraints_and_pareto_front() {
         }
     }
     assert_one_line_error(
-        &roadsim(&[
-            "optimize",
-            "--vehicle",
-            fixture().to_str().unwrap(),
-            "--excitation",
-            exc.to_str().unwrap(),
-            "--out",
-            dir.path().join("x").to_str().unwrap(),
-            "--travel-limit",
-            "0",
-        ]),
+        &optimize(
+            &["--excitation", exc.to_str().unwrap()],
+            &dir.path().join("x"),
+            &["--travel-limit", "0"],
+        ),
         "--travel-limit",
     );
     assert!(!dir.path().join("x").exists());
     assert_one_line_error(
-        &roadsim(&[
-            "optimize",
-            "--vehicle",
-            fixture().to_str().unwrap(),
-            "--excitation",
-            exc.to_str().unwrap(),
-            "--out",
-            dir.path().join("y").to_str().unwrap(),
-            "--fd-step",
-            "0.5",
-        ]),
+        &optimize(
+            &["--excitation", exc.to_str().unwrap()],
+            &dir.path().join("y"),
+            &["--fd-step", "0.5"],
+        ),
         "fd_step",
     );
     assert!(!dir.path().join("y").exists());
@@ -444,17 +439,11 @@ fn terrain_path_sources_drive_sensitivity_and_road_holding_design() {
         .collect();
     assert!(names.iter().any(|n| n == "tire_load.fl"), "{names:?}");
     // Two sources at once is bad usage (exit 2).
-    let o = roadsim(&[
-        "optimize",
-        "--vehicle",
-        fixture().to_str().unwrap(),
-        "--road-class",
-        "C",
-        "--excitation",
-        "x.csv",
-        "--out",
-        dir.path().join("z").to_str().unwrap(),
-    ]);
+    let o = optimize(
+        &["--road-class", "C", "--excitation", "x.csv"],
+        &dir.path().join("z"),
+        &[],
+    );
     assert_eq!(o.status.code(), Some(2));
     assert_one_line_error(
         &sensitivity(&["--road-class", "Q"], &dir.path().join("z"), &[]),
