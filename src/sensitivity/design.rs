@@ -24,7 +24,7 @@
 //!   model gets the step that balances noise and truncation error, and a KKT floor below
 //!   which it ends `noise_limited` rather than iterating on noise;
 //! - each step solves the QP `min ½ dᵀBd + ∇fᵀd + ρ t  s.t.  c + A d ≤ t, t ≥ 0, box and
-//!   trust region on d` with clarabel ([`qp`]; the elastic variable t keeps it feasible);
+//!   trust region on d` with clarabel (`qp`; the elastic variable t keeps it feasible);
 //!   B is a damped (Powell) BFGS approximation of the Lagrangian Hessian; steps are
 //!   accepted by an Armijo line search on the ℓ1 merit function f + μ Σ max(0, g_j), with a
 //!   second-order correction (minimum-norm projection onto the constraints linearised with
@@ -36,7 +36,7 @@
 //!   with a small margin) and is checked again.
 //!
 //! [`pareto_front`] repeats the optimisation over a range of travel limits to give the
-//! comfort–travel trade-off curve, monotone by construction ([`pareto`]).
+//! comfort–travel trade-off curve, monotone by construction (`pareto`).
 
 use std::collections::BTreeSet;
 

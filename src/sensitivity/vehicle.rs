@@ -7,7 +7,7 @@
 //! model's forward sensitivities ([`crate::vehicle::model::Simulator`]).
 //!
 //! Speed: for a linear vehicle the weighting commutes with the model (both LTI, both from
-//! rest), so the excitation is weighted once, W∗(u − u[0]), and every evaluation simulates
+//! rest), so the excitation is weighted once, `W∗(u − u[0])`, and every evaluation simulates
 //! the model on the weighted input: its sensor acceleration *is* W∗a. Non-linear corners
 //! fall back to weighting the simulated acceleration.
 //!
@@ -731,9 +731,11 @@ impl TerrainDesign {
     }
 
     /// The sweep / sampling ranges of the road test: the [`ComfortIndex::ranges`], each end
-    /// that leaves some corner without a positive static load (the tires could not carry the
-    /// body; e.g. `body.cg_x` at an axle) moved in to 95 % of the way from the nominal value
-    /// to that feasibility boundary (found by bisection, the other parameters nominal).
+    /// at which the wheels cannot carry the body (a static tire load would have to be
+    /// negative even with a wheel hanging, e.g. `body.cg_x` well beyond an axle; see
+    /// [`crate::vehicle::tire::static_ground_loads`]) moved in to 95 % of the way from the
+    /// nominal value to that feasibility boundary (found by bisection, the other parameters
+    /// nominal).
     pub fn ranges(&self) -> Result<Bounds, SensitivityError> {
         let mut b = self.index.ranges()?;
         let p0 = self.index.nominal();

@@ -41,15 +41,15 @@ pub struct CubicHold {
     pub h: f64,
     /// Φ = e^{A h}, n × n.
     pub phi: DMatrix<f64>,
-    /// Input weights of an interior interval for u[k-1], u[k], u[k+1], u[k+2] (each n × m).
+    /// Input weights of an interior interval for `u[k-1]`, `u[k]`, `u[k+1]`, `u[k+2]` (each n × m).
     pub interior: [DMatrix<f64>; 4],
-    /// Input weights of the first interval for u[0], u[1], u[2], u[3].
+    /// Input weights of the first interval for `u[0]`, `u[1]`, `u[2]`, `u[3]`.
     pub first: [DMatrix<f64>; 4],
     /// Input weights of the last interval (k = N-2) for u[N-4], u[N-3], u[N-2], u[N-1].
     pub last: [DMatrix<f64>; 4],
 }
 
-/// Monomial coefficients l[i][j] of the Lagrange basis polynomials through the nodes
+/// Monomial coefficients `l[i][j]` of the Lagrange basis polynomials through the nodes
 /// `offsets` (sample offsets relative to k), in σ = (t - t_k)/h.
 pub fn lagrange_coefficients(offsets: [f64; 4]) -> [[f64; 4]; 4] {
     let mut out = [[0.0; 4]; 4];

@@ -25,7 +25,7 @@
 //! # let _ = text_out; Ok(()) }
 //! ```
 //!
-//! * [`file`]: the serde data types of the file.
+//! * [`file`](mod@file): the serde data types of the file.
 //! * [`validate`]: key and value checks (one-line errors naming the key and the file).
 //! * [`params`]: parameter names, globs, bounds, ties, [`params::FreeSet`].
 //! * [`model`]: [`model::Channel`], the rig-mode linear model and the allocation-free

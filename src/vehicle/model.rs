@@ -1022,7 +1022,7 @@ impl Simulator {
     }
 
     /// Simulates `vehicle` (same structure as at construction, linear corners) driven by the
-    /// spindle displacements `u[corner][k]` (m), from rest at static equilibrium under u[0];
+    /// spindle displacements `u[corner][k]` (m), from rest at static equilibrium under `u[·][0]`;
     /// writes the channels into `outputs` and, when given, the sensitivities of every channel
     /// to every parameter group into `jacobian` (layouts in the type docs).
     pub fn run(
@@ -2096,7 +2096,7 @@ pub fn simulate_series(
 }
 
 /// Simulates the linear model and returns the state `(q, q̇)` at every sample (bounce m,
-/// pitch rad, roll rad and their rates), from rest at static equilibrium under u[0].
+/// pitch rad, roll rad and their rates), from rest at static equilibrium under `u[·][0]`.
 /// Allocates the result; for repeated runs use [`Simulator`].
 pub fn simulate_states(
     vehicle: &Vehicle,

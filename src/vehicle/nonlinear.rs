@@ -33,7 +33,7 @@
 //! displacements and 3.0e-4 to 4.1e-4 on accelerations (the linear model is off by 0.56 to
 //! 0.70 on the same record).
 //!
-//! The start state is static equilibrium under u[0], solved by Newton's method on
+//! The start state is static equilibrium under `u[0]`, solved by Newton's method on
 //! `K q − B_k u[0] − Σ g_i f_i(δ_i, 0) = 0`.
 
 use nalgebra::{DMatrix, Matrix3, Vector3};

@@ -41,10 +41,11 @@
 //! ```
 //!
 //! (gravity and the static preloads balance at equilibrium; the static tire load is the
-//! corner's share of the sprung weight from the CG position, [`super::tire::static_ground_loads`],
-//! plus the unsprung weight; a wheel that the elastic solution would make pull hangs at rest,
-//! with zero tire load and `lift_i = 1` until the road reaches it). The spindle displacement `u_i = z_u,i` is the rig's control
-//! signal; `lift_i = 1` while the tire deflection `δ₀ + y − z_u` is not positive.
+//! corner's share of the sprung weight from the CG position,
+//! [`super::tire::static_ground_loads`], plus the unsprung weight; a wheel that the elastic
+//! solution would make pull hangs at rest, with zero tire load and `lift_i = 1` until the
+//! road reaches it). The spindle displacement `u_i = z_u,i` is the rig's control signal;
+//! `lift_i = 1` while the tire deflection `δ₀ + y − z_u` is not positive.
 //!
 //! # Integration and accuracy
 //!

@@ -102,7 +102,7 @@ impl Tire {
 }
 
 /// Static vertical loads (N) that the sprung mass puts on each corner, from the CG position,
-/// with every tire on the ground (the rig: wheels bolted to the actuators).
+/// with every wheel carrying load (the rig's static state: every spindle on its actuator).
 ///
 /// The body is a rigid plate on one spring per corner (suspension and tire in series); with
 /// weight `m g` at the CG, vertical force and pitch/roll moment equilibrium give three
@@ -123,8 +123,8 @@ pub fn static_sprung_loads(vehicle: &VehicleFile) -> Result<Vec<f64>, TerrainErr
 /// onto three wheels), that wheel hangs — its tire load is zero and its suspension holds
 /// the unsprung weight (sprung load `−m_u g`) — and the others are solved again, the most
 /// negative first, one wheel at a time, until every tire load is ≥ 0 (an active-set
-/// solution of the unilateral contact problem). Errors when the remaining wheels cannot carry the body (the CG outside
-/// their support).
+/// solution of the unilateral contact problem). Errors when the remaining wheels cannot
+/// carry the body (the CG outside their support).
 pub fn static_ground_loads(vehicle: &VehicleFile) -> Result<Vec<f64>, TerrainError> {
     static_loads(vehicle, true)
 }
