@@ -242,6 +242,8 @@ fn sensitivity_writes_contract_json_tables_and_figures() {
         "morris.svg",
         "parameters.csv",
         "parameters.parquet",
+        "acceptable.csv",
+        "acceptable.parquet",
         "sweeps.csv",
         "sobol.csv",
         "morris.parquet",
@@ -1079,6 +1081,49 @@ fn rig_test_of_tire_parameters_warns_and_gives_zero_sensitivity() {
             assert!(e < -0.1, "{e}");
         } else {
             assert_eq!(e, 0.0, "{}", p["name"]);
+        }
+    }
+}
+
+/// A comfort limit that no value of any parameter meets is a result, not an error: the study
+/// writes everything, `acceptable` is null in the JSON, and the `acceptable` table has its
+/// header and no rows; with a limit met everywhere every parameter has its whole range.
+#[test]
+fn limits_met_nowhere_or_everywhere_are_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let exc = dir.path().join("exc.csv");
+    excitation(&exc, 100.0, 4.0);
+    for (limit, rows) in [("0.0001", 0), ("1000", 2)] {
+        let out = dir.path().join(format!("s{rows}"));
+        let o = sensitivity(
+            &["--excitation", exc.to_str().unwrap()],
+            &out,
+            &[
+                &["--params", "corner.fl.spring,body.iyy", "--limit", limit],
+                LOCAL_ONLY,
+            ]
+            .concat(),
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("sensitivity.json")).unwrap()).unwrap();
+        let table = std::fs::read_to_string(out.join("acceptable.csv")).unwrap();
+        let lines: Vec<&str> = table.lines().collect();
+        assert_eq!(lines[0], "parameter,lo,hi");
+        assert_eq!(lines.len(), 1 + rows, "{table}");
+        for (i, p) in v["parameters"].as_array().unwrap().iter().enumerate() {
+            if rows == 0 {
+                assert!(p["acceptable"].is_null(), "{p}");
+            } else {
+                assert_eq!(p["acceptable"], p["range"], "{p}");
+                let cells: Vec<f64> = lines[1 + i]
+                    .split(',')
+                    .map(|c| c.parse().unwrap())
+                    .collect();
+                assert_eq!(cells[0], i as f64);
+                assert_eq!(cells[1], p["range"][0].as_f64().unwrap());
+                assert_eq!(cells[2], p["range"][1].as_f64().unwrap());
+            }
         }
     }
 }

@@ -107,14 +107,15 @@ pub type NumericTable = Vec<(String, Vec<f64>)>;
 
 impl StudyReport {
     /// The results as numeric tables `(stem, columns)`: `parameters` (one row per parameter,
-    /// `parameter` = its 0-based position in [`StudyReport::parameters`]), `sweeps` (one
-    /// column of values and one of J per parameter), `sobol` and `morris`.
+    /// `parameter` = its 0-based position in [`StudyReport::parameters`]), `acceptable`
+    /// (`parameter`, `lo`, `hi`: a row for each parameter whose range holds an acceptable
+    /// interval, so possibly none), `sweeps` (one column of values and one of J per
+    /// parameter), `sobol` and `morris`.
     pub fn tables(&self) -> Vec<(String, NumericTable)> {
         let idx: Vec<f64> = (0..self.parameters.len()).map(|i| i as f64).collect();
         let col = |f: &dyn Fn(&ParameterResult) -> f64| -> Vec<f64> {
             self.parameters.iter().map(f).collect()
         };
-        let nan = f64::NAN;
         let mut out = vec![(
             "parameters".to_string(),
             vec![
@@ -125,16 +126,26 @@ impl StudyReport {
                 ("gradient".into(), col(&|p| p.gradient)),
                 ("elasticity".into(), col(&|p| p.elasticity)),
                 ("elasticity_fd".into(), col(&|p| p.elasticity_fd)),
-                (
-                    "acceptable_lo".into(),
-                    col(&|p| p.acceptable.map_or(nan, |a| a[0])),
-                ),
-                (
-                    "acceptable_hi".into(),
-                    col(&|p| p.acceptable.map_or(nan, |a| a[1])),
-                ),
             ],
         )];
+        // Only parameters with an acceptable interval have a row (none may).
+        let with: Vec<(usize, [f64; 2])> = self
+            .parameters
+            .iter()
+            .enumerate()
+            .filter_map(|(i, p)| p.acceptable.map(|a| (i, a)))
+            .collect();
+        out.push((
+            "acceptable".into(),
+            vec![
+                (
+                    "parameter".into(),
+                    with.iter().map(|w| w.0 as f64).collect(),
+                ),
+                ("lo".into(), with.iter().map(|w| w.1[0]).collect()),
+                ("hi".into(), with.iter().map(|w| w.1[1]).collect()),
+            ],
+        ));
         let mut sw = Vec::new();
         for p in &self.parameters {
             sw.push((p.name.clone(), p.sweep.values.clone()));
