@@ -1708,7 +1708,7 @@ impl BasePass<'_> {
                 for r in 0..6 {
                     rows.push(xrow(r));
                 }
-                kernels::gemm::<FMA, 3, L, 2>(self.arm, rows.as_slice(), b.qdds, st, off, cnt);
+                kernels::gemm::<FMA, 3, L, 1>(self.arm, rows.as_slice(), b.qdds, st, off, cnt);
             }
             for (ci, (s, acc, _)) in self.sel.iter().enumerate() {
                 let src: [&[f64]; 3] = if *acc {
