@@ -26,9 +26,23 @@ use roadsim::sensitivity::NoProgress;
 use roadsim::vehicle::terrain::{Profile, TerrainSettings};
 use roadsim::vehicle::Vehicle;
 
-fn setup() -> ComfortIndex {
+/// The M151 fixture and its 10 `[fit].free` parameters.
+fn m151_and_free() -> (Vehicle, Vec<roadsim::vehicle::params::ParamId>) {
     let path = Path::new("fixtures/m151.toml");
     let vehicle = Vehicle::from_toml(include_str!("../fixtures/m151.toml"), path).unwrap();
+    let free: Vec<_> = vehicle
+        .fit()
+        .unwrap()
+        .free
+        .iter()
+        .flat_map(|p| vehicle.expand(p, "bench").unwrap())
+        .collect();
+    assert_eq!(free.len(), 10);
+    (vehicle, free)
+}
+
+fn setup() -> ComfortIndex {
+    let (vehicle, free) = m151_and_free();
     let fs = 500.0;
     let n = 30 * 500;
     let track = |t: f64, side: f64| -> f64 {
@@ -52,14 +66,6 @@ fn setup() -> ComfortIndex {
         dt: 1.0 / fs,
         u: vec![col(0.0, 0.0), col(0.7, 0.0), col(0.0, lag), col(0.7, lag)],
     };
-    let free: Vec<_> = vehicle
-        .fit()
-        .unwrap()
-        .free
-        .iter()
-        .flat_map(|p| vehicle.expand(p, "bench").unwrap())
-        .collect();
-    assert_eq!(free.len(), 10);
     ComfortIndex::new(&vehicle, &free, "seat", &exc).unwrap()
 }
 
@@ -102,18 +108,10 @@ fn benches(c: &mut Criterion) {
 }
 
 fn road_test() -> TerrainDesign {
-    let path = Path::new("fixtures/m151.toml");
-    let vehicle = Vehicle::from_toml(include_str!("../fixtures/m151.toml"), path).unwrap();
+    let (vehicle, free) = m151_and_free();
     let profile_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/belgian_block.csv");
     let table = roadsim::io::read_table_with(&profile_path, &["x"], Profile::COLUMNS).unwrap();
     let profile = Profile::from_table(&table).unwrap();
-    let free: Vec<_> = vehicle
-        .fit()
-        .unwrap()
-        .free
-        .iter()
-        .flat_map(|p| vehicle.expand(p, "bench").unwrap())
-        .collect();
     let settings = TerrainSettings::new(10.0, 200.0).unwrap();
     TerrainDesign::new(&vehicle, &free, "seat", &profile, &settings).unwrap()
 }

@@ -162,6 +162,15 @@ const TERRAIN_SPEED: f64 = 10.0;
 const TERRAIN_RATE: f64 = 500.0;
 /// Road-holding limit of the terrain-path design (r.m.s. dynamic / static tire load).
 const TERRAIN_TIRE_LOAD: f64 = 0.8;
+/// Sample rate of the body on the terrain-path studies (road-test sensitivity, design), Hz.
+const STUDY_RATE: f64 = 200.0;
+
+/// The Belgian block profile of the fixtures (its optional columns checked, as the CLI does).
+fn belgian_block(ctx: &Context) -> roadsim::Result<roadsim::vehicle::terrain::Profile> {
+    use roadsim::vehicle::terrain::Profile;
+    let table = io::read_table_with(&ctx.fixtures.join(PROFILE), &["x"], Profile::COLUMNS)?;
+    Ok(Profile::from_table(&table).map_err(roadsim::vehicle::VehicleError::from)?)
+}
 
 /// Formats a number for a report table: 6 significant digits (trailing zeros dropped), in
 /// exponent form below 1e-3 and from 1e6 on.
@@ -504,11 +513,10 @@ fn interval(i: Option<[f64; 2]>) -> String {
 /// signals.
 fn terrain_path(ctx: &Context) -> roadsim::Result<StepOutput> {
     use roadsim::comfort::metrics::rms;
-    use roadsim::vehicle::terrain::{Profile, TerrainSettings};
+    use roadsim::vehicle::terrain::TerrainSettings;
     use roadsim::vehicle::VehicleError;
     let vehicle = super::terrain::load_vehicle(&ctx.fixtures.join(VEHICLE))?;
-    let table = io::read_table(&ctx.fixtures.join(PROFILE), &["x"])?;
-    let profile = Profile::from_table(&table).map_err(VehicleError::from)?;
+    let profile = belgian_block(ctx)?;
     let settings = TerrainSettings::new(TERRAIN_SPEED, TERRAIN_RATE).map_err(VehicleError::from)?;
     let study = roadsim::report::rig::terrain_study(&vehicle, &profile, &settings)?;
     let rec = &study.record;
@@ -1120,7 +1128,7 @@ fn road_test_sensitivity(ctx: &Context) -> roadsim::Result<StepOutput> {
     use roadsim::sensitivity::morris::MorrisSettings;
     use roadsim::sensitivity::study::StudySettings;
     use roadsim::sensitivity::NoProgress;
-    use roadsim::vehicle::terrain::{Profile, TerrainSettings};
+    use roadsim::vehicle::terrain::TerrainSettings;
     use roadsim::vehicle::VehicleError;
     let vehicle = &ctx.fit()?.outcome.fitted;
     let params = super::sensitivity::resolve_params(
@@ -1129,9 +1137,8 @@ fn road_test_sensitivity(ctx: &Context) -> roadsim::Result<StepOutput> {
         "--params",
         &[],
     )?;
-    let table = io::read_table(&ctx.fixtures.join(PROFILE), &["x"])?;
-    let profile = Profile::from_table(&table).map_err(VehicleError::from)?;
-    let rate = 200.0;
+    let profile = belgian_block(ctx)?;
+    let rate = STUDY_RATE;
     let traverse = TerrainSettings::new(TERRAIN_SPEED, rate).map_err(VehicleError::from)?;
     let morris = MorrisSettings {
         trajectories: if ctx.quick { 4 } else { 12 },
@@ -1229,13 +1236,12 @@ fn terrain_design(ctx: &Context) -> roadsim::Result<StepOutput> {
     use roadsim::sensitivity::design::{DesignLimits, SqpSettings, TravelMeasure};
     use roadsim::sensitivity::vehicle::DesignSource;
     use roadsim::sensitivity::NoProgress;
-    use roadsim::vehicle::terrain::{Profile, TerrainSettings};
+    use roadsim::vehicle::terrain::TerrainSettings;
     use roadsim::vehicle::VehicleError;
     let vehicle = &ctx.fit()?.outcome.fitted;
     let params = design_params(vehicle)?;
-    let table = io::read_table(&ctx.fixtures.join(PROFILE), &["x"])?;
-    let profile = Profile::from_table(&table).map_err(VehicleError::from)?;
-    let rate = 200.0;
+    let profile = belgian_block(ctx)?;
+    let rate = STUDY_RATE;
     let traverse = TerrainSettings::new(TERRAIN_SPEED, rate).map_err(VehicleError::from)?;
     let limits = DesignLimits {
         travel: f64::NAN,

@@ -892,15 +892,7 @@ mod tests {
     /// the road: it makes contact (force > 0) and lifts off again.
     #[test]
     fn a_hanging_wheel_is_at_rest_on_a_flat_road_and_touches_down_on_a_bump() {
-        let mut v = m151();
-        v.body.cg_x = -0.5013;
-        for (c, k) in v
-            .corners
-            .iter_mut()
-            .zip([9000.0, 126077.0, 93874.0, 57671.0])
-        {
-            c.spring = k;
-        }
+        let v = super::super::tire::tests::m151_with_a_hanging_wheel();
         let model = TerrainModel::new(&v).unwrap();
         let s = TerrainSettings::new(10.0, 500.0).unwrap();
         let rec = model.traverse(&flat(), &s).unwrap();

@@ -200,8 +200,17 @@ fn static_loads(vehicle: &VehicleFile, unilateral: bool) -> Result<Vec<f64>, Ter
             None => break,
         }
     }
-    let (i, tire) = first.unwrap_or((0, f64::NAN));
-    Err(static_load_error(vehicle, i, tire))
+    Err(match first {
+        Some((i, tire)) => static_load_error(vehicle, i, tire),
+        // Every load positive yet unbalanced: the corners span too little (e.g. all on one
+        // line that the CG is off).
+        None => TerrainError::Parameter {
+            key: "corner".into(),
+            msg: "the corners cannot balance the body's weight about the CG (is the CG off \
+                  the line of the corners?)"
+                .into(),
+        },
+    })
 }
 
 fn static_load_error(vehicle: &VehicleFile, i: usize, tire: f64) -> TerrainError {
@@ -215,11 +224,26 @@ fn static_load_error(vehicle: &VehicleFile, i: usize, tire: f64) -> TerrainError
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     fn m151() -> VehicleFile {
         toml::from_str(include_str!("../../fixtures/m151.toml")).unwrap()
+    }
+
+    /// The M151 with a spring set so uneven (and the CG so far forward) that the elastic
+    /// plate solution would need the rr tire to pull: on the ground the rr wheel hangs.
+    pub(crate) fn m151_with_a_hanging_wheel() -> VehicleFile {
+        let mut v = m151();
+        v.body.cg_x = -0.5013;
+        for (c, k) in v
+            .corners
+            .iter_mut()
+            .zip([9000.0, 126077.0, 93874.0, 57671.0])
+        {
+            c.spring = k;
+        }
+        v
     }
 
     #[test]
@@ -269,15 +293,7 @@ mod tests {
     /// solution is an error; with the CG ahead of the front axle both are.
     #[test]
     fn a_wheel_that_would_pull_hangs_on_the_ground() {
-        let mut v = m151();
-        v.body.cg_x = -0.5013;
-        for (c, k) in v
-            .corners
-            .iter_mut()
-            .zip([9000.0, 126077.0, 93874.0, 57671.0])
-        {
-            c.spring = k;
-        }
+        let mut v = m151_with_a_hanging_wheel();
         let e = static_sprung_loads(&v).unwrap_err().to_string();
         assert!(e.contains("corner rr"), "{e}");
         let w = static_ground_loads(&v).unwrap();
