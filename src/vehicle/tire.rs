@@ -114,19 +114,50 @@ impl Tire {
 /// A sprung load may be negative (the suspension then holds the wheel up); it is an error when
 /// a corner's static *tire* load, sprung load plus unsprung weight, is not positive (the CG
 /// lies outside the corners' support).
+///
+/// On the rig these are the actuators' static preloads (less the unsprung and piston
+/// weight): the rig is set up with each actuator at its spindle's static height on level
+/// ground, so each corner carries the corner weight that the scales give with the wheels on,
+/// which is why the tires stay in series here although they are off on the rig. (Levelling
+/// all actuators to one height instead would share the load by the suspension rates alone;
+/// the two agree for a left–right symmetric 4-corner vehicle, where the lever rule fixes it.)
 pub fn static_sprung_loads(vehicle: &VehicleFile) -> Result<Vec<f64>, TerrainError> {
     static_loads(vehicle, false)
 }
 
 /// [`static_sprung_loads`] on flat ground, where a tire cannot pull: when the elastic
 /// solution asks a tire for a negative load (a very uneven spring set makes the plate rock
-/// onto three wheels), that wheel hangs — its tire load is zero and its suspension holds
-/// the unsprung weight (sprung load `−m_u g`) — and the others are solved again, the most
-/// negative first, one wheel at a time, until every tire load is ≥ 0 (an active-set
-/// solution of the unilateral contact problem). Errors when the remaining wheels cannot
-/// carry the body (the CG outside their support).
+/// onto fewer wheels), that wheel hangs — its tire load is zero and its suspension holds
+/// the unsprung weight (sprung load `−m_u g`).
+///
+/// Which wheels hang is the unilateral contact problem. In the plate's deflection
+/// `q = (bounce, pitch, roll)` each corner's sprung load is `max(k D, −m_u g)` at its
+/// deflection `D = g·q` (`k` the suspension and tire in series), the derivative of a convex
+/// potential, so the loads are the minimum of the plate's convex potential energy. It is
+/// found by a damped Newton iteration on `q` (three unknowns whatever the number of corners,
+/// the Hessian the stiffness of the wheels on the ground, a backtracking line search on the
+/// energy), and the loads are then solved exactly for the contact set it finds and checked:
+/// balance, every tire on the ground carrying load ≥ 0, every hanging wheel clear of the
+/// ground. Errors when no set of wheels can carry the body (the CG outside their support),
+/// naming the wheel that the all-wheels solution makes pull.
 pub fn static_ground_loads(vehicle: &VehicleFile) -> Result<Vec<f64>, TerrainError> {
     static_loads(vehicle, true)
+}
+
+/// One corner of the static plate problem: lever `g = (1, −X, Y)` about the CG (m),
+/// series stiffness `k` (N/m) and unsprung weight (N).
+#[derive(Clone, Copy)]
+struct Support {
+    g: Vector3<f64>,
+    k: f64,
+    weight: f64,
+}
+
+impl Support {
+    /// The tire load (N) at plate deflection `q` were the wheel on the ground.
+    fn tire(&self, q: &Vector3<f64>) -> f64 {
+        self.k * self.g.dot(q) + self.weight
+    }
 }
 
 fn static_loads(vehicle: &VehicleFile, unilateral: bool) -> Result<Vec<f64>, TerrainError> {
@@ -136,7 +167,7 @@ fn static_loads(vehicle: &VehicleFile, unilateral: bool) -> Result<Vec<f64>, Ter
     for c in &vehicle.corners {
         let ks = c.spring;
         let kt = c.tire_stiffness;
-        let keff = if ks > 0.0 && kt > 0.0 {
+        let k = if ks > 0.0 && kt > 0.0 {
             ks * kt / (ks + kt)
         } else {
             return Err(TerrainError::Parameter {
@@ -145,72 +176,152 @@ fn static_loads(vehicle: &VehicleFile, unilateral: bool) -> Result<Vec<f64>, Ter
             });
         };
         let g = Vector3::new(1.0, -(c.x - body.cg_x), c.y - body.cg_y);
-        geo.push((g, keff, c.unsprung_mass * GRAVITY));
+        geo.push(Support {
+            g,
+            k,
+            weight: c.unsprung_mass * GRAVITY,
+        });
     }
-    let n = geo.len();
-    let mut ground = vec![true; n];
-    // The first failure of the all-wheels solution is the one reported.
-    let mut first: Option<(usize, f64)> = None;
-    for _ in 0..n {
-        let mut kmat = Matrix3::<f64>::zeros();
-        let mut rhs = Vector3::new(weight, 0.0, 0.0);
-        for (&(g, k, wu), &on) in geo.iter().zip(&ground) {
-            if on {
-                kmat += g * g.transpose() * k;
-            } else {
-                rhs += g * wu;
-            }
-        }
-        let svd = kmat.svd(true, true);
-        let q = svd
-            .solve(&rhs, 1e-12 * svd.singular_values.max())
-            .map_err(|e| TerrainError::Parameter {
-                key: "corner".into(),
-                msg: format!("static loads cannot be solved: {e}"),
-            })?;
-        let loads: Vec<f64> = geo
-            .iter()
-            .zip(&ground)
-            .map(|(&(g, k, wu), &on)| if on { k * g.dot(&q) } else { -wu })
-            .collect();
-        // The most negative tire load of the wheels on the ground.
-        let mut worst: Option<(usize, f64)> = None;
-        for (i, (&w, &(_, _, wu))) in loads.iter().zip(&geo).enumerate() {
-            let tire = w + wu;
-            if ground[i] && !(w.is_finite() && tire > 0.0) && worst.is_none_or(|(_, t)| tire < t) {
-                worst = Some((i, tire));
-            }
-        }
-        // Balanced: Σ w_i g_i = (m g, 0, 0) (a support too small fails this).
-        let mut sum = Vector3::zeros();
-        for (&w, &(g, _, _)) in loads.iter().zip(&geo) {
-            sum += g * w;
-        }
-        let balanced = (sum - Vector3::new(weight, 0.0, 0.0)).norm() <= 1e-9 * weight;
-        match worst {
-            None if balanced => return Ok(loads),
-            Some((i, tire)) if unilateral && balanced => {
-                first.get_or_insert((i, tire));
-                ground[i] = false;
-            }
-            Some((i, tire)) => {
-                let (i, tire) = first.unwrap_or((i, tire));
-                return Err(static_load_error(vehicle, i, tire));
-            }
-            None => break,
-        }
-    }
-    Err(match first {
-        Some((i, tire)) => static_load_error(vehicle, i, tire),
+    let all = vec![true; geo.len()];
+    let q = plate(&geo, &all, weight)?;
+    let loads = set_loads(&geo, &all, &q);
+    let worst = pulling(&geo, &all, &loads);
+    let balanced = balances(&geo, &loads, weight);
+    match worst {
+        None if balanced => return Ok(loads),
         // Every load positive yet unbalanced: the corners span too little (e.g. all on one
         // line that the CG is off).
-        None => TerrainError::Parameter {
+        None => {
+            return Err(TerrainError::Parameter {
+                key: "corner".into(),
+                msg: "the corners cannot balance the body's weight about the CG (is the CG \
+                      off the line of the corners?)"
+                    .into(),
+            })
+        }
+        Some(_) if !unilateral => {}
+        Some(_) => {
+            let q = contact_newton(&geo, q, weight);
+            let ground: Vec<bool> = geo.iter().map(|s| s.tire(&q) > 0.0).collect();
+            if let Ok(q) = plate(&geo, &ground, weight) {
+                let loads = set_loads(&geo, &ground, &q);
+                let clear = geo
+                    .iter()
+                    .zip(&ground)
+                    .all(|(s, &on)| on || s.tire(&q) <= 1e-9 * weight);
+                if pulling(&geo, &ground, &loads).is_none()
+                    && clear
+                    && balances(&geo, &loads, weight)
+                {
+                    return Ok(loads);
+                }
+            }
+        }
+    }
+    let (i, tire) = worst.unwrap_or_default();
+    Err(static_load_error(vehicle, i, tire))
+}
+
+/// The plate deflection that balances the weight on the wheels marked on the ground (the
+/// others hang on their suspension): the stiffness-weighted, minimum-norm solution.
+fn plate(geo: &[Support], ground: &[bool], weight: f64) -> Result<Vector3<f64>, TerrainError> {
+    let mut kmat = Matrix3::<f64>::zeros();
+    let mut rhs = Vector3::new(weight, 0.0, 0.0);
+    for (s, &on) in geo.iter().zip(ground) {
+        if on {
+            kmat += s.g * s.g.transpose() * s.k;
+        } else {
+            rhs += s.g * s.weight;
+        }
+    }
+    let svd = kmat.svd(true, true);
+    svd.solve(&rhs, 1e-12 * svd.singular_values.max())
+        .map_err(|e| TerrainError::Parameter {
             key: "corner".into(),
-            msg: "the corners cannot balance the body's weight about the CG (is the CG off \
-                  the line of the corners?)"
-                .into(),
-        },
-    })
+            msg: format!("static loads cannot be solved: {e}"),
+        })
+}
+
+/// Sprung loads (N): `k g·q` on the ground, `−m_u g` hanging.
+fn set_loads(geo: &[Support], ground: &[bool], q: &Vector3<f64>) -> Vec<f64> {
+    geo.iter()
+        .zip(ground)
+        .map(|(s, &on)| if on { s.k * s.g.dot(q) } else { -s.weight })
+        .collect()
+}
+
+/// The wheel on the ground with the most negative (or non-finite) tire load, if any.
+fn pulling(geo: &[Support], ground: &[bool], loads: &[f64]) -> Option<(usize, f64)> {
+    let mut worst: Option<(usize, f64)> = None;
+    for (i, ((&w, s), &on)) in loads.iter().zip(geo).zip(ground).enumerate() {
+        let tire = w + s.weight;
+        if on && !(w.is_finite() && tire > 0.0) && worst.is_none_or(|(_, t)| tire < t) {
+            worst = Some((i, tire));
+        }
+    }
+    worst
+}
+
+/// `Σ w_i g_i = (m g, 0, 0)` to 1e-9 of the weight (a support too small fails this).
+fn balances(geo: &[Support], loads: &[f64], weight: f64) -> bool {
+    let mut sum = Vector3::zeros();
+    for (&w, s) in loads.iter().zip(geo) {
+        sum += s.g * w;
+    }
+    (sum - Vector3::new(weight, 0.0, 0.0)).norm() <= 1e-9 * weight
+}
+
+/// Damped Newton on the plate's potential energy
+/// `Π(q) = Σ ψ_i(g_i·q) − m g q_bounce`, with `ψ_i' = max(k D, −m_u g)` (C¹ and convex), from
+/// `q`. Returns the last iterate; the caller checks it.
+fn contact_newton(geo: &[Support], mut q: Vector3<f64>, weight: f64) -> Vector3<f64> {
+    let energy = |q: &Vector3<f64>| {
+        let mut e = -weight * q[0];
+        for s in geo {
+            let d = s.g.dot(q);
+            let lim = -s.weight / s.k;
+            e += if d >= lim {
+                0.5 * s.k * d * d
+            } else {
+                -s.weight * d + 0.5 * s.weight * lim
+            };
+        }
+        e
+    };
+    for _ in 0..100 {
+        let mut grad = Vector3::new(-weight, 0.0, 0.0);
+        let mut hess = Matrix3::<f64>::zeros();
+        for s in geo {
+            let d = s.g.dot(&q);
+            if s.k * d + s.weight > 0.0 {
+                grad += s.g * (s.k * d);
+                hess += s.g * s.g.transpose() * s.k;
+            } else {
+                grad -= s.g * s.weight;
+            }
+        }
+        if grad.norm() <= 1e-13 * weight {
+            break;
+        }
+        let svd = hess.svd(true, true);
+        let Ok(step) = svd.solve(&(-grad), 1e-12 * svd.singular_values.max()) else {
+            break;
+        };
+        let slope = grad.dot(&step);
+        if slope.is_nan() || slope >= 0.0 {
+            break;
+        }
+        let e0 = energy(&q);
+        let mut t = 1.0;
+        while t > 1e-12 && energy(&(q + step * t)) > e0 + 1e-4 * t * slope {
+            t *= 0.5;
+        }
+        if t <= 1e-12 {
+            break;
+        }
+        q += step * t;
+    }
+    q
 }
 
 fn static_load_error(vehicle: &VehicleFile, i: usize, tire: f64) -> TerrainError {
@@ -318,6 +429,122 @@ pub(crate) mod tests {
         v.body.cg_x = 0.5;
         let e = static_ground_loads(&v).unwrap_err().to_string();
         assert!(e.contains("is not positive"), "{e}");
+    }
+
+    /// The unilateral contact problem solved by brute force: every set of wheels on the
+    /// ground, each solved as an elastic plate, kept when it is complementary (balanced, no
+    /// tire on the ground pulls, no hanging wheel below the ground). Returns every such set's
+    /// loads (one, for a convex problem).
+    fn contact_sets(v: &VehicleFile) -> Vec<Vec<f64>> {
+        let weight = v.body.mass * GRAVITY;
+        let n = v.corners.len();
+        let geo: Vec<_> = v
+            .corners
+            .iter()
+            .map(|c| {
+                let g = Vector3::new(1.0, -(c.x - v.body.cg_x), c.y - v.body.cg_y);
+                let k = 1.0 / (1.0 / c.spring + 1.0 / c.tire_stiffness);
+                (g, k, c.unsprung_mass * GRAVITY)
+            })
+            .collect();
+        let mut found = Vec::new();
+        for mask in 1u32..(1 << n) {
+            let on = |i: usize| mask & (1 << i) != 0;
+            let mut kmat = Matrix3::zeros();
+            let mut rhs = Vector3::new(weight, 0.0, 0.0);
+            for (i, &(g, k, wu)) in geo.iter().enumerate() {
+                if on(i) {
+                    kmat += g * g.transpose() * k;
+                } else {
+                    rhs += g * wu;
+                }
+            }
+            // Wheels on one line (here a side) cannot hold roll.
+            let sv = kmat.singular_values();
+            if sv.min() < 1e-9 * sv.max() {
+                continue;
+            }
+            let Some(q) = kmat.lu().solve(&rhs) else {
+                continue;
+            };
+            let tol = 1e-9 * weight;
+            let complementary = geo.iter().enumerate().all(|(i, &(g, k, wu))| {
+                let tire = k * g.dot(&q) + wu;
+                if on(i) {
+                    tire >= -tol
+                } else {
+                    tire <= tol
+                }
+            });
+            if complementary {
+                found.push(
+                    geo.iter()
+                        .enumerate()
+                        .map(|(i, &(g, k, wu))| if on(i) { k * g.dot(&q) } else { -wu })
+                        .collect(),
+                );
+            }
+        }
+        found
+    }
+
+    /// Seven wheels at random places with random, very uneven springs, tires and unsprung
+    /// masses, and the CG anywhere over the middle: the Newton contact solve finds the one
+    /// complementary contact set that brute force finds (about half the wheels hang in some
+    /// draws), or fails where brute force finds none. Lifting the wheel with the most
+    /// negative load, one at a time (the solver before), errs on some of these draws.
+    #[test]
+    fn ground_loads_match_brute_force_contact_sets() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut v = m151();
+        let template = v.corners[0].clone();
+        v.corners = (0..7)
+            .map(|i| {
+                let mut c = template.clone();
+                c.name = format!("c{i}");
+                c.x = -1.5 * (i / 2) as f64;
+                c.y = if i % 2 == 0 { 0.8 } else { -0.8 };
+                c
+            })
+            .collect();
+        v.sensors.clear();
+        let (mut hanging, mut compared) = (0, 0);
+        for _ in 0..2000 {
+            for c in &mut v.corners {
+                c.x = rng.random_range(-3.0..0.0);
+                c.y = rng.random_range(-1.0..1.0);
+                c.spring = 10f64.powf(rng.random_range(3.5..5.7));
+                c.tire_stiffness = 10f64.powf(rng.random_range(4.5..6.0));
+                c.unsprung_mass = rng.random_range(30.0..150.0);
+            }
+            v.body.cg_x = rng.random_range(-2.0..-1.0);
+            v.body.cg_y = rng.random_range(-0.3..0.3);
+            let sets = contact_sets(&v);
+            let got = static_ground_loads(&v);
+            match sets.as_slice() {
+                [want] => {
+                    let got = got.unwrap();
+                    let scale = v.body.mass * GRAVITY;
+                    for (g, w) in got.iter().zip(want) {
+                        assert!((g - w).abs() < 1e-9 * scale, "{got:?} vs {want:?}");
+                    }
+                    hanging += got
+                        .iter()
+                        .zip(&v.corners)
+                        .filter(|(&w, c)| w == -c.unsprung_mass * GRAVITY)
+                        .count();
+                    compared += 1;
+                }
+                [] => assert!(got.is_err(), "{got:?}"),
+                _ => panic!("{} complementary sets: {sets:?}", sets.len()),
+            }
+        }
+        // The draw exercises the unilateral path, not only the all-wheels solution.
+        assert!(
+            compared > 300 && hanging > 100,
+            "{compared} cases, {hanging} hanging"
+        );
     }
 
     #[test]
