@@ -19,7 +19,10 @@
 //! multiply–adds per sample with a fully unrolled kernel for orders up to 8, allocation-free
 //! (fused multiply–add when the CPU has it, detected at run time; two accumulators per row to
 //! shorten the dependency chain). Bench `filter_1e6` (benches/signal.rs): ≈ 175–180 M samples/s
-//! for G2 and for eq. 6 on one core (thread CPU time, Xeon 2.6 GHz).
+//! for G2 and for eq. 6 on one core (thread CPU time, Xeon 2.6 GHz). A filter with a pole
+//! faster than about a third of the sample rate (|λ| dt ≳ 2) is not folded: the fold would
+//! cancel terms of order e^{3|λ| dt}, and it runs unfolded instead (`FOLD_LIMIT`; test
+//! `fast_poles_keep_the_cubic_hold_accuracy`, |λ| dt up to 30).
 //!
 //! **Measured error** (test `signal::tf::tests::discretisation_error_table`: steady-state
 //! response to sin(2πft) against the analytic `|H| sin(2πft + ∠H)`, maximum over a second
@@ -515,7 +518,19 @@ pub struct DiscreteFilter {
     last: Vec<f64>,
     /// P₁, P₀, P₋₁ (n each): x = x̃ + P₁ u[k+1] + P₀ u[k] + P₋₁ u[k-1].
     p: Vec<f64>,
+    /// The interior taps of `u[k-1] .. u[k+2]` (n each, row-major by tap) when the fold is
+    /// ill-conditioned ([`FOLD_LIMIT`]) and the filter runs unfolded; empty when folded.
+    unfolded: Vec<f64>,
 }
+
+/// Largest amplification `Σ‖P_j‖ / Σ‖W_j‖` of the input fold for which it is used. The fold
+/// applies Φ⁻¹ up to three times, so a pole with |λ| dt ≳ 2 (faster than about a third of
+/// the sample rate in Hz) makes `P` grow like e^{3|λ| dt}, and the folded recursion subtracts
+/// numbers that large to form an output of the input's size: at |λ| dt = 7 this lost all but
+/// three digits. Beyond the limit the filter runs in the unfolded form
+/// `x ← Φ x + Σ W_j u[k−1+j]`, `y = c x + D u` (3n more multiply–adds per sample, no
+/// cancellation).
+const FOLD_LIMIT: f64 = 100.0;
 
 impl DiscreteFilter {
     /// Discretises `tf` at interval `dt` (s).
@@ -546,6 +561,7 @@ impl DiscreteFilter {
                 first: Vec::new(),
                 last: Vec::new(),
                 p: Vec::new(),
+                unfolded: Vec::new(),
             });
         }
         // Rotate into the real Schur basis: A = Q T Qᵀ, x = Q z.
@@ -571,38 +587,50 @@ impl DiscreteFilter {
                 }
             }
         }
-        let phi_inv = phi
-            .clone()
-            .try_inverse()
-            .ok_or_else(|| SignalError::Invalid("state transition matrix is singular".into()))?;
         let w = &hold.interior; // taps u[k-1], u[k], u[k+1], u[k+2]
-        let pm1 = -(&phi_inv * &w[0]);
-        let p0 = &phi_inv * (&pm1 - &w[1]);
-        let p1 = &phi_inv * (&p0 - &w[2]);
-        let bt = &w[3] - &p1;
-        let cp = |p: &DMatrix<f64>| (&cz * p)[(0, 0)];
-        let dtaps = [cp(&p1), cp(&p0) + ss.d, cp(&pm1)];
         let col = |m: &DMatrix<f64>| m.column(0).iter().copied().collect::<Vec<f64>>();
         let taps = |ws: &[DMatrix<f64>; 4]| ws.iter().flat_map(&col).collect::<Vec<f64>>();
         let all_finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        let wsum: f64 = w.iter().map(|m| m.norm()).sum();
+        let fold = phi.clone().try_inverse().and_then(|phi_inv| {
+            let pm1 = -(&phi_inv * &w[0]);
+            let p0 = &phi_inv * (&pm1 - &w[1]);
+            let p1 = &phi_inv * (&p0 - &w[2]);
+            let gain = (pm1.norm() + p0.norm() + p1.norm()) / wsum;
+            (gain.is_finite() && gain <= FOLD_LIMIT).then_some((p1, p0, pm1))
+        });
+        let (bt, dtaps, p, unfolded) = match fold {
+            Some((p1, p0, pm1)) => {
+                let cp = |p: &DMatrix<f64>| (&cz * p)[(0, 0)];
+                let dtaps = [cp(&p1), cp(&p0) + ss.d, cp(&pm1)];
+                let bt = &w[3] - &p1;
+                let p = [col(&p1), col(&p0), col(&pm1)].concat();
+                (col(&bt), dtaps, p, Vec::new())
+            }
+            None => (vec![0.0; n], [0.0, ss.d, 0.0], vec![0.0; 3 * n], taps(w)),
+        };
         let out = Self {
             n,
             dt,
             phi: super::lti::row_major(&phi),
             hessenberg,
-            b: col(&bt),
+            b: bt,
             c: cz.row(0).iter().copied().collect(),
             dtaps,
             d: ss.d,
             first: taps(&hold.first),
             last: taps(&hold.last),
-            p: [col(&p1), col(&p0), col(&pm1)].concat(),
+            p,
+            unfolded,
         };
         if !(all_finite(&out.phi)
             && all_finite(&out.b)
             && all_finite(&out.c)
             && all_finite(&out.dtaps)
-            && all_finite(&out.p))
+            && all_finite(&out.p)
+            && all_finite(&out.unfolded)
+            && all_finite(&out.first)
+            && all_finite(&out.last))
         {
             return Err(SignalError::Invalid(
                 "discretisation produced non-finite coefficients (system too fast for the sample rate)"
@@ -644,6 +672,10 @@ impl DiscreteFilter {
                 needed: 4,
                 got: len,
             });
+        }
+        if !self.unfolded.is_empty() {
+            self.run_unfolded(input, output);
+            return Ok(());
         }
         match self.n {
             1 => self.run::<1>(input, output),
@@ -732,6 +764,42 @@ impl DiscreteFilter {
             nx[r] = s;
         }
         y[len - 1] = (0..N).map(|i| c[i] * nx[i]).sum::<f64>() + self.d * u[len - 1];
+    }
+
+    /// The unfolded kernel (see [`FOLD_LIMIT`]), any order; the state lives on the stack.
+    #[allow(clippy::needless_range_loop)]
+    fn run_unfolded(&self, u: &[f64], y: &mut [f64]) {
+        let n = self.n;
+        let len = u.len();
+        let phi = &self.phi;
+        let w = &self.unfolded;
+        let mut x = [0.0; MAX_ORDER];
+        let mut nx = [0.0; MAX_ORDER];
+        // x[k] for k = 0 (rest), then the first interval, the interior and the last.
+        for k in 0..len {
+            y[k] = (0..n).map(|i| self.c[i] * x[i]).sum::<f64>() + self.d * u[k];
+            if k + 1 == len {
+                break;
+            }
+            let (taps, window) = if k == 0 {
+                (&self.first, &u[..4])
+            } else if k + 2 < len {
+                (w, &u[k - 1..k + 3])
+            } else {
+                (&self.last, &u[len - 4..])
+            };
+            for r in 0..n {
+                let mut s = 0.0;
+                for col in 0..n {
+                    s += phi[r * n + col] * x[col];
+                }
+                for (tap, &ut) in window.iter().enumerate() {
+                    s += taps[tap * n + r] * ut;
+                }
+                nx[r] = s;
+            }
+            std::mem::swap(&mut x, &mut nx);
+        }
     }
 
     /// General kernel for orders `MAX_UNROLLED < n <= MAX_ORDER`; the state lives on the stack.
@@ -949,6 +1017,46 @@ mod tests {
                         "fs {fs} f {f}: relative error {rel:e} > {bound:e} (fourth-order law {law:e})"
                     );
                 }
+            }
+        }
+    }
+
+    /// Poles fast against the sample rate (|λ| dt from 0.5 to 30: the fold's amplification
+    /// passes [`FOLD_LIMIT`] near 2) keep the cubic hold's accuracy: the steady-state sine
+    /// response at f/fs = 1/100 against the analytic one, for a first-order low-pass and a
+    /// quadruple pole `p⁴/(s + p)⁴` (G2's denominator). The bound is 1.1 × the largest error
+    /// measured (2.9e-7 for the quadruple pole at |λ| dt = 9; the error table's law gives
+    /// 2.4e-7 at this f/fs). The folded form lost everything past |λ| dt ≈ 7 (`integrate` with G2:
+    /// relative errors of 8.5 at 9; `noise` through a first-order low-pass: 1e23 at 31).
+    #[test]
+    fn fast_poles_keep_the_cubic_hold_accuracy() {
+        let fs = 200.0;
+        for ldt in [0.5, 1.5, 2.5, 4.0, 7.0, 9.0, 14.0, 20.0, 30.0] {
+            let p = ldt * fs;
+            let lowpass = TransferFunction::new(vec![1.0], vec![1.0 / p, 1.0]).unwrap();
+            let quadruple = TransferFunction::new(
+                vec![p.powi(4)],
+                polymul(
+                    &polymul(&[1.0, p], &[1.0, p]),
+                    &polymul(&[1.0, p], &[1.0, p]),
+                ),
+            )
+            .unwrap();
+            for tf in [lowpass, quadruple] {
+                let filt = tf.discretize(1.0 / fs).unwrap();
+                let f = fs / 100.0;
+                let w = 2.0 * PI * f;
+                let h = tf.response_at(f);
+                let len = 600;
+                let u: Vec<f64> = (0..len).map(|k| (w * k as f64 / fs).sin()).collect();
+                let y = filt.filter_vec(&u).unwrap();
+                let mut err: f64 = 0.0;
+                for (k, &yk) in y.iter().enumerate().take(len - 3).skip(200) {
+                    let exact = h.norm() * (w * k as f64 / fs + h.arg()).sin();
+                    err = err.max((yk - exact).abs());
+                }
+                let rel = err / h.norm();
+                assert!(rel <= 3.3e-7, "|λ| dt {ldt}, order {}: {rel:e}", tf.order());
             }
         }
     }
