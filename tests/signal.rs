@@ -492,6 +492,26 @@ fn cli_commands_run_and_reject_bad_input() {
     let spiky_fit: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("spiky.json")).unwrap()).unwrap();
     assert!(spiky_fit["max_error_db"].as_f64().unwrap() > 6.0);
+    // A jagged PSD (alternating 1e-6 and 1e6) at order 8: the start's SVD never converged and
+    // `shape` never returned; now it gives up on that start and finishes with a warning.
+    let mut jagged = String::from("f,psd\n");
+    for k in 1..=1000 {
+        let level = if k % 2 == 0 { 1e6 } else { 1e-6 };
+        jagged.push_str(&format!("{},{level:e}\n", 0.1 * k as f64));
+    }
+    let jagged = write(dir, "jagged_psd.csv", &jagged);
+    let o = roadsim(&[
+        "shape",
+        "--psd",
+        jagged.to_str().unwrap(),
+        "--order",
+        "8",
+        "--out",
+        &out("jagged.json"),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.starts_with("warning:"), "{err}");
     let bad_psd = write(dir, "bad_psd.csv", "f,psd\n1,2\n2,-3\n3,1\n4,1\n5,1\n6,1\n7,1\n8,1\n9,1\n10,1\n11,1\n12,1\n13,1\n14,1\n15,1\n16,1\n");
     assert_one_line_error(
         &roadsim(&[
@@ -613,6 +633,8 @@ fn cli_commands_run_and_reject_bad_input() {
         ("--duration", "-1", "duration must be positive"),
         ("--rate", "0", "rate must be positive"),
         ("--warmup", "-2", "warm-up must be non-negative"),
+        // The warm-up counts against the sample limit (it used to abort allocating 8 TB).
+        ("--warmup", "1e9", "more than the 5e8 supported"),
         ("--duration", "0.05", "16"),
     ] {
         let o = noise_with(&f, &[opt, val]);
@@ -638,6 +660,9 @@ fn cli_commands_run_and_reject_bad_input() {
             "spiky_psd.csv",
             "spiky.json",
             "spiky.svg",
+            "jagged_psd.csv",
+            "jagged.json",
+            "jagged.svg",
             "bad_psd.csv",
             "nopsd.csv",
             "n1.csv",
@@ -769,4 +794,41 @@ fn dump_paper_figures() {
     for (n, svg) in &study.figures {
         std::fs::write(Path::new(&dir).join(n), svg).unwrap();
     }
+}
+
+/// The PSD of a constant record is zero in every bin: `psd --out` writes it, with its figure
+/// on a linear axis (nothing is positive for a log one). It used to fail "no drawable
+/// points" after computing the right numbers.
+#[test]
+fn psd_of_a_constant_record_is_written_with_its_figure() {
+    let d = tempfile::tempdir().unwrap();
+    let mut text = String::from("t,a\n");
+    for k in 0..200 {
+        text.push_str(&format!("{},2.5\n", k as f64 * 0.01));
+    }
+    let data = write(d.path(), "flat.csv", &text);
+    let out = d.path().join("psd.csv");
+    let o = roadsim(&[
+        "psd",
+        "--data",
+        data.to_str().unwrap(),
+        "--column",
+        "a",
+        "--segment",
+        "32",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(&out).unwrap();
+    let values: Vec<f64> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(values.len(), 17);
+    assert!(values.iter().all(|&v| v == 0.0), "{values:?}");
+    assert!(std::fs::read_to_string(d.path().join("psd.svg"))
+        .unwrap()
+        .contains("<svg"));
 }

@@ -212,6 +212,22 @@ pub(crate) fn draw_chart(
     area: &DrawingArea<SVGBackend<'_>, Shift>,
     chart: &Chart,
 ) -> Result<(), ReportError> {
+    // A log y axis with nothing positive on it (the PSD of a constant record is zero) is
+    // drawn linear instead, rather than failing a run whose numbers are fine.
+    let linear;
+    let chart = if chart.y_scale == Scale::Log
+        && chart.series.iter().any(|s| !s.y.is_empty())
+        && chart.series.iter().flat_map(|s| &s.y).all(|&y| y <= 0.0)
+    {
+        linear = Chart {
+            y_scale: Scale::Linear,
+            y_range: None,
+            ..chart.clone()
+        };
+        &linear
+    } else {
+        chart
+    };
     let (xd, yd) = data_ranges(chart)?;
     let name = chart.title.as_str();
     let x = axis_range(name, xd, chart.x_scale, chart.x_range, 0.0)?;

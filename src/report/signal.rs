@@ -167,11 +167,14 @@ pub fn accuracy_figure(
 
 /// Figure 3: the acceleration PSD (Welch estimate, and optionally the reference S_aa).
 pub fn figure3(psd: &Psd, reference: Option<(&[f64], &[f64])>) -> Result<String, ReportError> {
+    // Zero bins cannot go on the log axis; a PSD that is zero throughout (a constant record)
+    // keeps them and is drawn on a linear axis (see `draw_chart`).
+    let any_positive = psd.psd.iter().any(|&p| p > 0.0);
     let (f, p): (Vec<f64>, Vec<f64>) = psd
         .f
         .iter()
         .zip(&psd.psd)
-        .filter(|(f, p)| **f > 0.0 && **p > 0.0)
+        .filter(|(f, p)| **f > 0.0 && (**p > 0.0 || !any_positive))
         .map(|(a, b)| (*a, *b))
         .unzip();
     let mut c = Chart::new(
@@ -301,11 +304,14 @@ pub fn noise_validation(
     let psd = Welch::new(seg)
         .and_then(|mut w| w.psd(x, rate_hz))
         .map_err(|e| render(name, e))?;
+    // Zero bins cannot go on the log axis; a PSD that is zero throughout (a constant record)
+    // keeps them and is drawn on a linear axis (see `draw_chart`).
+    let any_positive = psd.psd.iter().any(|&p| p > 0.0);
     let (f, p): (Vec<f64>, Vec<f64>) = psd
         .f
         .iter()
         .zip(&psd.psd)
-        .filter(|(f, p)| **f > 0.0 && **p > 0.0)
+        .filter(|(f, p)| **f > 0.0 && (**p > 0.0 || !any_positive))
         .map(|(a, b)| (*a, *b))
         .unzip();
     let (m, _) = tf.freq_response(&f);

@@ -98,7 +98,7 @@ impl NoiseSettings {
                 got: len,
             });
         }
-        if len > 500_000_000 {
+        if len > MAX_SAMPLES {
             return Err(SignalError::Invalid(format!(
                 "duration × rate gives {len} samples, more than the 5e8 supported"
             )));
@@ -109,10 +109,28 @@ impl NoiseSettings {
                     "warm-up must be non-negative (s), got {w}"
                 )));
             }
+            self.warmup_samples(len, w)?;
         }
         Ok(len)
     }
+
+    /// The warm-up in samples for a record of `len` samples, checking that the two together
+    /// stay within the 5e8 samples supported.
+    fn warmup_samples(&self, len: usize, warmup_s: f64) -> Result<usize, SignalError> {
+        let skip = (warmup_s * self.rate_hz).round();
+        if skip + len as f64 > MAX_SAMPLES as f64 {
+            return Err(SignalError::Invalid(format!(
+                "warm-up {warmup_s} s and duration × rate give {:.3e} samples, more than the \
+                 5e8 supported",
+                skip + len as f64
+            )));
+        }
+        Ok(skip as usize)
+    }
 }
+
+/// Most samples a channel may have, warm-up included (4 GB of f64 per buffer).
+const MAX_SAMPLES: usize = 500_000_000;
 
 /// Seeded white noise through `tf` (see the module documentation). `tf` must be stable.
 pub fn filtered_noise(
@@ -127,7 +145,7 @@ pub fn filtered_noise(
         Some(w) => w,
         None => default_warmup(tf)?,
     };
-    let skip = (warmup_s * s.rate_hz).round() as usize;
+    let skip = s.warmup_samples(len, warmup_s)?;
     let dt = 1.0 / s.rate_hz;
     let filter = tf.discretize(dt)?;
     let channels = (0..s.channels)

@@ -415,6 +415,9 @@ fn roots_to_params(roots: &[C64], pairs: usize, real: bool, out: &mut Vec<f64>) 
     }
 }
 
+/// Most QR sweeps of an SVD before it is given up as not converging.
+const SVD_ITERATIONS: usize = 100_000;
+
 /// Sanathanan–Koerner start on |H|² (see the module documentation). `None` if the linear
 /// problems are singular.
 fn sk_start(
@@ -454,7 +457,8 @@ fn sk_start(
         for (c, sc) in scales.iter().enumerate() {
             a.column_mut(c).scale_mut(1.0 / sc);
         }
-        let svd = a.svd(true, true);
+        // Bounded: nalgebra's unbounded SVD never returned on some jagged PSDs.
+        let svd = a.try_svd(true, true, f64::EPSILON, SVD_ITERATIONS)?;
         let sol = svd.solve(&b, 1e-14).ok()?;
         let theta: Vec<f64> = sol.iter().zip(&scales).map(|(v, s)| v / s).collect();
         if theta.iter().any(|v| !v.is_finite()) {

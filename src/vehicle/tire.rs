@@ -144,6 +144,9 @@ pub fn static_ground_loads(vehicle: &VehicleFile) -> Result<Vec<f64>, TerrainErr
     static_loads(vehicle, true)
 }
 
+/// Most QR sweeps of a 3 × 3 SVD before it is given up (it takes a handful).
+const SVD_ITERATIONS: usize = 10_000;
+
 /// One corner of the static plate problem: lever `g = (1, −X, Y)` about the CG (m),
 /// series stiffness `k` (N/m) and unsprung weight (N).
 #[derive(Clone, Copy)]
@@ -234,12 +237,15 @@ fn plate(geo: &[Support], ground: &[bool], weight: f64) -> Result<Vector3<f64>, 
             rhs += s.g * s.weight;
         }
     }
-    let svd = kmat.svd(true, true);
+    let fail = |msg: String| TerrainError::Parameter {
+        key: "corner".into(),
+        msg: format!("static loads cannot be solved: {msg}"),
+    };
+    let svd = kmat
+        .try_svd(true, true, f64::EPSILON, SVD_ITERATIONS)
+        .ok_or_else(|| fail("the stiffness matrix's SVD did not converge".into()))?;
     svd.solve(&rhs, 1e-12 * svd.singular_values.max())
-        .map_err(|e| TerrainError::Parameter {
-            key: "corner".into(),
-            msg: format!("static loads cannot be solved: {e}"),
-        })
+        .map_err(|e| fail(e.to_string()))
 }
 
 /// Sprung loads (N): `k g·q` on the ground, `−m_u g` hanging.
@@ -303,7 +309,9 @@ fn contact_newton(geo: &[Support], mut q: Vector3<f64>, weight: f64) -> Vector3<
         if grad.norm() <= 1e-13 * weight {
             break;
         }
-        let svd = hess.svd(true, true);
+        let Some(svd) = hess.try_svd(true, true, f64::EPSILON, SVD_ITERATIONS) else {
+            break;
+        };
         let Ok(step) = svd.solve(&(-grad), 1e-12 * svd.singular_values.max()) else {
             break;
         };
