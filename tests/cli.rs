@@ -99,6 +99,63 @@ fn failures_exit_1_with_one_line() {
     assert_eq!(std::fs::read_to_string(&file).unwrap(), "x");
 }
 
+/// An output path that names one of the run's inputs is refused before anything is
+/// written: table commands (`simulate`, `integrate`) and a folder command whose folder
+/// holds the input (`fit --vehicle DIR/fitted_vehicle.toml --out DIR`).
+#[test]
+fn outputs_never_replace_inputs() {
+    let d = tempfile::tempdir().unwrap();
+    let rec = d.path().join("rec.csv");
+    let original = std::fs::read(support::fixture_path("m151_rig_run.csv")).unwrap();
+    std::fs::write(&rec, &original).unwrap();
+    let veh = support::fixture_path("m151.toml");
+    let (veh, rec_s) = (veh.to_str().unwrap(), rec.to_str().unwrap());
+    let o = roadsim(&[
+        "simulate",
+        "--vehicle",
+        veh,
+        "--data",
+        rec_s,
+        "--out",
+        rec_s,
+    ]);
+    assert_one_line_error(&o, "is an input of this run");
+    let o = roadsim(&[
+        "integrate",
+        "--data",
+        rec_s,
+        "--column",
+        "bounce_acc",
+        "--out",
+        rec_s,
+    ]);
+    assert_one_line_error(&o, "rec.csv");
+    let dir = d.path().join("fit");
+    std::fs::create_dir(&dir).unwrap();
+    let inplace = dir.join("fitted_vehicle.toml");
+    std::fs::copy(veh, &inplace).unwrap();
+    let o = roadsim(&[
+        "fit",
+        "--vehicle",
+        inplace.to_str().unwrap(),
+        "--data",
+        rec_s,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_one_line_error(&o, "fitted_vehicle.toml");
+    assert_eq!(std::fs::read(&rec).unwrap(), original);
+    assert_eq!(
+        std::fs::read(&inplace).unwrap(),
+        std::fs::read(veh).unwrap()
+    );
+    assert_eq!(
+        std::fs::read_dir(&dir).unwrap().count(),
+        1,
+        "fit left files behind"
+    );
+}
+
 /// A copy of the shipped fixtures plus a few extra tables (a 2-channel time series and a
 /// PSD table), so the demo's fixture inventory is exercised on known data too.
 fn fixtures(root: &Path) -> std::path::PathBuf {

@@ -126,6 +126,28 @@ fn text_numbers_with_spaces_are_parsed_exactly() {
 
 // ---------------------------------------------------------------- bad input
 
+/// A Parquet file written by pyarrow (`tests/reference/parquet_types.py`) with extra columns
+/// of types that cannot be numbers (timestamp, date, decimal, float16, struct, list): they
+/// are ignored like any other column, and naming one as required is an error naming it.
+/// (Reading such a file used to fail as a whole, and a decimal column as an internal error.)
+#[test]
+fn parquet_columns_of_other_types_are_ignored() {
+    let path = support::data_path("parquet_types.parquet");
+    let ts = io::read_timeseries(&path, &["u_fl", "u_fr"]).unwrap();
+    assert_eq!(ts.len(), 20);
+    let u = ts.column("u_fl").unwrap();
+    for (k, &v) in u.iter().enumerate() {
+        assert!((v - (3e-3 * k as f64).sin()).abs() < 1e-15);
+    }
+    let table = io::read_table(&path, &["t"]).unwrap();
+    assert!(table.column("count").is_some());
+    for other in ["wall_clock", "day", "price", "half", "meta", "tags"] {
+        assert!(table.column(other).is_none(), "{other}");
+        let e = io::read_table(&path, &["t", other]).unwrap_err();
+        check(e, &path, &[other, "not numeric"]);
+    }
+}
+
 #[test]
 fn missing_required_column_names_file_and_column() {
     let d = tmp();

@@ -44,6 +44,8 @@ fn run_job(job: &Job, force: bool) -> Outcome {
                 return Outcome::Skipped(row);
             }
         }
+        // Unreadable: the job runs again and replaces it.
+        roadsim::io::release_input(&fit_json);
     }
     let result = fit_files(&job.vehicle, &job.data, &job.request).and_then(|out| {
         let set = roadsim::report::ident::fit_outputs(&out)?;

@@ -83,6 +83,7 @@ pub fn main() -> ExitCode {
             return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
         }
     };
+    roadsim::io::protect_inputs();
     let result = std::panic::catch_unwind(|| run(cli.command));
     match result {
         Ok(Ok(())) => ExitCode::SUCCESS,

@@ -65,6 +65,7 @@ fn write_temp(path: &Path, bytes: &[u8]) -> Result<PathBuf, IoError> {
 
 /// See [`super::write_atomic`].
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
+    super::check_not_input(path)?;
     let mut created = Vec::new();
     let result = path
         .parent()
@@ -182,6 +183,7 @@ impl OutputSet {
                     "output path must be relative, inside the output folder",
                 ));
             }
+            super::check_not_input(&dir.join(rel))?;
         }
         let mut created: Vec<PathBuf> = Vec::new();
         let result = self.commit_inner(dir, &mut created);

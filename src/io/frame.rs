@@ -61,11 +61,38 @@ pub(crate) fn read_csv(bytes: Vec<u8>, columns: usize) -> Result<DataFrame, Stri
         .map_err(|e| one_line(&e.to_string()))
 }
 
-/// Parses Parquet bytes into a data frame.
-pub(crate) fn read_parquet(bytes: Vec<u8>) -> Result<DataFrame, String> {
-    ParquetReader::new(Cursor::new(bytes))
-        .finish()
-        .map_err(|e| format!("not a valid Parquet file ({})", one_line(&e.to_string())))
+/// Parses Parquet bytes into a data frame of the columns that can hold numbers (integer,
+/// float, text, null), and lists the others (`name`, arrow type) — timestamps, dates,
+/// decimals, nested types, ... — which are left unread: a table's other columns are ignored,
+/// and these cannot be numbers.
+pub(crate) fn read_parquet(bytes: Vec<u8>) -> Result<(DataFrame, Vec<(String, String)>), String> {
+    let bad = |e: PolarsError| format!("not a valid Parquet file ({})", one_line(&e.to_string()));
+    let mut reader = ParquetReader::new(Cursor::new(bytes));
+    let schema = reader.schema().map_err(bad)?;
+    let mut keep = Vec::new();
+    let mut skipped = Vec::new();
+    for (i, (name, field)) in schema.iter().enumerate() {
+        use ArrowDataType as A;
+        match field.dtype() {
+            A::Null
+            | A::Int8
+            | A::Int16
+            | A::Int32
+            | A::Int64
+            | A::UInt8
+            | A::UInt16
+            | A::UInt32
+            | A::UInt64
+            | A::Float32
+            | A::Float64
+            | A::Utf8
+            | A::LargeUtf8
+            | A::Utf8View => keep.push(i),
+            other => skipped.push((name.to_string(), format!("{other:?}"))),
+        }
+    }
+    let df = reader.with_projection(Some(keep)).finish().map_err(bad)?;
+    Ok((df, skipped))
 }
 
 /// A column as `f64` values, or why it is not one.

@@ -227,6 +227,53 @@ fn missing_column(path: &Path, name: &str, names: &[String]) -> IoError {
     )
 }
 
+/// The files read so far, when [`protect_inputs`] is on (canonical paths).
+static INPUTS: std::sync::Mutex<Option<Vec<PathBuf>>> = std::sync::Mutex::new(None);
+
+/// From now on, every write of this module ([`OutputSet::commit`], [`write_atomic`]) refuses
+/// to replace a file that was read through it (an output path that names an input, e.g.
+/// `simulate --data rec.csv --out rec.csv`, would destroy the input). The command line turns
+/// this on; a library user who means to rewrite what it read leaves it off.
+pub fn protect_inputs() {
+    if let Ok(mut g) = INPUTS.lock() {
+        g.get_or_insert_with(Vec::new);
+    }
+}
+
+/// Takes `path` off the protected inputs (a file read only to decide whether to replace it,
+/// e.g. an earlier run's summary).
+pub fn release_input(path: &Path) {
+    if let (Ok(mut g), Ok(c)) = (INPUTS.lock(), std::fs::canonicalize(path)) {
+        if let Some(v) = g.as_mut() {
+            v.retain(|p| *p != c);
+        }
+    }
+}
+
+fn note_input(path: &Path) {
+    if let (Ok(mut g), Ok(c)) = (INPUTS.lock(), std::fs::canonicalize(path)) {
+        if let Some(v) = g.as_mut() {
+            if !v.contains(&c) {
+                v.push(c);
+            }
+        }
+    }
+}
+
+/// Errors when `target` is a protected input (see [`protect_inputs`]).
+fn check_not_input(target: &Path) -> Result<(), IoError> {
+    let Ok(c) = std::fs::canonicalize(target) else {
+        return Ok(()); // not there yet, so not an input
+    };
+    match INPUTS.lock() {
+        Ok(g) if g.as_ref().is_some_and(|v| v.contains(&c)) => Err(IoError::write(
+            target,
+            "is an input of this run; refusing to overwrite it (choose another output path)",
+        )),
+        _ => Ok(()),
+    }
+}
+
 /// Reads a whole file, naming the path when it is missing, a directory or unreadable (for
 /// callers that decode a format of their own, e.g. the batch summaries of `ident::batch`).
 pub fn read_bytes(path: &Path) -> Result<Vec<u8>, IoError> {
@@ -242,7 +289,10 @@ pub fn read_bytes(path: &Path) -> Result<Vec<u8>, IoError> {
         }
         Err(e) => return Err(open(format!("cannot open: {}", one_line(&e.to_string())))),
     }
-    std::fs::read(path).map_err(|e| open(format!("cannot read: {}", one_line(&e.to_string()))))
+    let bytes = std::fs::read(path)
+        .map_err(|e| open(format!("cannot read: {}", one_line(&e.to_string()))))?;
+    note_input(path);
+    Ok(bytes)
 }
 
 /// Reads a numeric table (CSV or Parquet by extension) and checks that every column in
@@ -304,7 +354,17 @@ pub fn read_table_with(
             df
         }
         Format::Parquet => {
-            let df = frame::read_parquet(bytes).map_err(|m| IoError::format(path, m))?;
+            let (df, skipped) = frame::read_parquet(bytes).map_err(|m| IoError::format(path, m))?;
+            if let Some((name, dtype)) = skipped
+                .iter()
+                .find(|(n, _)| required.contains(&n.as_str()) || recognised.contains(&n.as_str()))
+            {
+                return Err(IoError::column(
+                    path,
+                    name,
+                    format!("not numeric (type {dtype})"),
+                ));
+            }
             if df.height() == 0 {
                 return Err(IoError::format(path, "no data rows"));
             }
