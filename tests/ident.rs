@@ -814,6 +814,19 @@ fn cli_fit_bad_requests_exit_1_and_leave_no_output() {
     let o = fit(&veh, &[&typo], &out, &[]);
     assert_one_line_error(&o, "column 'pitch_acc', row 40: '0.0o3' is not a number");
     assert!(!out.exists());
+    // a response channel constant to rounding (0.001 in every row: its r.m.s. about the
+    // mean is ~1e-19, not 0) cannot be weighted; it used to "converge" at cost 1e39
+    let flat = dir.path().join("flat.csv");
+    let mut lines: Vec<String> = src.lines().map(str::to_string).collect();
+    for l in lines.iter_mut().skip(1) {
+        let mut cells: Vec<String> = l.split(',').map(str::to_string).collect();
+        cells[c] = "0.001".into();
+        *l = cells.join(",");
+    }
+    std::fs::write(&flat, lines.join("\n") + "\n").unwrap();
+    let o = fit(&veh, &[&flat], &out, &[]);
+    assert_one_line_error(&o, "channel pitch_acc is constant");
+    assert!(!out.exists());
 }
 
 // ---------------------------------------------------------------- batch

@@ -196,6 +196,17 @@ pub fn parse_manifest(text: &str, path: &Path) -> Result<Manifest, IdentError> {
             .out
             .clone()
             .unwrap_or_else(|| Path::new("batch").join(&j.name));
+        let out_resolved = resolve(&out);
+        if let Some(other) = jobs
+            .iter()
+            .find(|o: &&Job| same_folder(&o.out, &out_resolved))
+        {
+            return Err(IdentError::Invalid(format!(
+                "{key}: key `out` {} is job {}'s output folder too (each job needs its own)",
+                out.display(),
+                other.name
+            )));
+        }
         jobs.push(Job {
             index,
             name: j.name.clone(),
@@ -219,6 +230,18 @@ pub fn parse_manifest(text: &str, path: &Path) -> Result<Manifest, IdentError> {
         m.summary.as_deref().unwrap_or(Path::new("batch_summary")),
     ));
     Ok(Manifest { summary, jobs })
+}
+
+/// Whether two output folders are the same (lexically, `.` components and trailing
+/// separators ignored).
+fn same_folder(a: &Path, b: &Path) -> bool {
+    let norm = |p: &Path| -> Vec<std::ffi::OsString> {
+        p.components()
+            .filter(|c| !matches!(c, std::path::Component::CurDir))
+            .map(|c| c.as_os_str().to_os_string())
+            .collect()
+    };
+    norm(a) == norm(b)
 }
 
 /// A shard `I/N` of a job list.
@@ -661,6 +684,34 @@ mod tests {
             ("out/v1.2", "out/v1.2"),
         ] {
             assert_eq!(summary_prefix(Path::new(given)), Path::new(want));
+        }
+    }
+
+    /// Two jobs writing one folder would overwrite each other's fit (whichever finished last
+    /// won): an error naming both jobs, whether the folder is given or defaulted.
+    #[test]
+    fn jobs_sharing_an_output_folder_are_an_error() {
+        let path = Path::new("runs/jobs.toml");
+        let text = |out_a: &str, out_b: &str| {
+            format!(
+                "[defaults]\nvehicle = \"v.toml\"\n\
+                 [[job]]\nname = \"a\"\ndata = [\"a.csv\"]\n{out_a}\n\
+                 [[job]]\nname = \"b\"\ndata = [\"b.csv\"]\n{out_b}\n"
+            )
+        };
+        assert!(parse_manifest(&text("out = \"fits/x\"", ""), path).is_ok());
+        for (out_a, out_b) in [
+            ("out = \"fits/x\"", "out = \"fits/x\""),
+            ("out = \"fits/x\"", "out = \"./fits/x/\""),
+            ("", "out = \"batch/a\""),
+        ] {
+            let e = parse_manifest(&text(out_a, out_b), path)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("runs/jobs.toml") && e.contains("`b`") && e.contains("job a's"),
+                "{out_b}: {e}"
+            );
         }
     }
 

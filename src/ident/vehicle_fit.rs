@@ -66,7 +66,15 @@ impl Experiment {
             .map(|y| {
                 let n = y.len().max(1) as f64;
                 let m = y.iter().sum::<f64>() / n;
-                (y.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / n).sqrt()
+                let rms = (y.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / n).sqrt();
+                // A channel constant to rounding (e.g. 0.001 in every row, whose r.m.s. about
+                // the mean is ~1e-19) is constant: 0, which the fit rejects by name.
+                let size = y.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+                if rms <= 1e-12 * size {
+                    0.0
+                } else {
+                    rms
+                }
             })
             .collect()
     }
