@@ -43,6 +43,7 @@ use std::collections::BTreeSet;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use super::noise::{central_step, multiples, noise_level, NOISE_POINTS, NOISE_SPACING};
 use super::problem::{describe, Bounds};
 use super::{Progress, SensitivityError};
 
@@ -972,25 +973,15 @@ fn full_box_multipliers(st: &State, lin: &Linear) -> Option<(Vec<f64>, f64)> {
     Some((s.lambda, kkt))
 }
 
-/// Points per spacing of the noise estimate (2 × this model evaluations).
-const NOISE_POINTS: usize = 15;
-
-/// Spacing of the noise estimate's points (unit-box scale).
-const NOISE_SPACING: f64 = 1e-5;
-
 /// The finite-difference step and the KKT floor for a model with relative noise `noise`.
 ///
-/// Central differences of a function with noise ε have error ≈ ε/h + h²M/6; with the
-/// third derivative M of the normalised problem taken as 1 on the unit box, the step
-/// (3ε)^⅓ balances the two (for a smooth model ε is rounding, ~1e-14, and the step the
-/// classic ~3e-5). The step is never below `settings.fd_step` nor above 0.05. The floor is 3ε/h: the noise part of the gradient
-/// error (ε/h for noise of standard deviation ε) at three standard deviations, the KKT
-/// residual below which the noise makes further progress meaningless (for a smooth model
-/// it is far below any tolerance).
+/// The step is [`central_step`] on the unit box (the third derivative of the normalised
+/// problem taken as 1), never below `settings.fd_step` nor above 0.05. The floor is 3ε/h:
+/// the noise part of the gradient error (ε/h for noise of standard deviation ε) at three
+/// standard deviations, the KKT residual below which the noise makes further progress
+/// meaningless (for a smooth model it is far below any tolerance).
 fn noise_floor(noise: f64, settings: &SqpSettings) -> (f64, f64) {
-    let h = (3.0 * noise)
-        .cbrt()
-        .clamp(settings.fd_step, 0.05_f64.max(settings.fd_step));
+    let h = central_step(noise, settings.fd_step, 0.05);
     (h, 3.0 * noise / h)
 }
 
@@ -999,12 +990,9 @@ impl<M: DesignModel + ?Sized> Scaled<'_, M> {
     /// (2011, "Estimating computational noise"): the objective and every constraint at
     /// [`NOISE_POINTS`] equally spaced points along a diagonal from `x` (into the box), and
     /// from their k-th differences Δᵏ the level σ_k = (γ_k · mean (Δᵏ)²)^½ with
-    /// γ_k = (k!)²/(2k)!, averaged over k = 4…6 ([`difference_noise`]). This is done at two
-    /// spacings, δ and 4δ: noise gives about the same level at both, while the smooth part
-    /// of a strongly curved response grows like the spacing to the k-th power. A response
-    /// counts as noisy when the two levels agree within a factor [`NOISE_RATIO`] (its noise
-    /// is then the level at 4δ, which sees more of sparse jumps), else as smooth (no
-    /// noise). The largest over the responses; f is J/J(p0) and g relative to the limit,
+    /// γ_k = (k!)²/(2k)!, averaged over k = 4…6, at two spacings δ and 4δ
+    /// ([`noise_level`]: a response is noisy when the two levels agree). The largest over
+    /// the responses; f is J/J(p0) and g relative to the limit,
     /// so the estimate is relative.
     fn noise(&self, x: &Point) -> Result<f64, SensitivityError> {
         let reach = 4.0 * NOISE_SPACING * NOISE_POINTS as f64;
@@ -1021,10 +1009,7 @@ impl<M: DesignModel + ?Sized> Scaled<'_, M> {
                     }
                 })
                 .collect();
-        let steps: Vec<f64> = (1..=NOISE_POINTS)
-            .flat_map(|k| [k as f64, 4.0 * k as f64])
-            .collect();
-        let rest: Vec<Point> = steps
+        let rest: Vec<Point> = multiples()
             .par_iter()
             .map(|&k| {
                 let z: Vec<f64> =
@@ -1035,50 +1020,13 @@ impl<M: DesignModel + ?Sized> Scaled<'_, M> {
                 self.eval(&z)
             })
             .collect::<Result<_, _>>()?;
-        let fine: Vec<&Point> = std::iter::once(x).chain(rest.iter().step_by(2)).collect();
-        let coarse: Vec<&Point> = std::iter::once(x)
-            .chain(rest.iter().skip(1).step_by(2))
-            .collect();
         let value = |p: &Point, c: usize| if c == 0 { p.f } else { p.g[c - 1] };
         let mut worst = 0.0_f64;
         for c in 0..=x.g.len() {
-            let a: Vec<f64> = fine.iter().map(|p| value(p, c)).collect();
-            let b: Vec<f64> = coarse.iter().map(|p| value(p, c)).collect();
-            let (na, nb) = (difference_noise(&a), difference_noise(&b));
-            if nb <= NOISE_RATIO * na {
-                worst = worst.max(nb);
-            }
+            let r: Vec<f64> = rest.iter().map(|p| value(p, c)).collect();
+            worst = worst.max(noise_level(value(x, c), &r));
         }
         Ok(worst)
-    }
-}
-
-/// Largest ratio of the noise levels at spacings 4δ and δ for a response to count as noisy
-/// (smooth: ≥ 4⁴ = 256).
-const NOISE_RATIO: f64 = 16.0;
-
-/// The noise level of an equally spaced sequence (see [`Scaled::noise`]).
-fn difference_noise(seq: &[f64]) -> f64 {
-    let mut diff = seq.to_vec();
-    let (mut sum, mut count) = (0.0, 0);
-    let mut gamma = 1.0_f64;
-    for k in 1..=6_usize {
-        diff = diff.windows(2).map(|w| w[1] - w[0]).collect();
-        // γ_k = (k!)²/(2k)! = γ_{k−1} · k² / ((2k − 1)·2k).
-        gamma *= (k * k) as f64 / ((2 * k - 1) * 2 * k) as f64;
-        if diff.is_empty() {
-            break;
-        }
-        if k >= 4 {
-            let ms = diff.iter().map(|d| d * d).sum::<f64>() / diff.len() as f64;
-            sum += (gamma * ms).sqrt();
-            count += 1;
-        }
-    }
-    if count > 0 {
-        sum / count as f64
-    } else {
-        0.0
     }
 }
 
@@ -1506,29 +1454,6 @@ mod tests {
             &NoProgress
         )
         .is_err());
-    }
-
-    /// The noise estimate: a smooth sequence gives (nearly) nothing; a trend plus Gaussian
-    /// noise of standard deviation σ gives σ within the factor of ~3 Moré & Wild report for
-    /// difference-table estimates from a handful of points.
-    #[test]
-    fn difference_table_estimates_the_noise_level() {
-        use rand::SeedableRng;
-        use rand_distr::{Distribution, Normal};
-        let smooth: Vec<f64> = (0..8).map(|k| (0.3 + 1e-4 * k as f64).exp()).collect();
-        assert!(
-            difference_noise(&smooth) < 1e-14,
-            "{}",
-            difference_noise(&smooth)
-        );
-        let sigma = 1e-5;
-        let normal = Normal::new(0.0, sigma).unwrap();
-        for seed in 0..5 {
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-            let noisy: Vec<f64> = smooth.iter().map(|v| v + normal.sample(&mut rng)).collect();
-            let est = difference_noise(&noisy);
-            assert!(est > sigma / 3.0 && est < 3.0 * sigma, "seed {seed}: {est}");
-        }
     }
 
     /// The quadratic with deterministic pseudo-random noise (relative 1e-5) on J and on

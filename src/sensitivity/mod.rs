@@ -16,6 +16,7 @@ use thiserror::Error;
 pub mod design;
 pub mod local;
 pub mod morris;
+mod noise;
 pub mod problem;
 pub mod sobol;
 pub mod study;
