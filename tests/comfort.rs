@@ -152,6 +152,14 @@ fn comfort_errors_are_one_line_with_status_1() {
         &roadsim(&["comfort", "--data", d, "--column", "nope"]),
         "nope",
     );
+    // The time column is there but is no signal (the error used to say it was missing).
+    for cmd in [
+        &["comfort", "--data", d, "--column", "t"][..],
+        &["psd", "--data", d, "--column", "t", "--segment", "16"],
+        &["integrate", "--data", d, "--column", "t", "--out", d],
+    ] {
+        assert_one_line_error(&roadsim(cmd), "--column t is the time column");
+    }
     assert_one_line_error(
         &roadsim(&["comfort", "--data", d, "--column", "a", "--weighting", "wz"]),
         "wz",

@@ -342,6 +342,18 @@ fn cli_commands_run_and_reject_bad_input() {
             "bode",
             "--filter",
             "double-integrator",
+            "--points",
+            "100000000",
+            "--out",
+            &out("b.csv"),
+        ]),
+        "2 to 1000000 frequency points",
+    );
+    assert_one_line_error(
+        &roadsim(&[
+            "bode",
+            "--filter",
+            "double-integrator",
             "--fmin",
             "10",
             "--fmax",
@@ -523,6 +535,33 @@ fn cli_commands_run_and_reject_bad_input() {
         ]),
         "row 2",
     );
+    // Frequencies that repeat, fall or are negative: not a PSD grid (they used to be sorted
+    // and de-duplicated silently).
+    let grid = |f: &[f64]| {
+        let mut t = String::from("f,psd\n");
+        for fi in f {
+            t.push_str(&format!("{fi},1\n"));
+        }
+        write(dir, "bad_psd.csv", &t)
+    };
+    let rising: Vec<f64> = (0..20).map(f64::from).collect();
+    for (edit, needle) in [
+        ((5, 4.0), "column f, row 6: frequencies must increase"),
+        ((9, 2.0), "column f, row 10: frequencies must increase"),
+        ((0, -1.0), "column f, row 1: frequency is negative"),
+    ] {
+        let mut f = rising.clone();
+        f[edit.0] = edit.1;
+        let p = grid(&f);
+        let o = roadsim(&[
+            "shape",
+            "--psd",
+            p.to_str().unwrap(),
+            "--out",
+            &out("f2.json"),
+        ]);
+        assert_one_line_error(&o, needle);
+    }
     let no_psd = write(dir, "nopsd.csv", "f,x\n1,2\n2,3\n");
     assert_one_line_error(
         &roadsim(&[

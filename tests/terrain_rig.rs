@@ -265,6 +265,16 @@ fn cli_terrain_error_paths() {
             "at most 20 000 000",
         ),
         (
+            "a step that would never finish".into(),
+            vec![
+                "--profile".into(),
+                good.display().to_string(),
+                "--max-step".into(),
+                "1e-12".into(),
+            ],
+            "max_step",
+        ),
+        (
             "NaN in z".into(),
             vec![
                 "--profile".into(),

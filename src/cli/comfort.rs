@@ -30,14 +30,8 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     } else {
         Some(args.weighting.parse::<Weighting>()?)
     };
-    let ts = roadsim::io::read_timeseries(&args.data, &[args.column.as_str()])?;
-    let a = ts.column(&args.column).ok_or_else(|| {
-        roadsim::Error::Invalid(format!(
-            "{}: missing column `{}`",
-            args.data.display(),
-            args.column
-        ))
-    })?;
+    let ts = super::read_signal(&args.data, &args.column)?;
+    let a = super::signal_column(&ts, &args.data, &args.column)?;
     let context = |e: comfort::ComfortError| {
         roadsim::Error::Invalid(format!(
             "{}: column `{}`: {e}",

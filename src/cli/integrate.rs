@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use roadsim::io::{read_timeseries, OutputSet};
+use roadsim::io::OutputSet;
 use roadsim::signal::double_integration::DoubleIntegrator;
 
 use super::bode::output_beside;
@@ -31,14 +31,8 @@ pub struct Args {
 /// Runs `roadsim integrate`.
 pub fn run(args: Args) -> roadsim::Result<()> {
     let g = DoubleIntegrator::new(args.k, args.a)?;
-    let ts = read_timeseries(&args.data, &[args.column.as_str()])?;
-    let accel = ts.column(&args.column).ok_or_else(|| {
-        roadsim::Error::Invalid(format!(
-            "{}: missing column {}",
-            args.data.display(),
-            args.column
-        ))
-    })?;
+    let ts = super::read_signal(&args.data, &args.column)?;
+    let accel = super::signal_column(&ts, &args.data, &args.column)?;
     let disp = g.integrate(accel, ts.dt)?;
     let svg = roadsim::report::signal::figure2(&ts.t, accel, &disp)?;
     let (dir, table, svg_name) = output_beside(&args.out)?;

@@ -95,6 +95,29 @@ pub fn main() -> ExitCode {
     }
 }
 
+/// Reads the time series `path` for its signal column `column` (`--column` of `comfort`,
+/// `psd` and `integrate`), which may not be the time column.
+fn read_signal(path: &std::path::Path, column: &str) -> roadsim::Result<roadsim::io::TimeSeries> {
+    if column == "t" {
+        return Err(roadsim::Error::Invalid(format!(
+            "{}: --column t is the time column; name a signal column",
+            path.display()
+        )));
+    }
+    Ok(roadsim::io::read_timeseries(path, &[column])?)
+}
+
+/// The column `column` of `ts`, read from `path`.
+fn signal_column<'a>(
+    ts: &'a roadsim::io::TimeSeries,
+    path: &std::path::Path,
+    column: &str,
+) -> roadsim::Result<&'a [f64]> {
+    ts.column(column).ok_or_else(|| {
+        roadsim::Error::Invalid(format!("{}: missing column {column}", path.display()))
+    })
+}
+
 fn one_line(s: &str) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
 }

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use roadsim::io::{encode_table, read_timeseries, OutputSet};
+use roadsim::io::{encode_table, OutputSet};
 use roadsim::signal::welch::Welch;
 
 use super::bode::output_beside;
@@ -27,14 +27,8 @@ pub struct Args {
 
 /// Runs `roadsim psd`.
 pub fn run(args: Args) -> roadsim::Result<()> {
-    let ts = read_timeseries(&args.data, &[args.column.as_str()])?;
-    let x = ts.column(&args.column).ok_or_else(|| {
-        roadsim::Error::Invalid(format!(
-            "{}: missing column {}",
-            args.data.display(),
-            args.column
-        ))
-    })?;
+    let ts = super::read_signal(&args.data, &args.column)?;
+    let x = super::signal_column(&ts, &args.data, &args.column)?;
     let mut welch = Welch::new(args.segment)?;
     if x.len() < args.segment {
         return Err(roadsim::Error::Invalid(format!(

@@ -43,7 +43,7 @@ pub struct Args {
     /// Sobol base sample size N (N (d + 2) model runs; a power of two).
     #[arg(long, default_value_t = 256, value_name = "N")]
     sobol_samples: usize,
-    /// Bootstrap resamples for the Sobol intervals.
+    /// Bootstrap resamples for the Sobol intervals (10 to 100000).
     #[arg(long, default_value_t = 500, value_name = "B")]
     bootstrap: usize,
     /// Morris trajectories (r (d + 1) model runs).

@@ -26,8 +26,7 @@ use super::{Progress, SensitivityError};
 pub struct SobolSettings {
     /// Base sample size N (a power of two keeps the Sobol balance); 2 ≤ N < 65 536.
     pub samples: usize,
-    /// Bootstrap resamples for the intervals (0: no intervals, they collapse to the
-    /// estimate).
+    /// Bootstrap resamples for the intervals, 10 to 100 000.
     pub bootstrap: usize,
     /// Scrambling and bootstrap seed.
     pub seed: u64,
@@ -60,11 +59,12 @@ impl SobolSettings {
                 expected: "1 to 128",
             });
         }
-        if self.bootstrap > 100_000 {
+        // Fewer than 10 resamples give no interval worth the name (0 gave [S, S]).
+        if !(10..=100_000).contains(&self.bootstrap) {
             return Err(SensitivityError::SampleCount {
                 option: "bootstrap resamples",
                 value: self.bootstrap,
-                expected: "0 to 100000",
+                expected: "10 to 100000",
             });
         }
         Ok(())
@@ -254,6 +254,28 @@ pub fn indices_from_evaluations(
 mod tests {
     use super::*;
     use crate::sensitivity::problem::{ishigami_indices, Ishigami};
+
+    /// Resample counts that give no interval (0 gave the zero-width [S, S]) and absurd ones
+    /// are errors naming the option.
+    #[test]
+    fn bootstrap_counts_outside_10_to_100000_are_errors() {
+        let ok = SobolSettings::default();
+        assert!(ok.validate(3).is_ok());
+        for b in [0, 9, 100_001] {
+            let s = SobolSettings { bootstrap: b, ..ok };
+            let e = s.validate(3).unwrap_err().to_string();
+            assert!(
+                e.contains("bootstrap resamples") && e.contains("10 to 100000"),
+                "{e}"
+            );
+        }
+        assert!(SobolSettings {
+            bootstrap: 10,
+            ..ok
+        }
+        .validate(3)
+        .is_ok());
+    }
     use crate::sensitivity::NoProgress;
 
     /// Ishigami (a = 7, b = 0.1) against the analytic indices S = (0.3139, 0.4424, 0),

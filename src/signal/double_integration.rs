@@ -54,9 +54,9 @@ pub fn log_grid(fmin: f64, fmax: f64, points: usize) -> Result<Vec<f64>, SignalE
             "frequency range must satisfy 0 < fmin < fmax, got fmin {fmin}, fmax {fmax}"
         )));
     }
-    if points < 2 {
+    if !(2..=1_000_000).contains(&points) {
         return Err(SignalError::Invalid(format!(
-            "need at least 2 frequency points, got {points}"
+            "need 2 to 1000000 frequency points, got {points}"
         )));
     }
     let (l0, l1) = (fmin.log10(), fmax.log10());

@@ -58,6 +58,21 @@ pub fn desired_response(f: &[f64], s_aa: &[f64]) -> Result<DesiredResponse, Sign
                 i + 1
             )));
         }
+        // A PSD's frequencies are a grid from 0 up: a negative, repeated or decreasing f is a
+        // wrong column (or a file that is not a PSD).
+        if fi < 0.0 {
+            return Err(SignalError::Invalid(format!(
+                "column f, row {}: frequency is negative ({fi} Hz)",
+                i + 1
+            )));
+        }
+        if i > 0 && fi <= f[i - 1] {
+            return Err(SignalError::Invalid(format!(
+                "column f, row {}: frequencies must increase ({fi} Hz after {} Hz)",
+                i + 1,
+                f[i - 1]
+            )));
+        }
         if si < 0.0 {
             return Err(SignalError::Invalid(format!(
                 "row {}: PSD is negative ({si})",

@@ -64,6 +64,9 @@ use super::file::VehicleFile;
 use super::tire::{static_ground_loads, Tire, GRAVITY};
 use crate::io::Table;
 
+/// Most RK4 sub-steps per output sample ([`TerrainSettings::max_step`]).
+const MAX_SUBSTEPS: f64 = 1e4;
+
 /// Errors of the terrain path and road generator (part of the `vehicle` layer).
 #[derive(Debug, Error)]
 pub enum TerrainError {
@@ -369,6 +372,18 @@ impl TerrainSettings {
             return Err(TerrainError::Setting {
                 name: "max_step",
                 msg: format!("must be positive, got {} s", self.max_step),
+            });
+        }
+        // A bound on the work per sample: 1e-12 s at 500 Hz ran for ever.
+        let sub = 1.0 / (self.rate * self.max_step);
+        if sub > MAX_SUBSTEPS {
+            return Err(TerrainError::Setting {
+                name: "max_step",
+                msg: format!(
+                    "{} s gives {sub:.3e} integration steps per sample at {} Hz, more than \
+                     the {MAX_SUBSTEPS:e} supported",
+                    self.max_step, self.rate
+                ),
             });
         }
         if let Some(d) = self.duration {
