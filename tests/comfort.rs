@@ -294,6 +294,20 @@ fn sensitivity_errors_leave_nothing_behind() {
     assert_one_line_error(&base(&["--params", "corner.xx.spring"]), "corner.xx.spring");
     assert_one_line_error(&base(&["--limit=-1"]), "--limit");
     assert!(!out.exists());
+    // An excitation that does not move the rig: J = 0, no elasticity exists.
+    let still = dir.path().join("still.csv");
+    write_csv(
+        &still,
+        200.0,
+        &["u_fl", "u_fr", "u_rl", "u_rr"].map(|c| (c, vec![0.0; 400])),
+    );
+    let o = sensitivity(
+        &["--excitation", still.to_str().unwrap()],
+        &out,
+        &["--no-sobol", "--no-morris"],
+    );
+    assert_one_line_error(&o, "still.csv: every spindle input");
+    assert!(!out.exists());
     // An excitation without a corner's column names the file and the column.
     let bad = dir.path().join("bad.csv");
     write_csv(

@@ -827,6 +827,23 @@ fn cli_fit_bad_requests_exit_1_and_leave_no_output() {
     let o = fit(&veh, &[&flat], &out, &[]);
     assert_one_line_error(&o, "channel pitch_acc is constant");
     assert!(!out.exists());
+    // a record in which the rig never moved (it used to blame a free parameter)
+    let still = dir.path().join("still.csv");
+    let names: Vec<&str> = src.lines().next().unwrap().split(',').collect();
+    let mut lines: Vec<String> = src.lines().map(str::to_string).collect();
+    for l in lines.iter_mut().skip(1) {
+        let mut cells: Vec<String> = l.split(',').map(str::to_string).collect();
+        for (cell, name) in cells.iter_mut().zip(&names) {
+            if name.starts_with("u_") {
+                *cell = "0".into();
+            }
+        }
+        *l = cells.join(",");
+    }
+    std::fs::write(&still, lines.join("\n") + "\n").unwrap();
+    let o = fit(&veh, &[&still], &out, &[]);
+    assert_one_line_error(&o, "still.csv: every spindle input");
+    assert!(!out.exists());
 }
 
 // ---------------------------------------------------------------- batch

@@ -319,6 +319,59 @@ fn cli_terrain_error_paths() {
         assert_eq!(err.trim().lines().count(), 1, "{what}: {err}");
         assert!(!out.exists(), "{what}: partial output");
     }
+    // Dampers so stiff that the fixed step cannot follow the wheel hop: the blow-up is an
+    // error naming the corner and a step that works (it used to surface as a NaN point in
+    // the report), and that step does work.
+    let text = std::fs::read_to_string(&m151).unwrap();
+    let stiff: String = text
+        .split("[fit]")
+        .next()
+        .unwrap()
+        .lines()
+        .map(|l| {
+            if l.starts_with("damper =") {
+                "damper = 1000000.0".to_string()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let stiff = write(dir.path(), "stiff.toml", &stiff);
+    let bump = fixture_path("belgian_block.csv");
+    let out = dir.path().join("stiff.csv");
+    let run = |max_step: &str| {
+        roadsim(&[
+            "terrain",
+            "--vehicle",
+            stiff.to_str().unwrap(),
+            "--profile",
+            bump.to_str().unwrap(),
+            "--speed",
+            "10",
+            "--rate",
+            "500",
+            "--max-step",
+            max_step,
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    let (code, _, err) = run("2.5e-4");
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("diverged") && err.contains("corner fl"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(!out.exists());
+    let hint = err
+        .split("below ")
+        .nth(1)
+        .unwrap()
+        .trim_end_matches([' ', 's', '\n']);
+    let (code, _, err) = run(hint);
+    assert_eq!(code, 0, "max_step {hint}: {err}");
     // A missing vehicle file is named.
     let (code, _, err) = roadsim(&[
         "terrain",
@@ -462,6 +515,17 @@ fn cli_rig_runs_and_rejects_bad_targets() {
     let (code, _, err) = rig(&bad, &out2, &[]);
     assert_eq!(code, 1);
     assert!(err.contains("a_rr") && err.contains("bad.csv"), "{err}");
+    assert!(!out2.exists());
+    // A corner whose target never moves names the file and the column.
+    let mut text = String::from("t,a_fl,a_fr,a_rl,a_rr\n");
+    for k in 0..100 {
+        let s = (k as f64).sin();
+        text.push_str(&format!("{},{s},{s},0,{s}\n", k as f64 / 500.0));
+    }
+    let still = write(dir.path(), "still.csv", &text);
+    let (code, _, err) = rig(&still, &out2, &[]);
+    assert_eq!(code, 1);
+    assert!(err.contains("still.csv: column a_rl is zero"), "{err}");
     assert!(!out2.exists());
     // A bad tolerance.
     let (code, _, err) = rig(

@@ -75,6 +75,17 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         .iter()
         .map(|n| ts.column(n).map(<[f64]>::to_vec).unwrap_or_default())
         .collect();
+    if let Some((name, _)) = required
+        .iter()
+        .zip(&target)
+        .find(|(_, c)| c.iter().all(|&v| v == 0.0))
+    {
+        return Err(roadsim::Error::Invalid(format!(
+            "{}: column {name} is zero throughout: a target to iterate towards needs motion at \
+             every corner",
+            args.target.display()
+        )));
+    }
     let mut study = rig_study_with(
         &vehicle,
         ts.rate(),

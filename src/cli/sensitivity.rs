@@ -203,6 +203,14 @@ pub(crate) fn read_excitation(path: &Path, vehicle: &Vehicle) -> roadsim::Result
         })?;
         u.push(col.to_vec());
     }
+    if u.iter().flatten().all(|&v| v == 0.0) {
+        return Err(roadsim::Error::Invalid(format!(
+            "{}: every spindle input ({}) is zero: nothing excites the vehicle, so the comfort \
+             index is 0",
+            path.display(),
+            cols.join(", ")
+        )));
+    }
     Ok(Excitation { dt: ts.dt, u })
 }
 

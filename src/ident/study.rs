@@ -187,6 +187,13 @@ pub fn experiment_from_series(
         })?;
         u.push(c.to_vec());
     }
+    if u.iter().flatten().all(|&v| v == 0.0) {
+        return Err(IdentError::Invalid(format!(
+            "{label}: every spindle input ({}) is zero: the rig did not move, so the record \
+             identifies nothing",
+            vehicle.input_columns().join(", ")
+        )));
+    }
     let mut channels = Vec::new();
     let mut measured = Vec::new();
     for ch in Channel::all(vehicle) {

@@ -118,6 +118,24 @@ pub enum TerrainError {
         /// Number of samples.
         samples: f64,
     },
+    /// The fixed-step integration blew up (a mode too fast for the step).
+    #[error(
+        "the traverse diverged at t = {t} s: corner {corner}'s wheel hop (|λ| ≈ {rate:.3e} 1/s) \
+         is too fast for the integration step {max_step} s; use a max_step (--max-step) \
+         below {stable:.3e} s"
+    )]
+    Diverged {
+        /// Time of the first non-finite state, s.
+        t: f64,
+        /// The corner with the fastest unsprung mode.
+        corner: String,
+        /// Its rate estimate, 1/s.
+        rate: f64,
+        /// The step used, s.
+        max_step: f64,
+        /// A step with |λ h| = 2 for that rate, s.
+        stable: f64,
+    },
     /// The traverse gives too few samples for a time series.
     #[error("the traverse lasts {duration} s, {samples} samples at the requested rate (need at least 16)")]
     TooShort {
@@ -522,6 +540,36 @@ impl TerrainModel {
         self.corners.iter().map(|c| c.behind).collect()
     }
 
+    /// The error of a traverse that blew up at `t`: names the corner with the fastest
+    /// unsprung mode, its rate estimated as `c/m_u + √(k/m_u)` with the suspension and tire
+    /// (and bump stop) rates in parallel, and a step with |λ h| = 2 for it (RK4's real
+    /// stability limit is 2.78; the margin covers the coupling to the body).
+    fn diverged(&self, t: f64, max_step: f64) -> TerrainError {
+        let (corner, rate) = self
+            .corners
+            .iter()
+            .zip(&self.names)
+            .map(|(c, name)| {
+                let k = c.k + c.bump_rate + c.tire.stiffness;
+                let damping = c.c_bump.max(c.c_rebound) + c.tire.damping;
+                (name, damping * c.inv_mu + (k * c.inv_mu).sqrt())
+            })
+            .fold((String::new(), 0.0_f64), |best, (n, r)| {
+                if r > best.1 {
+                    (n.clone(), r)
+                } else {
+                    best
+                }
+            });
+        TerrainError::Diverged {
+            t,
+            corner,
+            rate,
+            max_step,
+            stable: 2.0 / rate.max(f64::MIN_POSITIVE),
+        }
+    }
+
     /// State derivative. State layout: `[bounce, pitch, roll, z_u (n), their rates]`.
     #[allow(clippy::too_many_arguments)]
     #[inline]
@@ -638,6 +686,9 @@ impl TerrainModel {
             }
             if k + 1 == len {
                 break;
+            }
+            if !y.iter().all(|v| v.is_finite()) {
+                return Err(self.diverged(tk, settings.max_step));
             }
             for j in 0..sub {
                 let t = tk + j as f64 * hs;
