@@ -527,6 +527,15 @@ fn cli_rig_runs_and_rejects_bad_targets() {
     assert_eq!(code, 1);
     assert!(err.contains("still.csv: column a_rl is zero"), "{err}");
     assert!(!out2.exists());
+    // A correction band reaching past the Nyquist frequency of the 500 Hz target.
+    let (code, _, err) = rig(
+        &fixture_path("rig_target.csv"),
+        &out2,
+        &["--band", "0.5,1e6"],
+    );
+    assert_eq!(code, 1);
+    assert!(err.contains("band") && err.contains("Nyquist"), "{err}");
+    assert!(!out2.exists());
     // A bad tolerance.
     let (code, _, err) = rig(
         &fixture_path("rig_target.csv"),

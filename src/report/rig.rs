@@ -251,7 +251,7 @@ pub fn rig_study_with(
     settings: &IterationSettings,
     band_limit_target: bool,
 ) -> crate::Result<RigStudy> {
-    settings.validate()?;
+    settings.validate_at(rate)?;
     let band = settings.band_at(rate);
     let limited: Vec<Vec<f64>> = target
         .iter()

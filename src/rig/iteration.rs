@@ -111,6 +111,24 @@ impl IterationSettings {
         Ok(())
     }
 
+    /// Checks the correction band against the sample rate `rate` (Hz): its top must lie
+    /// below the Nyquist frequency, where the record holds nothing to correct.
+    pub fn validate_at(&self, rate: f64) -> Result<(), RigError> {
+        self.validate()?;
+        let (_, hi) = self.band_at(rate);
+        if hi >= 0.5 * rate {
+            return Err(RigError::Setting {
+                name: "band",
+                msg: format!(
+                    "the top {hi} Hz is not below the Nyquist frequency {} Hz of the {rate} Hz \
+                     target",
+                    0.5 * rate
+                ),
+            });
+        }
+        Ok(())
+    }
+
     /// The correction band at `rate` Hz.
     pub fn band_at(&self, rate: f64) -> (f64, f64) {
         self.band.unwrap_or((0.5, (0.4 * rate).min(50.0)))
@@ -303,8 +321,8 @@ pub struct DriveIteration {
 
 /// Identifies the rig's FRF from a random drive (see the module documentation).
 pub fn identify(plant: &RigPlant, settings: &IterationSettings) -> Result<Frf, RigError> {
-    settings.validate()?;
     let rate = plant.rate();
+    settings.validate_at(rate)?;
     let seg = settings.segment_at(rate);
     let len = seg * (settings.frf_averages + 1) / 2;
     let band = settings.band_at(rate);
