@@ -1228,3 +1228,324 @@ fn cli_simulate_errors_are_one_line_and_leave_nothing() {
         "u_rr",
     );
 }
+
+// ---------------------------------------------------------------------------------------
+// Ties: one kind, one start value, overlapping bounds; a tie group moves together.
+
+/// The M151 fixture with extra `[fit.bounds]` lines and a `[fit.tie]` table.
+fn m151_tied(bounds: &str, ties: &str) -> String {
+    format!("{}{bounds}[fit.tie]\n{ties}", m151_text())
+}
+
+#[test]
+fn error_tie_between_parameters_of_different_kinds() {
+    expect(
+        &m151_tied("", "\"body.cg_x\" = \"corner.fl.damper\"\n"),
+        &[
+            "key `fit.tie.\"body.cg_x\"`",
+            "cannot tie body.cg_x (a length, m) to corner.fl.damper (a damping rate, N s/m)",
+        ],
+    );
+    expect(
+        &m151_tied("", "\"body.mass\" = \"corner.fl.damper\"\n"),
+        &["key `fit.tie.\"body.mass\"`", "a mass, kg", "one kind"],
+    );
+    expect(
+        &m151_tied("", "\"corner.rr.damper\" = \"body.mass\"\n"),
+        &["key `fit.tie.\"corner.rr.damper\"`", "one kind"],
+    );
+    // Same kind, different fields: allowed (equal start values).
+    let text = m151_tied(
+        "",
+        "\"body.ixx\" = \"body.iyy\"\n\"corner.fl.tire_damping\" = \"corner.rl.tire_damping\"\n",
+    )
+    .replace("ixx = 420.0", "ixx = 1650.0");
+    Vehicle::from_toml(&text, Path::new("v.toml")).unwrap();
+}
+
+/// Tied parameters that start unequal: the file loads (e.g. an optimized_vehicle.toml), but
+/// the fit, which enforces the ties, refuses it naming the file and the tie.
+#[test]
+fn error_tied_parameters_start_unequal() {
+    let text = m151_tied("", "\"corner.rr.damper\" = \"corner.fl.damper\"\n");
+    let v = Vehicle::from_toml(&text, Path::new("bad/v.toml")).unwrap();
+    for list in [None, Some(vec!["body.iyy".to_string()])] {
+        let e = FreeSet::resolve(&v, list.as_deref())
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "bad/v.toml: key `fit.tie.\"corner.rr.damper\"`: corner.rr.damper = 2600 but \
+             corner.fl.damper, which it is tied to, = 2400: tied parameters must start equal"
+        );
+    }
+    // Rounding is not a disagreement.
+    let text = m151_tied("", "\"corner.fr.damper\" = \"corner.fl.damper\"\n").replacen(
+        "damper = 2400.0",
+        "damper = 2400.0000000001",
+        1,
+    );
+    let v = Vehicle::from_toml(&text, Path::new("v.toml")).unwrap();
+    FreeSet::resolve(&v, None).unwrap();
+}
+
+#[test]
+fn error_self_tie() {
+    expect(
+        &m151_tied("", "\"corner.fl.damper\" = \"corner.fl.damper\"\n"),
+        &["key `fit.tie.\"corner.fl.damper\"`", "itself"],
+    );
+}
+
+/// Bounds of tied members that do not overlap (possible only within rounding of the common
+/// start value, which each member's own bounds must hold).
+#[test]
+fn error_tied_bounds_do_not_overlap() {
+    let text = m151_tied(
+        "\"corner.fl.spring\" = [5000.0, 30000.0]\n\"corner.fr.spring\" = [30000.0000001, 31000.0]\n",
+        "\"corner.fr.spring\" = \"corner.fl.spring\"\n",
+    )
+    .replacen(
+        "spring = 30000.0\ndamper = 2400.0\nunsprung_mass = 55.0\ntire_stiffness = 200000.0\ntire_damping = 100.0\n\n[[corner]]\nname = \"rl\"",
+        "spring = 30000.0000001\ndamper = 2400.0\nunsprung_mass = 55.0\ntire_stiffness = 200000.0\ntire_damping = 100.0\n\n[[corner]]\nname = \"rl\"",
+        1,
+    );
+    expect(
+        &text,
+        &[
+            "key `fit.tie.\"corner.fr.spring\"`",
+            "corner.fl.spring [5000, 30000] (fit.bounds.\"corner.fl.spring\")",
+            "corner.fr.spring [30000.0000001, 31000] (fit.bounds.\"corner.fr.spring\")",
+            "do not overlap",
+        ],
+    );
+}
+
+/// A tie group is free when any member is (so a free follower frees its root, which it
+/// used to leave fixed), moves as one, and is bounded by the intersection of its members'
+/// bounds; chains resolve to the root.
+#[test]
+fn tie_group_moves_together_within_every_members_bounds() {
+    let text = m151_tied(
+        "\"corner.fr.spring\" = [29000.0, 31000.0]\n",
+        "\"corner.fr.spring\" = \"corner.fl.spring\"\n\
+         \"corner.fr.damper\" = \"corner.fl.damper\"\n\
+         \"corner.rl.damper\" = \"corner.fr.damper\"\n",
+    )
+    .replacen("damper = 2600.0", "damper = 2400.0", 1);
+    let v = Vehicle::from_toml(&text, Path::new("v.toml")).unwrap();
+    let id = |n: &str| v.param(n).unwrap();
+    // Only the follower listed: the group is free, represented by its root.
+    for list in [["corner.fr.spring"], ["corner.fl.spring"]] {
+        let list: Vec<String> = list.iter().map(|s| s.to_string()).collect();
+        let free = FreeSet::resolve(&v, Some(&list)).unwrap();
+        assert_eq!(free.names(), ["corner.fl.spring"]);
+        let p = &free.params[0];
+        assert_eq!(p.followers, [id("corner.fr.spring")]);
+        assert_eq!((p.bounds.lo, p.bounds.hi), (29000.0, 31000.0));
+        let mut w = v.clone();
+        free.apply(&mut w, &[31000.0]).unwrap();
+        assert_eq!(w.get(id("corner.fl.spring")), 31000.0);
+        assert_eq!(w.get(id("corner.fr.spring")), 31000.0);
+    }
+    // A chain rl -> fr -> fl: any member frees the root and both followers follow.
+    for member in ["corner.rl.damper", "corner.fr.damper", "corner.fl.damper"] {
+        let free = FreeSet::resolve(&v, Some(&[member.to_string()])).unwrap();
+        assert_eq!(free.names(), ["corner.fl.damper"]);
+        assert_eq!(
+            free.params[0].followers,
+            [id("corner.fr.damper"), id("corner.rl.damper")]
+        );
+        assert_eq!(free.groups()[0].len(), 3);
+    }
+}
+
+fn fit_cli(dir: &Path, vehicle: &str, out: &str) -> (PathBuf, Vehicle) {
+    let data: String = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/m151_rig_run.csv"),
+    )
+    .unwrap()
+    .lines()
+    .take(501)
+    .map(|l| format!("{l}\n"))
+    .collect();
+    let d = support::write(dir, "run500.csv", &data);
+    let v = support::write(dir, &format!("{out}.toml"), vehicle);
+    let out = dir.join(out);
+    let o = roadsim(&[
+        "fit",
+        "--vehicle",
+        v.to_str().unwrap(),
+        "--data",
+        d.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The written vehicle file loads again.
+    let fitted = out.join("fitted_vehicle.toml");
+    let text = std::fs::read_to_string(&fitted).unwrap();
+    let back = Vehicle::from_toml(&text, &fitted).unwrap();
+    (d, back)
+}
+
+/// `roadsim fit` keeps a tied group inside every member's bounds (the follower's own
+/// bounds used to be ignored, giving a fitted_vehicle.toml that roadsim rejected), and the
+/// written file loads again.
+#[test]
+fn cli_fit_of_a_tied_group_respects_every_members_bounds_and_reloads() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = m151_tied(
+        "\"corner.fr.spring\" = [29000.0, 31000.0]\n",
+        "\"corner.fr.spring\" = \"corner.fl.spring\"\n",
+    );
+    let (_, back) = fit_cli(dir.path(), &text, "fit");
+    let fl = back.get(back.param("corner.fl.spring").unwrap());
+    let fr = back.get(back.param("corner.fr.spring").unwrap());
+    assert_eq!(fl, fr);
+    assert!((29000.0..=31000.0).contains(&fr), "{fr}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("fit/fit.json")).unwrap())
+            .unwrap();
+    let names: Vec<&str> = json["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["name"].as_str().unwrap())
+        .collect();
+    assert!(names.contains(&"corner.fl.spring"), "{names:?}");
+    assert!(!names.contains(&"corner.fr.spring"), "{names:?}");
+}
+
+// ---------------------------------------------------------------------------------------
+// Generated column names must be unique.
+
+#[test]
+fn error_sensor_and_corner_names_give_one_column() {
+    // Sensor `u` + corner `z`: `u_z` is both an excitation and a response column.
+    let t = m151_text().replace("name = \"fl\"", "name = \"z\"");
+    let t = t.replace("corner.fl.", "corner.z.");
+    expect(
+        &t.replace("name = \"seat\"", "name = \"u\""),
+        &[
+            "key `sensor[0].name`",
+            "sensor \"u\" gives column `u_z`, which corner \"z\" (`corner[0].name`) gives too",
+        ],
+    );
+    // Sensor `a` + corner `z`: `a_z` twice (rig response spindle acceleration).
+    expect(
+        &t.replace("name = \"seat\"", "name = \"a\""),
+        &["key `sensor[0].name`", "`a_z`", "`corner[0].name`"],
+    );
+    // Corner `z` + sensor `lift`: `lift_z`; corner `az` + sensor `d`: `d_az`.
+    expect(
+        &t.replace("name = \"seat\"", "name = \"lift\""),
+        &["`lift_z`", "`corner[0].name`"],
+    );
+    expect(
+        &m151_text()
+            .replace("name = \"fr\"", "name = \"az\"")
+            .replace("name = \"seat\"", "name = \"d\""),
+        &["key `sensor[0].name`", "`d_az`", "`corner[1].name`"],
+    );
+}
+
+// ---------------------------------------------------------------------------------------
+// Rig-only vehicle files: the terrain keys are optional.
+
+/// The M151 without unsprung_mass, tire_stiffness and tire_damping (and a [fit] that names
+/// none of them).
+fn m151_rig_only() -> String {
+    let t: String = m151_text()
+        .lines()
+        .filter(|l| {
+            !l.starts_with("unsprung_mass")
+                && !l.starts_with("tire_stiffness")
+                && !l.starts_with("tire_damping")
+        })
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert!(!t.contains("tire"));
+    t
+}
+
+#[test]
+fn rig_only_vehicle_loads_without_terrain_keys() {
+    let v = Vehicle::from_toml(&m151_rig_only(), Path::new("rig.toml")).unwrap();
+    assert!(v.param("corner.fl.tire_stiffness").is_err());
+    let e = v.expand("corner.*.tire_stiffness", "--params").unwrap_err();
+    assert!(e.to_string().contains("matches no parameter"), "{e}");
+    assert!(!v.to_toml().contains("tire"), "no keys gained");
+    let e = v.check_terrain_keys().unwrap_err().to_string();
+    assert!(
+        e.starts_with("rig.toml: key `corner.fl.unsprung_mass`: missing"),
+        "{e}"
+    );
+    // Present values are still checked.
+    expect(
+        &m151_text().replacen("tire_damping = 100.0", "tire_damping = -1.0", 1),
+        &["`corner.fl.tire_damping`", "positive"],
+    );
+    // The rig plant takes an absent unsprung mass as 0 kg on the piston.
+    let plant =
+        roadsim::rig::RigPlant::new(v.file(), &roadsim::rig::ActuatorParams::default(), 500.0);
+    if let Err(e) = plant {
+        panic!("{e}");
+    }
+}
+
+#[test]
+fn cli_rig_only_vehicle_simulates_and_fits_but_terrain_needs_the_tires() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, back) = fit_cli(dir.path(), &m151_rig_only(), "fit");
+    let fitted = std::fs::read_to_string(dir.path().join("fit/fitted_vehicle.toml")).unwrap();
+    assert!(!fitted.contains("tire") && !fitted.contains("unsprung"));
+    assert!(back.corners().iter().all(|c| c.tire_stiffness.is_none()));
+    let veh = dir.path().join("fit.toml");
+    let sim = dir.path().join("sim.csv");
+    let o = roadsim(&[
+        "simulate",
+        "--vehicle",
+        veh.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        sim.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let profile = support::write(
+        dir.path(),
+        "p.csv",
+        &(0..100)
+            .map(|i| format!("{},0.0\n", i as f64 * 0.5))
+            .fold("x,z\n".to_string(), |a, l| a + &l),
+    );
+    let out = dir.path().join("spindle.csv");
+    let o = roadsim(&[
+        "terrain",
+        "--vehicle",
+        veh.to_str().unwrap(),
+        "--profile",
+        profile.to_str().unwrap(),
+        "--speed",
+        "10",
+        "--rate",
+        "200",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    support::assert_one_line_error(&o, "fit.toml: key `corner.fl.unsprung_mass`: missing");
+    assert!(!out.exists());
+    let out = dir.path().join("sens");
+    let o = roadsim(&[
+        "sensitivity",
+        "--vehicle",
+        veh.to_str().unwrap(),
+        "--road-class",
+        "C",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    support::assert_one_line_error(&o, "fit.toml: key `corner.fl.unsprung_mass`: missing");
+    assert!(!out.exists());
+}

@@ -515,7 +515,7 @@ fn terrain_path(ctx: &Context) -> roadsim::Result<StepOutput> {
     use roadsim::comfort::metrics::rms;
     use roadsim::vehicle::terrain::TerrainSettings;
     use roadsim::vehicle::VehicleError;
-    let vehicle = super::terrain::load_vehicle(&ctx.fixtures.join(VEHICLE))?;
+    let vehicle = super::terrain::load_terrain_vehicle(&ctx.fixtures.join(VEHICLE))?;
     let profile = belgian_block(ctx)?;
     let settings = TerrainSettings::new(TERRAIN_SPEED, TERRAIN_RATE).map_err(VehicleError::from)?;
     let study = roadsim::report::rig::terrain_study(&vehicle, &profile, &settings)?;

@@ -120,6 +120,8 @@ impl SourceArgs {
         if let Some(path) = &self.excitation {
             return Ok(Source::Rig(read_excitation(path, vehicle)?));
         }
+        // The terrain path drives the tires and unsprung masses.
+        vehicle.check_terrain_keys()?;
         let settings = TerrainSettings::new(self.speed, self.rate).map_err(VehicleError::from)?;
         let profile = if let Some(path) = &self.profile {
             let table = roadsim::io::read_table_with(

@@ -42,6 +42,15 @@ pub fn load_vehicle(path: &Path) -> roadsim::Result<VehicleFile> {
     Ok(Vehicle::from_toml(&text, path)?.file().clone())
 }
 
+/// [`load_vehicle`] for the terrain path: every corner must also set `unsprung_mass`,
+/// `tire_stiffness` and `tire_damping` (the error names the file and the missing key).
+pub fn load_terrain_vehicle(path: &Path) -> roadsim::Result<VehicleFile> {
+    let text = read_text(path)?;
+    let vehicle = Vehicle::from_toml(&text, path)?;
+    vehicle.check_terrain_keys()?;
+    Ok(vehicle.file().clone())
+}
+
 /// The folder and file name of an output path.
 pub fn split_out(out: &Path) -> roadsim::Result<(PathBuf, PathBuf)> {
     let name = out
@@ -59,7 +68,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     let mut settings = TerrainSettings::new(args.speed, args.rate).map_err(VehicleError::from)?;
     settings.max_step = args.max_step;
     settings.validate().map_err(VehicleError::from)?;
-    let vehicle = load_vehicle(&args.vehicle)?;
+    let vehicle = load_terrain_vehicle(&args.vehicle)?;
     let table = read_table_with(&args.profile, &["x"], Profile::COLUMNS)?;
     let profile = Profile::from_table(&table).map_err(VehicleError::from)?;
     let study = terrain_study(&vehicle, &profile, &settings)?;

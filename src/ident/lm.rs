@@ -141,6 +141,9 @@ pub struct TrustRegionLm {
     scale: Vec<f64>,
     lo: Vec<f64>,
     hi: Vec<f64>,
+    /// The bounds in physical units: a scaled bound maps back to the physical one only to
+    /// rounding, so [`Self::physical`] clamps into these.
+    bounds: Vec<(f64, f64)>,
     x: Vec<f64>,
     d: Vec<f64>,
     radius: f64,
@@ -166,6 +169,7 @@ impl TrustRegionLm {
             scale: Vec::new(),
             lo: Vec::new(),
             hi: Vec::new(),
+            bounds: Vec::new(),
             x: Vec::new(),
             d: Vec::new(),
             radius: 0.0,
@@ -181,7 +185,11 @@ impl TrustRegionLm {
     }
 
     fn physical(&self, x: &[f64]) -> Vec<f64> {
-        x.iter().zip(&self.scale).map(|(v, s)| v * s).collect()
+        x.iter()
+            .zip(&self.scale)
+            .zip(&self.bounds)
+            .map(|((v, s), &(lo, hi))| (v * s).clamp(lo, hi))
+            .collect()
     }
 
     fn linearize<P: LeastSquaresProblem>(
@@ -274,6 +282,7 @@ impl<P: LeastSquaresProblem> Solver<Borrowed<'_, P>, LmState> for TrustRegionLm 
         self.scale = scale;
         self.lo = lower.iter().zip(&self.scale).map(|(v, s)| v / s).collect();
         self.hi = upper.iter().zip(&self.scale).map(|(v, s)| v / s).collect();
+        self.bounds = lower.iter().copied().zip(upper.iter().copied()).collect();
         self.x = p0.iter().zip(&self.scale).map(|(v, s)| v / s).collect();
         self.resid = vec![0.0; m];
         let lin = match self.linearize(problem, &p0) {

@@ -290,7 +290,7 @@ pub fn rig_study_with(
             vehicle
                 .corners
                 .iter()
-                .map(|c| c.unsprung_mass)
+                .map(|c| c.unsprung_mass.unwrap_or(0.0))
                 .fold(f64::INFINITY, f64::min),
         ),
         rate_hz: rate,

@@ -4,7 +4,9 @@
 //! The vehicle is mounted as in the paper: wheels removed, each spindle bolted to its
 //! actuator, so the unsprung mass moves with the piston and the suspension force
 //! `F_i = k_i (x_i − z_i) + c_i (ẋ_i − ż_i)` loads it (`z_i = bounce − X_i pitch + Y_i roll`
-//! the body point above the spindle, `X_i, Y_i` relative to the CG). The body obeys
+//! the body point above the spindle, `X_i, Y_i` relative to the CG). A corner without
+//! `unsprung_mass` (a rig-only vehicle file) counts 0 kg: the piston then carries the
+//! actuator's moving mass alone. The body obeys
 //! `m b̈ = Σ F_i`, `I_yy θ̈ = −Σ X_i F_i`, `I_xx φ̈ = Σ Y_i F_i` — the rig-mode ride model.
 //!
 //! With linear corners the whole plant is linear time-invariant,
@@ -166,13 +168,18 @@ impl RigPlant {
                 "a vehicle needs at least 2 corners".into(),
             ));
         }
+        // The unsprung mass rides on the actuator piston; a rig-only vehicle file may leave it
+        // out, and the piston then carries the actuator's moving mass alone (0 kg unsprung).
+        let unsprung = |c: &crate::vehicle::file::Corner| c.unsprung_mass.unwrap_or(0.0);
         for c in &vehicle.corners {
             for (key, v) in [
                 ("spring", c.spring),
                 ("damper", c.damper),
-                ("unsprung_mass", c.unsprung_mass),
+                ("unsprung_mass", unsprung(c)),
             ] {
-                if !(v.is_finite() && v >= 0.0) || (key != "damper" && v == 0.0) {
+                if !(v.is_finite() && v >= 0.0)
+                    || (v == 0.0 && (key == "spring" || c.unsprung_mass.is_some()))
+                {
                     return Err(RigError::Vehicle(format!(
                         "corner.{}.{key} must be positive and finite, got {v}",
                         c.name
@@ -191,7 +198,7 @@ impl RigPlant {
         let inertia = [body.mass, body.iyy, body.ixx];
         for (i, c) in vehicle.corners.iter().enumerate() {
             let (lx, ly) = (c.x - body.cg_x, c.y - body.cg_y);
-            let mass = actuator.moving_mass + c.unsprung_mass;
+            let mass = actuator.moving_mass + unsprung(c);
             // Suspension force F_i over the state.
             let mut f = vec![0.0; n];
             f[ix + i] = c.spring;
@@ -233,7 +240,7 @@ impl RigPlant {
         let mut lever = Vec::with_capacity(m);
         for (i, c) in vehicle.corners.iter().enumerate() {
             let (lx, ly) = (c.x - body.cg_x, c.y - body.cg_y);
-            gf[(iv + i, i)] = -1.0 / (actuator.moving_mass + c.unsprung_mass);
+            gf[(iv + i, i)] = -1.0 / (actuator.moving_mass + unsprung(c));
             for (r, l) in [1.0, -lx, ly].iter().enumerate() {
                 gf[(ib + 3 + r, i)] = l / inertia[r];
             }
@@ -277,7 +284,7 @@ impl RigPlant {
             .corners
             .iter()
             .zip(&loads)
-            .map(|(c, w)| w + (c.unsprung_mass + actuator.moving_mass) * GRAVITY)
+            .map(|(c, w)| w + (unsprung(c) + actuator.moving_mass) * GRAVITY)
             .collect();
         let nonlinear = if vehicle.corners.iter().all(corner_is_linear) {
             None

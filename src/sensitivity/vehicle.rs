@@ -635,6 +635,9 @@ pub fn terrain_excitation(
     profile: &Profile,
     settings: &TerrainSettings,
 ) -> Result<Excitation, SensitivityError> {
+    vehicle
+        .check_terrain_keys()
+        .map_err(|e| SensitivityError::Invalid(e.to_string()))?;
     let terr = |e: crate::vehicle::terrain::TerrainError| SensitivityError::Invalid(e.to_string());
     let rec = TerrainModel::new(vehicle.file())
         .map_err(terr)?

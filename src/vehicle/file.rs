@@ -1,7 +1,10 @@
 //! The vehicle file (`CONTRACT.md` §1): the data types, as read from and written to TOML.
 //!
 //! Field names are the contract's. Optional non-linear corner keys default to "absent"
-//! (linear corner) and are omitted on output when absent.
+//! (linear corner) and are omitted on output when absent. The terrain keys `unsprung_mass`,
+//! `tire_stiffness` and `tire_damping` are optional too (a rig-only vehicle needs none of
+//! them) and likewise omitted when absent; the terrain path requires them
+//! ([`super::Vehicle::check_terrain_keys`]).
 
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -55,12 +58,16 @@ pub struct Corner {
     pub spring: f64,
     /// Damping coefficient, N s/m (the bump / compression rate when `damper_rebound` is set).
     pub damper: f64,
-    /// Unsprung mass, kg (terrain path only).
-    pub unsprung_mass: f64,
-    /// Tire radial stiffness, N/m (terrain path only).
-    pub tire_stiffness: f64,
-    /// Tire damping, N s/m (terrain path only).
-    pub tire_damping: f64,
+    /// Unsprung mass, kg (terrain path; optional for rig-only files: the rig plant then
+    /// counts the actuator's moving mass alone, 0 kg unsprung).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unsprung_mass: Option<f64>,
+    /// Tire radial stiffness, N/m (terrain path only; optional for rig-only files).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tire_stiffness: Option<f64>,
+    /// Tire damping, N s/m (terrain path only; optional for rig-only files).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tire_damping: Option<f64>,
     /// Progressive spring: cubic term, N/m³ (force = spring δ + spring_cubic δ³).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub spring_cubic: Option<f64>,

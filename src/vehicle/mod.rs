@@ -131,7 +131,9 @@ impl Vehicle {
     /// (`[a-z0-9_]+`, unique), non-positive masses, inertias and rates, at least two corners that
     /// support the body, and the `[fit]` table (unknown parameter names, globs matching
     /// nothing, reversed bounds or bounds excluding the start value, ties to unknown
-    /// parameters or in cycles). Integers are accepted where reals are expected.
+    /// parameters, in cycles, between parameters of different kinds or with bounds that do
+    /// not overlap), and that the generated column names (`u_<corner>`,
+    /// `<sensor>_z`, ...) are unique. Integers are accepted where reals are expected.
     pub fn from_toml(text: &str, path: &Path) -> Result<Self, VehicleError> {
         let file = validate::parse(text, path)?;
         Self::new(file, path)
@@ -213,6 +215,13 @@ impl Vehicle {
     /// with rate ≠ 0, rebound rate ≠ bump rate): the rig-mode model is then exactly linear.
     pub fn is_linear(&self) -> bool {
         self.file.corners.iter().all(nonlinear::corner_is_linear)
+    }
+
+    /// Checks that every corner has the keys the terrain path needs (`unsprung_mass`,
+    /// `tire_stiffness`, `tire_damping`, optional in the file because a rig-only vehicle does
+    /// not use them); the error is one line naming the file and the missing key.
+    pub fn check_terrain_keys(&self) -> Result<(), VehicleError> {
+        validate::check_terrain_keys(&self.file, &self.path)
     }
 
     /// Mutable access to the file data for the registry (crate-internal: keeps validity).

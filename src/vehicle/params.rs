@@ -3,10 +3,11 @@
 //!
 //! # Names
 //! `body.mass`, `body.ixx`, `body.iyy`, `body.cg_x`, `body.cg_y`, and `corner.<name>.<field>`
-//! for every numeric corner field: `x`, `y`, `spring`, `damper`, `unsprung_mass`,
-//! `tire_stiffness`, `tire_damping`, and — only on corners whose file sets them — the optional
-//! non-linear keys `spring_cubic`, `bumpstop_clearance`, `bumpstop_rate`, `damper_rebound`,
-//! `tire_cubic`. Units are those of the file (SI). [`ParamId`] is the typed handle; its
+//! for every numeric corner field: `x`, `y`, `spring`, `damper`, and — only on corners whose
+//! file sets them — the terrain keys `unsprung_mass`, `tire_stiffness`, `tire_damping` and
+//! the optional non-linear keys `spring_cubic`, `bumpstop_clearance`, `bumpstop_rate`,
+//! `damper_rebound`, `tire_cubic` (a name or glob for a field no corner sets is unknown /
+//! matches nothing). Units are those of the file (SI). [`ParamId`] is the typed handle; its
 //! order (body fields, then corners in file order, fields in the order above) is the canonical
 //! order of every list this module returns.
 //!
@@ -24,9 +25,22 @@
 //! 0), `[0, +∞)` for the non-negative non-linear fields, and `(−∞, +∞)` for positions.
 //!
 //! # Ties
-//! `[fit.tie] "a" = "b"` makes `a` always equal `b` (chains resolve to their root). In a
-//! [`FreeSet`] a tied follower is never independent: it follows its root when the root is
-//! free, and is fixed otherwise.
+//! `[fit.tie] "a" = "b"` makes `a` always equal `b` (chains resolve to their root; cycles and
+//! self-ties are errors). The root and everything tied to it form a *tie group*, which moves
+//! as one parameter:
+//! * its members must be of one physical kind ([`Unit`]: a length cannot equal a damper
+//!   rate), or the file is rejected, and must start equal (to rounding, 1e-9 relative), or
+//!   [`FreeSet::resolve`] (the fit) is an error — a file whose tied values differ, such as an
+//!   `optimized_vehicle.toml` (the design study moves parameters one by one), still loads;
+//! * if any member is free (named in the free list, directly or by a glob), the whole group
+//!   is free: the root is the independent parameter (its name is the one reported) and every
+//!   other member follows it; if none is free, the whole group stays at its common value;
+//! * the group's bounds are the intersection of its members' own bounds
+//!   ([`Vehicle::group_bounds`]), so a fitted value keeps every member inside its own bounds
+//!   (a file whose tied members' bounds do not overlap is rejected).
+//!
+//! Ties are a constraint of the fit; `roadsim sensitivity` studies the parameters it is
+//! given one at a time.
 
 use std::fmt;
 
@@ -146,6 +160,58 @@ impl CornerField {
     }
 }
 
+/// The physical kind (unit class) of a parameter: only parameters of one kind can be tied.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Unit {
+    /// kg: `body.mass`, `corner.*.unsprung_mass`.
+    Mass,
+    /// kg m²: `body.ixx`, `body.iyy`.
+    Inertia,
+    /// m: `body.cg_x`, `body.cg_y`, `corner.*.x`, `corner.*.y`, `corner.*.bumpstop_clearance`.
+    Length,
+    /// N/m: `corner.*.spring`, `corner.*.tire_stiffness`, `corner.*.bumpstop_rate`.
+    Stiffness,
+    /// N s/m: `corner.*.damper`, `corner.*.damper_rebound`, `corner.*.tire_damping`.
+    Damping,
+    /// N/m³: `corner.*.spring_cubic`, `corner.*.tire_cubic`.
+    Cubic,
+}
+
+impl fmt::Display for Unit {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::Mass => "a mass, kg",
+            Self::Inertia => "an inertia, kg m²",
+            Self::Length => "a length, m",
+            Self::Stiffness => "a stiffness, N/m",
+            Self::Damping => "a damping rate, N s/m",
+            Self::Cubic => "a cubic rate, N/m³",
+        })
+    }
+}
+
+impl ParamId {
+    /// The parameter's physical kind.
+    pub fn unit(self) -> Unit {
+        match self {
+            Self::Body(BodyField::Mass) => Unit::Mass,
+            Self::Body(BodyField::Ixx | BodyField::Iyy) => Unit::Inertia,
+            Self::Body(BodyField::CgX | BodyField::CgY) => Unit::Length,
+            Self::Corner { field, .. } => match field {
+                CornerField::UnsprungMass => Unit::Mass,
+                CornerField::X | CornerField::Y | CornerField::BumpstopClearance => Unit::Length,
+                CornerField::Spring | CornerField::TireStiffness | CornerField::BumpstopRate => {
+                    Unit::Stiffness
+                }
+                CornerField::Damper | CornerField::DamperRebound | CornerField::TireDamping => {
+                    Unit::Damping
+                }
+                CornerField::SpringCubic | CornerField::TireCubic => Unit::Cubic,
+            },
+        }
+    }
+}
+
 /// A parameter of a vehicle (a typed, validated name).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum ParamId {
@@ -216,8 +282,8 @@ pub struct Bounds {
 }
 
 impl Vehicle {
-    /// Every parameter of the vehicle in canonical order (optional corner fields only where
-    /// set).
+    /// Every parameter of the vehicle in canonical order (optional corner fields, terrain keys
+    /// included, only where set).
     pub fn parameters(&self) -> Vec<ParamId> {
         let mut out: Vec<ParamId> = BodyField::ALL.iter().map(|&f| ParamId::Body(f)).collect();
         for (i, c) in self.corners().iter().enumerate() {
@@ -337,9 +403,9 @@ impl Vehicle {
                         CornerField::Y => c.y = value,
                         CornerField::Spring => c.spring = value,
                         CornerField::Damper => c.damper = value,
-                        CornerField::UnsprungMass => c.unsprung_mass = value,
-                        CornerField::TireStiffness => c.tire_stiffness = value,
-                        CornerField::TireDamping => c.tire_damping = value,
+                        CornerField::UnsprungMass => c.unsprung_mass = Some(value),
+                        CornerField::TireStiffness => c.tire_stiffness = Some(value),
+                        CornerField::TireDamping => c.tire_damping = Some(value),
                         CornerField::SpringCubic => c.spring_cubic = Some(value),
                         CornerField::BumpstopClearance => c.bumpstop_clearance = Some(value),
                         CornerField::BumpstopRate => c.bumpstop_rate = Some(value),
@@ -385,6 +451,37 @@ impl Vehicle {
         }
     }
 
+    /// The tie group of `root` ([`Vehicle::tie_root`]): the root first, then every parameter
+    /// tied to it (directly or through a chain), in canonical order.
+    pub fn tie_group(&self, root: ParamId) -> Vec<ParamId> {
+        let mut out = vec![root];
+        out.extend(
+            self.parameters()
+                .into_iter()
+                .filter(|&p| p != root && self.tie_root(p) == root),
+        );
+        out
+    }
+
+    /// The bounds of a tie group: the intersection of its members' own bounds
+    /// ([`Vehicle::bounds`]), so that a fit inside them keeps every member inside its own.
+    /// Empty (`lo > hi`) when they do not overlap, which the file validation rejects.
+    pub fn group_bounds(&self, root: ParamId) -> Bounds {
+        self.tie_group(root)
+            .into_iter()
+            .map(|p| self.bounds(p))
+            .fold(
+                Bounds {
+                    lo: f64::NEG_INFINITY,
+                    hi: f64::INFINITY,
+                },
+                |a, b| Bounds {
+                    lo: a.lo.max(b.lo),
+                    hi: a.hi.min(b.hi),
+                },
+            )
+    }
+
     /// The root a parameter is tied to through `[fit.tie]` (itself when untied).
     pub fn tie_root(&self, id: ParamId) -> ParamId {
         let mut cur = id;
@@ -406,9 +503,9 @@ fn optional_value(c: &super::file::Corner, field: CornerField) -> Option<f64> {
         CornerField::Y => Some(c.y),
         CornerField::Spring => Some(c.spring),
         CornerField::Damper => Some(c.damper),
-        CornerField::UnsprungMass => Some(c.unsprung_mass),
-        CornerField::TireStiffness => Some(c.tire_stiffness),
-        CornerField::TireDamping => Some(c.tire_damping),
+        CornerField::UnsprungMass => c.unsprung_mass,
+        CornerField::TireStiffness => c.tire_stiffness,
+        CornerField::TireDamping => c.tire_damping,
         CornerField::SpringCubic => c.spring_cubic,
         CornerField::BumpstopClearance => c.bumpstop_clearance,
         CornerField::BumpstopRate => c.bumpstop_rate,
@@ -455,6 +552,31 @@ pub fn bound_pattern(v: &Vehicle, id: ParamId) -> Option<String> {
     best.map(|(_, k)| k.clone())
 }
 
+/// Tied parameters must start equal (to rounding, 1e-9 relative): the error names the file
+/// and the `[fit.tie]` key.
+fn check_tied_values(vehicle: &Vehicle) -> Result<(), VehicleError> {
+    let Some(fit) = vehicle.fit() else {
+        return Ok(());
+    };
+    for (follower, leader) in &fit.tie {
+        let (Ok(f), Ok(l)) = (vehicle.param(follower), vehicle.param(leader)) else {
+            continue;
+        };
+        let (xf, xl) = (vehicle.get(f), vehicle.get(l));
+        if (xf - xl).abs() > 1e-9 * xf.abs().max(xl.abs()) {
+            return Err(VehicleError::Key {
+                path: vehicle.path().to_path_buf(),
+                key: format!("fit.tie.\"{follower}\""),
+                msg: format!(
+                    "{follower} = {xf} but {leader}, which it is tied to, = {xl}: tied \
+                     parameters must start equal"
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// One independent free parameter of a [`FreeSet`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct FreeParam {
@@ -464,14 +586,16 @@ pub struct FreeParam {
     pub name: String,
     /// Its start value (SI).
     pub start: f64,
-    /// The bounds that apply (most specific match).
+    /// The bounds that apply: the parameter's own (most specific match), intersected with
+    /// those of its followers ([`Vehicle::group_bounds`]).
     pub bounds: Bounds,
     /// Tied followers that always take this parameter's value.
     pub followers: Vec<ParamId>,
 }
 
 /// The resolution of a free list (`[fit].free` or an override such as `--free`) into
-/// independent parameters (each with its bounds and tied followers).
+/// independent parameters (each with its bounds and tied followers): one per tie group with
+/// a free member (module docs, "Ties").
 ///
 /// Use [`FreeSet::groups`] as the parameter list of [`super::model::Simulator`]: the
 /// sensitivity of a group is the derivative with respect to the common value of the leader
@@ -484,7 +608,8 @@ pub struct FreeSet {
 
 impl FreeSet {
     /// Resolves `free` (names or globs; `None`: the file's `[fit].free`) for `vehicle`.
-    /// Errors: unknown names, globs matching nothing, or an empty result.
+    /// Errors: unknown names, globs matching nothing, an empty result, or tied parameters
+    /// whose values differ (module docs, "Ties").
     pub fn resolve(vehicle: &Vehicle, free: Option<&[String]>) -> Result<Self, VehicleError> {
         let (list, context): (Vec<String>, String) = match free {
             Some(l) => (l.to_vec(), "--free".into()),
@@ -497,18 +622,12 @@ impl FreeSet {
         for pat in &list {
             ids.extend(vehicle.expand(pat, &context)?);
         }
+        check_tied_values(vehicle)?;
         ids.sort();
         ids.dedup();
-        // Roots of the free parameters are independent; every parameter tied to a free root
-        // follows it.
-        let mut roots: Vec<ParamId> = Vec::new();
-        for &id in &ids {
-            let r = vehicle.tie_root(id);
-            // A follower listed free whose root is not free stays fixed (tied to a fixed value).
-            if r == id || ids.contains(&r) {
-                roots.push(r);
-            }
-        }
+        // A tie group moves together: any free member frees the whole group, represented by
+        // its root; every other member follows the root.
+        let mut roots: Vec<ParamId> = ids.iter().map(|&id| vehicle.tie_root(id)).collect();
         roots.sort();
         roots.dedup();
         if roots.is_empty() {
@@ -517,19 +636,14 @@ impl FreeSet {
                 msg: "no free parameters".into(),
             });
         }
-        let all = vehicle.parameters();
         let params = roots
             .into_iter()
             .map(|id| FreeParam {
                 id,
                 name: vehicle.param_name(id),
                 start: vehicle.get(id),
-                bounds: vehicle.bounds(id),
-                followers: all
-                    .iter()
-                    .copied()
-                    .filter(|&p| p != id && vehicle.tie_root(p) == id)
-                    .collect(),
+                bounds: vehicle.group_bounds(id),
+                followers: vehicle.tie_group(id).into_iter().skip(1).collect(),
             })
             .collect();
         Ok(Self { params })

@@ -412,6 +412,9 @@ pub struct TerrainModel {
 
 impl TerrainModel {
     /// Builds the model: geometry about the CG, static loads, tire static deflections.
+    /// Every corner needs `unsprung_mass`, `tire_stiffness` and `tire_damping` (optional in
+    /// the file for rig-only vehicles): an error names the missing key, and
+    /// [`super::Vehicle::check_terrain_keys`] makes the same check naming the file.
     pub fn new(vehicle: &VehicleFile) -> Result<Self, TerrainError> {
         let body = &vehicle.body;
         for (key, v) in [
@@ -442,6 +445,22 @@ impl TerrainModel {
                 })
             }
         };
+        for c in &vehicle.corners {
+            for (key, v) in [
+                ("unsprung_mass", c.unsprung_mass),
+                ("tire_stiffness", c.tire_stiffness),
+                ("tire_damping", c.tire_damping),
+            ] {
+                if v.is_none() {
+                    return Err(TerrainError::Parameter {
+                        key: format!("corner.{}.{key}", c.name),
+                        msg: "missing (the terrain path needs unsprung_mass, tire_stiffness \
+                              and tire_damping on every corner)"
+                            .into(),
+                    });
+                }
+            }
+        }
         let loads = static_ground_loads(vehicle)?;
         let x_front = vehicle
             .corners
@@ -451,7 +470,7 @@ impl TerrainModel {
         let mut corners = Vec::with_capacity(vehicle.corners.len());
         for (c, w) in vehicle.corners.iter().zip(loads) {
             let n = c.name.as_str();
-            let mu = positive(n, "unsprung_mass", c.unsprung_mass, false)?;
+            let mu = positive(n, "unsprung_mass", c.unsprung_mass.unwrap_or(0.0), false)?;
             let k = positive(n, "spring", c.spring, false)?;
             let cb = positive(n, "damper", c.damper, true)?;
             let cr = positive(n, "damper_rebound", c.damper_rebound.unwrap_or(cb), true)?;
@@ -463,9 +482,9 @@ impl TerrainModel {
             };
             let tire = Tire::new(
                 n,
-                c.tire_stiffness,
+                c.tire_stiffness.unwrap_or(0.0),
                 c.tire_cubic.unwrap_or(0.0),
-                c.tire_damping,
+                c.tire_damping.unwrap_or(0.0),
                 w + mu * GRAVITY,
             )?;
             corners.push(CornerModel {

@@ -118,7 +118,9 @@ impl Tire {
 /// On the rig these are the actuators' static preloads (less the unsprung and piston
 /// weight): the rig is set up with each actuator at its spindle's static height on level
 /// ground, so each corner carries the corner weight that the scales give with the wheels on,
-/// which is why the tires stay in series here although they are off on the rig. (Levelling
+/// which is why the tires stay in series here although they are off on the rig. A corner
+/// without `tire_stiffness` / `unsprung_mass` (a rig-only vehicle file) counts a rigid tire
+/// and no unsprung weight. (Levelling
 /// all actuators to one height instead would share the load by the suspension rates alone;
 /// the two agree for a left–right symmetric 4-corner vehicle, where the lever rule fixes it.)
 pub fn static_sprung_loads(vehicle: &VehicleFile) -> Result<Vec<f64>, TerrainError> {
@@ -165,10 +167,24 @@ fn static_loads(vehicle: &VehicleFile, unilateral: bool) -> Result<Vec<f64>, Ter
     let weight = body.mass * GRAVITY;
     let mut geo = Vec::with_capacity(vehicle.corners.len());
     for c in &vehicle.corners {
+        // The terrain path needs the tire and unsprung mass; the rig's preload (bilateral)
+        // takes a corner without them as a rigid tire and no unsprung weight.
+        let missing = |key: &str| TerrainError::Parameter {
+            key: format!("corner.{}.{key}", c.name),
+            msg: "missing (the terrain path needs it)".into(),
+        };
+        if unilateral {
+            c.tire_stiffness.ok_or_else(|| missing("tire_stiffness"))?;
+            c.unsprung_mass.ok_or_else(|| missing("unsprung_mass"))?;
+        }
         let ks = c.spring;
-        let kt = c.tire_stiffness;
+        let kt = c.tire_stiffness.unwrap_or(f64::INFINITY);
         let k = if ks > 0.0 && kt > 0.0 {
-            ks * kt / (ks + kt)
+            if kt.is_finite() {
+                ks * kt / (ks + kt)
+            } else {
+                ks
+            }
         } else {
             return Err(TerrainError::Parameter {
                 key: format!("corner.{}.spring", c.name),
@@ -179,7 +195,7 @@ fn static_loads(vehicle: &VehicleFile, unilateral: bool) -> Result<Vec<f64>, Ter
         geo.push(Support {
             g,
             k,
-            weight: c.unsprung_mass * GRAVITY,
+            weight: c.unsprung_mass.unwrap_or(0.0) * GRAVITY,
         });
     }
     let all = vec![true; geo.len()];
@@ -408,7 +424,7 @@ pub(crate) mod tests {
         let e = static_sprung_loads(&v).unwrap_err().to_string();
         assert!(e.contains("corner rr"), "{e}");
         let w = static_ground_loads(&v).unwrap();
-        let wu = v.corners[3].unsprung_mass * GRAVITY;
+        let wu = v.corners[3].unsprung_mass.unwrap() * GRAVITY;
         assert_eq!(w[3], -wu);
         let g = |i: usize| {
             let c = &v.corners[i];
@@ -424,7 +440,7 @@ pub(crate) mod tests {
                 w[i],
                 want[i]
             );
-            assert!(w[i] + v.corners[i].unsprung_mass * GRAVITY > 0.0);
+            assert!(w[i] + v.corners[i].unsprung_mass.unwrap() * GRAVITY > 0.0);
         }
         v.body.cg_x = 0.5;
         let e = static_ground_loads(&v).unwrap_err().to_string();
@@ -443,8 +459,8 @@ pub(crate) mod tests {
             .iter()
             .map(|c| {
                 let g = Vector3::new(1.0, -(c.x - v.body.cg_x), c.y - v.body.cg_y);
-                let k = 1.0 / (1.0 / c.spring + 1.0 / c.tire_stiffness);
-                (g, k, c.unsprung_mass * GRAVITY)
+                let k = 1.0 / (1.0 / c.spring + 1.0 / c.tire_stiffness.unwrap());
+                (g, k, c.unsprung_mass.unwrap() * GRAVITY)
             })
             .collect();
         let mut found = Vec::new();
@@ -515,8 +531,8 @@ pub(crate) mod tests {
                 c.x = rng.random_range(-3.0..0.0);
                 c.y = rng.random_range(-1.0..1.0);
                 c.spring = 10f64.powf(rng.random_range(3.5..5.7));
-                c.tire_stiffness = 10f64.powf(rng.random_range(4.5..6.0));
-                c.unsprung_mass = rng.random_range(30.0..150.0);
+                c.tire_stiffness = Some(10f64.powf(rng.random_range(4.5..6.0)));
+                c.unsprung_mass = Some(rng.random_range(30.0..150.0));
             }
             v.body.cg_x = rng.random_range(-2.0..-1.0);
             v.body.cg_y = rng.random_range(-0.3..0.3);
@@ -532,7 +548,7 @@ pub(crate) mod tests {
                     hanging += got
                         .iter()
                         .zip(&v.corners)
-                        .filter(|(&w, c)| w == -c.unsprung_mass * GRAVITY)
+                        .filter(|(&w, c)| c.unsprung_mass.is_some_and(|m| w == -m * GRAVITY))
                         .count();
                     compared += 1;
                 }

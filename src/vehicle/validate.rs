@@ -5,7 +5,7 @@
 //! and mistyped keys are reported by their full path), then values, then the `[fit]` table
 //! through the parameter registry ([`super::params`]).
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use toml::{Table, Value};
@@ -43,9 +43,9 @@ pub(crate) const CORNER_KEYS: [(&str, bool); 12] = [
     ("y", true),
     ("spring", true),
     ("damper", true),
-    ("unsprung_mass", true),
-    ("tire_stiffness", true),
-    ("tire_damping", true),
+    ("unsprung_mass", false),
+    ("tire_stiffness", false),
+    ("tire_damping", false),
     ("spring_cubic", false),
     ("bumpstop_clearance", false),
     ("bumpstop_rate", false),
@@ -334,9 +334,15 @@ pub fn check_values(file: &VehicleFile, path: &Path) -> Result<(), VehicleError>
         finite(path, k("y"), c.y)?;
         positive(path, k("spring"), c.spring)?;
         positive(path, k("damper"), c.damper)?;
-        positive(path, k("unsprung_mass"), c.unsprung_mass)?;
-        positive(path, k("tire_stiffness"), c.tire_stiffness)?;
-        positive(path, k("tire_damping"), c.tire_damping)?;
+        for (key, value) in [
+            ("unsprung_mass", c.unsprung_mass),
+            ("tire_stiffness", c.tire_stiffness),
+            ("tire_damping", c.tire_damping),
+        ] {
+            if let Some(v) = value {
+                positive(path, k(key), v)?;
+            }
+        }
         if let Some(v) = c.spring_cubic {
             non_negative(path, k("spring_cubic"), v)?;
         }
@@ -369,7 +375,6 @@ pub fn check_values(file: &VehicleFile, path: &Path) -> Result<(), VehicleError>
         }
     }
     let mut seen = BTreeSet::new();
-    let mut channels = BTreeSet::new();
     for (i, s) in file.sensors.iter().enumerate() {
         if !is_valid_name(&s.name) {
             return Err(key_err(
@@ -385,23 +390,94 @@ pub fn check_values(file: &VehicleFile, path: &Path) -> Result<(), VehicleError>
                 format!("duplicate sensor name \"{}\"", s.name),
             ));
         }
-        for suffix in ["z", "az"] {
-            let ch = format!("{}_{suffix}", s.name);
-            if !channels.insert(ch.clone()) {
-                return Err(key_err(
-                    path,
-                    format!("sensor[{i}].name"),
-                    format!(
-                        "sensor \"{}\" gives channel `{ch}` that another sensor gives too",
-                        s.name
-                    ),
-                ));
-            }
-        }
         finite(path, format!("sensor.{}.x", s.name), s.x)?;
         finite(path, format!("sensor.{}.y", s.name), s.y)?;
     }
+    check_columns(file, path)?;
     super::model::check_support(file).map_err(|msg| key_err(path, "corner", msg))?;
+    Ok(())
+}
+
+/// The fixed column names of the time-series files (`CONTRACT.md` §2).
+const FIXED_COLUMNS: [&str; 7] = [
+    "t",
+    "bounce",
+    "pitch",
+    "roll",
+    "bounce_acc",
+    "pitch_acc",
+    "roll_acc",
+];
+
+/// Column prefixes generated per corner: `u_` (spindle displacement), `a_` (spindle
+/// acceleration), `d_` (rig drive), `lift_` (terrain lift-off flag).
+const CORNER_PREFIXES: [&str; 4] = ["u_", "a_", "d_", "lift_"];
+
+/// Column suffixes generated per sensor: `_z` (displacement), `_az` (acceleration).
+const SENSOR_SUFFIXES: [&str; 2] = ["_z", "_az"];
+
+/// Every column name that the vehicle's commands read or write must be unique: the fixed
+/// columns, `u_`/`a_`/`d_`/`lift_<corner>` and `<sensor>_z`/`<sensor>_az`. Legal names can
+/// collide (corner `z` and sensor `u` both give `u_z`); the error names both keys.
+fn check_columns(file: &VehicleFile, path: &Path) -> Result<(), VehicleError> {
+    let mut owners: BTreeMap<String, String> = FIXED_COLUMNS
+        .iter()
+        .map(|c| (c.to_string(), "the fixed columns".to_string()))
+        .collect();
+    let mut add = |column: String, key: String, what: String| {
+        if let Some(first) = owners.get(&column) {
+            return Err(key_err(
+                path,
+                &key,
+                format!("{what} gives column `{column}`, which {first} gives too"),
+            ));
+        }
+        owners.insert(column, format!("{what} (`{key}`)"));
+        Ok(())
+    };
+    for (i, c) in file.corners.iter().enumerate() {
+        for p in CORNER_PREFIXES {
+            add(
+                format!("{p}{}", c.name),
+                format!("corner[{i}].name"),
+                format!("corner \"{}\"", c.name),
+            )?;
+        }
+    }
+    for (i, s) in file.sensors.iter().enumerate() {
+        for suffix in SENSOR_SUFFIXES {
+            add(
+                format!("{}{suffix}", s.name),
+                format!("sensor[{i}].name"),
+                format!("sensor \"{}\"", s.name),
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// The corner keys that only the terrain path needs, in the order they are checked.
+pub const TERRAIN_KEYS: [&str; 3] = ["unsprung_mass", "tire_stiffness", "tire_damping"];
+
+/// Checks that every corner sets the terrain keys ([`TERRAIN_KEYS`]); the error names the
+/// file and the first missing key, e.g. `corner.fl.tire_stiffness`.
+pub fn check_terrain_keys(file: &VehicleFile, path: &Path) -> Result<(), VehicleError> {
+    for c in &file.corners {
+        for (key, value) in
+            TERRAIN_KEYS
+                .iter()
+                .zip([c.unsprung_mass, c.tire_stiffness, c.tire_damping])
+        {
+            if value.is_none() {
+                return Err(key_err(
+                    path,
+                    format!("corner.{}.{key}", c.name),
+                    "missing: the terrain path needs unsprung_mass, tire_stiffness and \
+                     tire_damping on every corner",
+                ));
+            }
+        }
+    }
     Ok(())
 }
 
@@ -470,6 +546,55 @@ pub fn check_fit(v: &Vehicle) -> Result<(), VehicleError> {
                 ));
             }
         }
+    }
+    // A tie group is one parameter: one kind, bounds that overlap (start values are checked
+    // where the ties are used, params::FreeSet::resolve).
+    for &(f, l) in &tie_graph {
+        let key = format!("fit.tie.\"{}\"", v.param_name(f));
+        let (fname, lname) = (v.param_name(f), v.param_name(l));
+        if f.unit() != l.unit() {
+            return Err(key_err(
+                path,
+                key,
+                format!(
+                    "cannot tie {fname} ({}) to {lname} ({}): tied parameters must be of one \
+                     kind",
+                    f.unit(),
+                    l.unit()
+                ),
+            ));
+        }
+    }
+    let mut roots: Vec<params::ParamId> = tie_graph.iter().map(|&(f, _)| v.tie_root(f)).collect();
+    roots.sort();
+    roots.dedup();
+    for root in roots {
+        let b = v.group_bounds(root);
+        if b.lo <= b.hi {
+            continue;
+        }
+        let group = v.tie_group(root);
+        let describe = |p: params::ParamId| {
+            let own = v.bounds(p);
+            match params::bound_pattern(v, p) {
+                Some(pat) => format!("{} {own} (fit.bounds.\"{pat}\")", v.param_name(p)),
+                None => format!("{} {own} (default)", v.param_name(p)),
+            }
+        };
+        let members: Vec<String> = group.iter().map(|&p| describe(p)).collect();
+        let tie_key = group
+            .iter()
+            .find(|&&p| p != root)
+            .map_or(v.param_name(root), |&p| v.param_name(p));
+        return Err(key_err(
+            path,
+            format!("fit.tie.\"{tie_key}\""),
+            format!(
+                "the bounds of the tied parameters {} do not overlap (a tie group is fitted \
+                 within the intersection of its members' bounds)",
+                members.join(", ")
+            ),
+        ));
     }
     Ok(())
 }
