@@ -293,6 +293,17 @@ fn sensitivity_errors_leave_nothing_behind() {
     assert_one_line_error(&base(&["--sensor", "dashboard"]), "dashboard");
     assert_one_line_error(&base(&["--params", "corner.xx.spring"]), "corner.xx.spring");
     assert_one_line_error(&base(&["--limit=-1"]), "--limit");
+    assert_one_line_error(
+        &base(&["--road-step", "0.01"]),
+        "--road-step applies to road tests",
+    );
+    let road = support::fixture_path("belgian_block.csv");
+    let o = sensitivity(
+        &["--profile", road.to_str().unwrap(), "--speed", "10"],
+        &out,
+        &[LOCAL_ONLY, &["--road-step=-1"]].concat(),
+    );
+    assert_one_line_error(&o, "--road-step must be in (0, 0.5]");
     assert!(!out.exists());
     // An excitation that does not move the rig: J = 0, no elasticity exists.
     let still = dir.path().join("still.csv");
@@ -1013,7 +1024,6 @@ fn terrain_path_index_and_elasticities_match_the_scipy_reference() {
         serde_json::from_slice(&std::fs::read(support::data_path("terrain_comfort.json")).unwrap())
             .unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("s");
     let names: Vec<&str> = r["parameters"]
         .as_array()
         .unwrap()
@@ -1023,45 +1033,80 @@ fn terrain_path_index_and_elasticities_match_the_scipy_reference() {
     let (speed, rate) = (r["speed"].to_string(), r["rate"].to_string());
     let list = names.join(",");
     let profile = support::data_path("terrain_comfort_profile.csv");
-    let o = sensitivity(
-        &[
-            "--profile",
-            profile.to_str().unwrap(),
-            "--speed",
-            &speed,
-            "--rate",
-            &rate,
-        ],
-        &out,
-        &[&["--params", &list], LOCAL_ONLY].concat(),
-    );
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert!(!stderr(&o).contains("warning"), "{}", stderr(&o));
-    let v: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("sensitivity.json")).unwrap()).unwrap();
-    let (j0, want) = (v["nominal"].as_f64().unwrap(), r["index"].as_f64().unwrap());
-    eprintln!("J0 {j0} vs {want}");
-    // Measured: 1.3e-7 relative (roadsim's RK4 traverse at 1 kHz, PCHIP road, discrete Wk).
-    assert!((j0 / want - 1.0).abs() < 5e-7, "J0 {j0} vs {want}");
-    for p in r["parameters"].as_array().unwrap() {
-        let name = p["name"].as_str().unwrap();
-        let got = v["parameters"]
+    let run = |out: &Path, extra: &[&str]| -> serde_json::Value {
+        let o = sensitivity(
+            &[
+                "--profile",
+                profile.to_str().unwrap(),
+                "--speed",
+                &speed,
+                "--rate",
+                &rate,
+            ],
+            out,
+            &[&["--params", &list], LOCAL_ONLY, extra].concat(),
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(!stderr(&o).contains("warning"), "{}", stderr(&o));
+        serde_json::from_slice(&std::fs::read(out.join("sensitivity.json")).unwrap()).unwrap()
+    };
+    let elasticity = |v: &serde_json::Value, name: &str, key: &str| -> f64 {
+        v["parameters"]
             .as_array()
             .unwrap()
             .iter()
             .find(|q| q["name"] == name)
-            .unwrap();
-        // Like with like: the reference's central differences at roadsim's gradient step
-        // (1e-2) and at its check step (5e-3).
+            .unwrap()[key]
+            .as_f64()
+            .unwrap()
+    };
+    // Like with like: the reference's central differences at the gradient step 1e-2 and at
+    // its check step, half of it.
+    let pinned = run(&dir.path().join("pinned"), &["--road-step", "0.01"]);
+    let (j0, want) = (
+        pinned["nominal"].as_f64().unwrap(),
+        r["index"].as_f64().unwrap(),
+    );
+    eprintln!("J0 {j0} vs {want}");
+    // Measured: 1.3e-7 relative (roadsim's RK4 traverse at 1 kHz, PCHIP road, discrete Wk).
+    assert!((j0 / want - 1.0).abs() < 5e-7, "J0 {j0} vs {want}");
+    assert_eq!(pinned["gradient_step"].as_f64(), Some(0.01));
+    assert!(pinned.get("index_noise").is_none());
+    for p in r["parameters"].as_array().unwrap() {
+        let name = p["name"].as_str().unwrap();
         for key in ["elasticity", "elasticity_fd"] {
-            let want = p[key].as_f64().unwrap();
-            let e = got[key].as_f64().unwrap();
+            let (e, want) = (elasticity(&pinned, name, key), p[key].as_f64().unwrap());
             eprintln!(
                 "{name:26} {key:14} {e:+.5} vs {want:+.5} ({:.1e})",
                 e - want
             );
             // Measured: at most 2.7e-7 (corner.rl.tire_stiffness).
             assert!((e - want).abs() < 1e-6, "{name} {key}: {e} vs {want}");
+        }
+    }
+    // The default step is sized from the index's noise: no tire lifts on this road, J is
+    // smooth to rounding, and the step is small enough that the elasticities are the
+    // derivative itself — the reference's Richardson extrapolation (4 E(h/2) − E(h)) / 3 of
+    // its two differences, accurate to O(h⁴).
+    let sized = run(&dir.path().join("sized"), &[]);
+    let step = sized["gradient_step"].as_f64().unwrap();
+    let noise = sized["index_noise"].as_f64().unwrap();
+    assert!(noise < 1e-12 && step < 1e-4, "noise {noise}, step {step}");
+    for p in r["parameters"].as_array().unwrap() {
+        let name = p["name"].as_str().unwrap();
+        let (e1, e2) = (
+            p["elasticity"].as_f64().unwrap(),
+            p["elasticity_fd"].as_f64().unwrap(),
+        );
+        let exact = (4.0 * e2 - e1) / 3.0;
+        for key in ["elasticity", "elasticity_fd"] {
+            let e = elasticity(&sized, name, key);
+            eprintln!(
+                "{name:26} {key:14} {e:+.7} vs {exact:+.7} ({:.1e})",
+                e - exact
+            );
+            // Measured: at most 2.7e-7 (corner.rl.tire_stiffness), as at the pinned step.
+            assert!((e - exact).abs() < 1e-6, "{name} {key}: {e} vs {exact}");
         }
     }
 }

@@ -1158,6 +1158,7 @@ fn road_test_sensitivity(ctx: &Context) -> roadsim::Result<StepOutput> {
         &profile,
         &traverse,
         &settings,
+        None,
         &NoProgress,
     )?;
     let intro = format!(
@@ -1166,9 +1167,12 @@ fn road_test_sensitivity(ctx: &Context) -> roadsim::Result<StepOutput> {
          its tires and unsprung masses, the traverse run again for every parameter vector. \
          Tire stiffness and unsprung mass change the spindle motion, so they matter here, \
          where a rig test (the previous section) cannot see them. Elasticities are central \
-         differences of the whole chain (relative step 1e-2, checked at 5e-3: the tires leave \
-         the ground on this course, and the fixed-step traverse moves J in steps of about \
-         1e-5 as a parameter changes, so smaller steps would show that roughness)."
+         differences of the whole chain at relative step {}, checked at half of it: the tires \
+         leave the ground on this course, the fixed-step traverse makes J rough at the {} \
+         level (Moré–Wild estimate at the nominal point), and the step is sized to balance \
+         that noise against the differences' truncation error.",
+        num(r.gradient_step.unwrap_or(f64::NAN)),
+        num(r.index_noise.unwrap_or(f64::NAN)),
     );
     study_output(
         &r,

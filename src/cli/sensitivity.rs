@@ -58,6 +58,11 @@ pub struct Args {
     /// Skip the Morris screening.
     #[arg(long)]
     no_morris: bool,
+    /// Road tests (`--profile`, `--road-class`): the relative step of the elasticities'
+    /// central differences (the check column uses half). Default: sized from the noise of
+    /// the index at the nominal point, reported as `gradient_step` and `index_noise`.
+    #[arg(long, value_name = "REL")]
+    road_step: Option<f64>,
 }
 
 /// The excitation source options shared by `sensitivity` and `optimize`: exactly one of a
@@ -305,6 +310,20 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         }),
         ..StudySettings::default()
     };
+    if let Some(h) = args.road_step {
+        if matches!(source, Source::Rig(_)) {
+            return Err(roadsim::Error::Invalid(
+                "--road-step applies to road tests (--profile or --road-class); a rig test's \
+                 elasticities are exact"
+                    .into(),
+            ));
+        }
+        if !(h.is_finite() && h > 0.0 && h <= 0.5) {
+            return Err(roadsim::Error::Invalid(format!(
+                "--road-step must be in (0, 0.5], got {h}"
+            )));
+        }
+    }
     let progress = BarProgress::new();
     let report = match &source {
         // A rig test: the model driven by the file's spindle motion.
@@ -340,6 +359,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
             profile,
             terrain,
             &settings,
+            args.road_step,
             &progress,
         )?,
     };

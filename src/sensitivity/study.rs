@@ -100,6 +100,14 @@ pub struct StudyReport {
     pub morris: Vec<MorrisIndex>,
     /// Model evaluations of the whole study.
     pub evaluations: usize,
+    /// Relative step of the `elasticity` column's central differences, when the gradient is
+    /// differenced (the road test); absent when it is exact (forward sensitivities).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gradient_step: Option<f64>,
+    /// Relative noise of J estimated at the nominal point (Moré & Wild), when the step was
+    /// sized from it; 0 for a J smooth to rounding.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub index_noise: Option<f64>,
 }
 
 /// A numeric table: named columns of equal length.
@@ -287,6 +295,8 @@ pub fn run_study<I: IndexWithGradient + ?Sized>(
         sobol_samples,
         morris: morris_res,
         evaluations: counted.count.load(Ordering::Relaxed),
+        gradient_step: None,
+        index_noise: None,
     })
 }
 

@@ -662,7 +662,8 @@ pub fn iso8608_profile(
     road::generate(&RoadSettings::new(c, length, dx, seed)).map_err(terr)
 }
 
-/// Relative step of the terrain path's central-difference gradient ([`TerrainDesign`]).
+/// Relative step of the terrain path's central-difference gradient ([`TerrainDesign`])
+/// before [`TerrainDesign::calibrate_step`] sizes it for the road and vehicle at hand.
 ///
 /// The fixed-step traverse moves J in steps of about 1e-5 relative as a parameter changes
 /// (each touchdown's damping-force jump falls between different sub-steps), so a difference
@@ -671,10 +672,20 @@ pub fn iso8608_profile(
 /// about 2e-4 of the elasticity at this step on the smooth reference road of the tests.
 pub const TERRAIN_GRADIENT_STEP: f64 = 1e-2;
 
-/// Relative step of a road-test study's check differences (`elasticity_fd`): half the
-/// gradient's, so that the two columns differ by the truncation error and the traverse's
-/// roughness, which is what they are there to show.
+/// Relative step of a road-test study's check differences (`elasticity_fd`) with the
+/// default gradient step: half the gradient's (it is always half), so that the two columns
+/// differ by the truncation error and the traverse's roughness, which is what they are there
+/// to show.
 pub const TERRAIN_CHECK_STEP: f64 = 5e-3;
+
+/// Relative spacing of [`TerrainDesign::calibrate_step`]'s noise points: wide enough that
+/// the diagonal's points straddle touchdowns (the roughness is a sum of sparse jumps, and at
+/// 1e-5 the finer points could miss them all and pass for smooth), still far too narrow for
+/// J's smooth variation to show in the fourth differences.
+const ROAD_NOISE_SPACING: f64 = 1e-4;
+
+/// Smallest and largest gradient step [`TerrainDesign::calibrate_step`] picks (relative).
+const ROAD_STEP_RANGE: (f64, f64) = (1e-5, 5e-2);
 
 /// The terrain path as a design model and as a comfort index: for each parameter vector the
 /// vehicle is driven over the profile (tire and unsprung dynamics included, so tire,
@@ -696,6 +707,8 @@ pub struct TerrainDesign {
     settings: TerrainSettings,
     weighting: DiscreteFilter,
     corners: Vec<String>,
+    /// Relative step of the gradient's central differences.
+    step: f64,
 }
 
 /// One evaluation of the terrain chain.
@@ -725,7 +738,58 @@ impl TerrainDesign {
             settings: *settings,
             weighting: Weighting::Wk.discretize(excitation.dt)?,
             corners: vehicle.corners().iter().map(|c| c.name.clone()).collect(),
+            step: TERRAIN_GRADIENT_STEP,
         })
+    }
+
+    /// The relative step of the gradient's central differences.
+    pub fn step(&self) -> f64 {
+        self.step
+    }
+
+    /// Sets the relative gradient step (positive, at most 0.5).
+    pub fn set_step(&mut self, step: f64) -> Result<(), SensitivityError> {
+        if !(step.is_finite() && step > 0.0 && step <= 0.5) {
+            return Err(SensitivityError::Invalid(format!(
+                "road-test gradient step must be in (0, 0.5], got {step}"
+            )));
+        }
+        self.step = step;
+        Ok(())
+    }
+
+    /// Sizes the gradient step for this road and vehicle from the noise of J at the nominal
+    /// point, and returns that relative noise: J at 15 points along a diagonal (every
+    /// parameter moved by ±k·1e-4 of its value, k = 1…15, alternating
+    /// signs, and the same at 4× the spacing), the Moré & Wild difference-table estimate on
+    /// J/J₀ (`sensitivity::noise`), and the step `(3ε)^⅓` that balances noise against
+    /// truncation, kept within 1e-5 … 5e-2. A road that lifts no tire gives ε at rounding
+    /// level and the step 1e-5; the Belgian block's touchdowns give ε ≈ 3e-6 … 5e-6 and a
+    /// step ≈ 0.02. Costs 31 traverses, run in parallel.
+    pub fn calibrate_step(&mut self) -> Result<f64, SensitivityError> {
+        use super::noise::{central_step, multiples, noise_level};
+        use rayon::prelude::*;
+        let p0 = self.index.nominal();
+        let j0 = self.evaluate(&p0)?;
+        let rest: Vec<f64> = multiples()
+            .par_iter()
+            .map(|&k| {
+                let p: Vec<f64> = p0
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &v)| {
+                        let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+                        let scale = if v == 0.0 { 1.0 } else { v.abs() };
+                        v + sign * ROAD_NOISE_SPACING * k * scale
+                    })
+                    .collect();
+                Ok(self.evaluate(&p)? / j0)
+            })
+            .collect::<Result<_, SensitivityError>>()?;
+        let noise = noise_level(1.0, &rest);
+        let (lo, hi) = ROAD_STEP_RANGE;
+        self.step = central_step(noise.max(f64::EPSILON), lo, hi);
+        Ok(noise)
     }
 
     /// The fixed-spindle comfort index (rig mode on the nominal traverse's spindle motion).
@@ -810,10 +874,10 @@ impl Index for TerrainDesign {
 
 impl IndexWithGradient for TerrainDesign {
     /// `(J, ∂J/∂p)`, the gradient by central differences with relative step
-    /// [`TERRAIN_GRADIENT_STEP`] (2d traverses, in parallel).
+    /// [`TerrainDesign::step`] (2d traverses, in parallel).
     fn evaluate_with_gradient(&self, p: &[f64]) -> Result<(f64, Vec<f64>), SensitivityError> {
         let j = self.evaluate(p)?;
-        let g = super::local::central_differences(self, p, TERRAIN_GRADIENT_STEP)?;
+        let g = super::local::central_differences(self, p, self.step)?;
         Ok((j, g))
     }
     fn gradient_evaluations(&self) -> usize {
@@ -859,9 +923,11 @@ impl super::design::DesignModel for TerrainDesign {
 /// The sensitivity study of the terrain path ([`TerrainDesign`] as the index): every
 /// evaluation drives the vehicle over `profile` again, so tire and unsprung parameters, and
 /// the body's feedback on the spindle motion, are in J. Nominal values as [`vehicle_study`],
-/// ranges from [`TerrainDesign::ranges`]; the check differences use [`TERRAIN_CHECK_STEP`]
-/// instead of `settings.fd_step` (a step below the traverse's roughness would only show
-/// noise).
+/// ranges from [`TerrainDesign::ranges`]. The gradient step is `step` (relative) or, when
+/// `None`, sized by [`TerrainDesign::calibrate_step`]; the check differences
+/// (`elasticity_fd`) use half of it instead of `settings.fd_step` (a step below the
+/// traverse's roughness would only show noise). The report carries the step and, when
+/// calibrated, the noise estimate; its evaluations include the calibration's.
 #[allow(clippy::too_many_arguments)]
 pub fn terrain_study(
     vehicle: &Vehicle,
@@ -870,21 +936,35 @@ pub fn terrain_study(
     profile: &Profile,
     terrain: &TerrainSettings,
     settings: &super::study::StudySettings,
+    step: Option<f64>,
     progress: &dyn super::Progress,
 ) -> Result<super::study::StudyReport, SensitivityError> {
-    let design = TerrainDesign::new(vehicle, params, sensor, profile, terrain)?;
+    let mut design = TerrainDesign::new(vehicle, params, sensor, profile, terrain)?;
+    let noise = match step {
+        Some(h) => {
+            design.set_step(h)?;
+            None
+        }
+        None => Some(design.calibrate_step()?),
+    };
     let settings = super::study::StudySettings {
-        fd_step: TERRAIN_CHECK_STEP,
+        fd_step: design.step() / 2.0,
         ..settings.clone()
     };
-    super::study::run_study(
+    let mut report = super::study::run_study(
         &design,
         &design.comfort_index().nominal(),
         &design.ranges()?,
         sensor,
         &settings,
         progress,
-    )
+    )?;
+    if noise.is_some() {
+        report.evaluations += 2 * super::noise::NOISE_POINTS + 1;
+    }
+    report.gradient_step = Some(design.step());
+    report.index_noise = noise;
+    Ok(report)
 }
 
 #[cfg(test)]
@@ -1017,6 +1097,66 @@ mod tests {
             }
         }
         assert!(checked >= 2, "only {checked} interior ends");
+    }
+
+    /// The road-test step follows the road: over the Belgian block, whose wheels lift and
+    /// land, J is rough at the 1e-6 level (measured 2.7e-6 for these parameters; the design
+    /// SQP's own estimate over other parameters is 4.5e-6) and the step comes out at 0.02,
+    /// the order that a 41-point sweep had suggested by hand; a smooth road is in
+    /// `tests/comfort.rs` (noise at rounding, step 1e-5). Steps outside (0, 0.5] are refused.
+    #[test]
+    fn road_step_is_sized_from_the_noise_of_the_index() {
+        let v = m151();
+        let params: Vec<ParamId> = [
+            "corner.fl.tire_stiffness",
+            "corner.rl.unsprung_mass",
+            "body.mass",
+        ]
+        .iter()
+        .map(|n| v.param(n).unwrap())
+        .collect();
+        let table = crate::io::read_table_with(
+            Path::new("fixtures/belgian_block.csv"),
+            &["x"],
+            Profile::COLUMNS,
+        )
+        .unwrap();
+        let profile = Profile::from_table(&table).unwrap();
+        let settings = TerrainSettings::new(10.0, 200.0).unwrap();
+        let mut d = TerrainDesign::new(&v, &params, "seat", &profile, &settings).unwrap();
+        assert_eq!(d.step(), TERRAIN_GRADIENT_STEP);
+        let noise = d.calibrate_step().unwrap();
+        assert!((5e-7..2e-5).contains(&noise), "noise {noise}");
+        let h = (3.0 * noise).cbrt();
+        assert_eq!(d.step(), h);
+        assert!((1e-2..4e-2).contains(&h), "step {h}");
+        // What the step is for: differences at h and h/2 agree to the few thousandths that
+        // this road allows, and smaller steps, where the roughness dominates, do worse.
+        let p0 = d.comfort_index().nominal();
+        let j0 = d.evaluate(&p0).unwrap();
+        let spread = |h: f64| {
+            let a = central_differences(&d, &p0, h).unwrap();
+            let b = central_differences(&d, &p0, h / 2.0).unwrap();
+            a.iter()
+                .zip(&b)
+                .zip(&p0)
+                .map(|((a, b), p)| ((a - b) * p / j0).abs())
+                .fold(0.0, f64::max)
+        };
+        // Measured: 0.0032 at h, and over 1e-3 … 5e-3 from 0.0035 to 0.015 (the spread is
+        // itself rough, so the smaller steps are compared by their worst).
+        let at_h = spread(h);
+        let smaller = [4.0, 8.0, 16.0].map(|k| spread(h / k));
+        assert!(at_h < 5e-3, "elasticity spread {at_h} at h = {h}");
+        assert!(
+            smaller.iter().any(|&s| s > 2.0 * at_h),
+            "spread {at_h} at h vs {smaller:?} at h/4, h/8, h/16"
+        );
+        for bad in [0.0, -1e-3, 0.6, f64::NAN] {
+            assert!(d.set_step(bad).is_err(), "{bad}");
+        }
+        d.set_step(2e-2).unwrap();
+        assert_eq!(d.step(), 2e-2);
     }
 
     /// Road-test ranges stop where a tire would have to pull: `body.cg_x` in [−3, 1] m
