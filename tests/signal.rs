@@ -409,6 +409,21 @@ fn cli_commands_run_and_reject_bad_input() {
         ]),
         "gain K",
     );
+    // A pole far beyond the sample rate: refused (it gave wrong output silently).
+    assert_one_line_error(
+        &roadsim(&[
+            "integrate",
+            "--data",
+            a,
+            "--column",
+            "a_fl",
+            "--a",
+            "1e12",
+            "--out",
+            &out("x.csv"),
+        ]),
+        "too fast for the sample interval",
+    );
 
     // psd
     let o = roadsim(&[

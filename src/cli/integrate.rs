@@ -33,7 +33,14 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     let g = DoubleIntegrator::new(args.k, args.a)?;
     let ts = super::read_signal(&args.data, &args.column)?;
     let accel = super::signal_column(&ts, &args.data, &args.column)?;
-    let disp = g.integrate(accel, ts.dt)?;
+    let disp = g.integrate(accel, ts.dt).map_err(|e| {
+        roadsim::Error::Invalid(format!(
+            "G2 with --a {} at the {} s sampling of {}: {e}",
+            args.a,
+            ts.dt,
+            args.data.display()
+        ))
+    })?;
     let svg = roadsim::report::signal::figure2(&ts.t, accel, &disp)?;
     let (dir, table, svg_name) = output_beside(&args.out)?;
     let name = format!("{}_disp", args.column);

@@ -532,6 +532,9 @@ pub struct DiscreteFilter {
 /// cancellation).
 const FOLD_LIMIT: f64 = 100.0;
 
+/// Largest |pole| · dt a filter may have (see [`DiscreteFilter::new`]).
+const MAX_POLE_STEP: f64 = 1e3;
+
 impl DiscreteFilter {
     /// Discretises `tf` at interval `dt` (s).
     pub fn new(tf: &TransferFunction, dt: f64) -> Result<Self, SignalError> {
@@ -545,6 +548,18 @@ impl DiscreteFilter {
                 "filter order {} exceeds the supported maximum {MAX_ORDER}",
                 tf.order()
             )));
+        }
+        // Far beyond the sample rate the hold's input weights lose accuracy like 1e-12 (|λ| dt)²
+        // (G2 with a dt = 1e3 is 3e-6 off, at 1e4 1e-4, at 1e6 wrong by its own size):
+        // refuse a filter with |λ| dt > 1e3, a pole 160 times the sample rate.
+        if let Some(fast) = tf.poles()?.iter().map(|p| p.norm()).max_by(f64::total_cmp) {
+            if fast * dt > MAX_POLE_STEP {
+                return Err(SignalError::Invalid(format!(
+                    "a pole at |s| = {fast:.3e} rad/s is too fast for the sample interval {dt} s \
+                     (|s| dt = {:.3e} > {MAX_POLE_STEP:e}); sample faster or drop the pole",
+                    fast * dt
+                )));
+            }
         }
         let ss = tf.state_space();
         let n = ss.a.nrows();
@@ -1059,6 +1074,37 @@ mod tests {
                 assert!(rel <= 3.3e-7, "|λ| dt {ldt}, order {}: {rel:e}", tf.order());
             }
         }
+    }
+
+    /// A pole faster than 1e3 / dt is refused: G2 = s²/(s + a)⁴ at a dt = 1e6 gave twice
+    /// the right output, silently. At a dt = 900 its response to u = t² (ü = 2), 2/a⁴ once
+    /// the start has died out, is right to 5e-6 (measured 2.9e-6). (The quadruple pole's computed roots are
+    /// off by ~1e-4 relative, hence the margins around the limit.)
+    #[test]
+    fn poles_beyond_1e3_per_sample_are_refused() {
+        let dt = 0.01;
+        let g2 = |a: f64| {
+            TransferFunction::new(
+                vec![1.0, 0.0, 0.0],
+                polymul(
+                    &polymul(&[1.0, a], &[1.0, a]),
+                    &polymul(&[1.0, a], &[1.0, a]),
+                ),
+            )
+            .unwrap()
+        };
+        for a in [1.2e5, 1e8] {
+            let e = g2(a).discretize(dt).unwrap_err().to_string();
+            assert!(e.contains("too fast for the sample interval"), "{e}");
+        }
+        let a = 9e4;
+        let u: Vec<f64> = (0..100).map(|k| (k as f64 * dt).powi(2)).collect();
+        let y = g2(a).discretize(dt).unwrap().filter_vec(&u).unwrap();
+        let worst = y[10..97]
+            .iter()
+            .map(|yk| (yk * a.powi(4) / 2.0 - 1.0).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 5e-6, "{worst:e}");
     }
 
     #[test]
