@@ -392,6 +392,30 @@ fn optimize_reports_optimum_active_constraints_and_pareto_front() {
             assert!(v[3] > 1e-6, "{line}");
         }
     }
+    // The converged run above is silent; a travel limit that no damper setting meets is
+    // written too (the best compromise), with one warning line.
+    assert!(stderr(&o).is_empty(), "{}", stderr(&o));
+    let tight = dir.path().join("tight");
+    let o = optimize(
+        &["--excitation", exc.to_str().unwrap()],
+        &tight,
+        &[
+            "--params",
+            "corner.*.damper",
+            "--travel-limit",
+            "1e-9",
+            "--pareto-points",
+            "0",
+        ],
+    );
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.starts_with("warning:") && err.contains("cannot be met"),
+        "{err}"
+    );
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(tight.join("optimize.json").exists());
     assert_one_line_error(
         &optimize(
             &["--excitation", exc.to_str().unwrap()],

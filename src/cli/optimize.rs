@@ -137,5 +137,19 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         );
     }
     out.commit(&args.out)?;
+    let r = &study.result;
+    if r.max_violation > settings.feasibility {
+        eprintln!(
+            "warning: the design found (status {}) violates its limits by {:.3e} relative: \
+             they cannot be met within the parameter ranges (relax --travel-limit or \
+             --tire-load-fraction, or widen the ranges); optimize.json reports the best \
+             compromise",
+            serde_json::to_value(r.status)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default(),
+            r.max_violation
+        );
+    }
     Ok(())
 }

@@ -108,7 +108,18 @@ pub fn weight(a: &[f64], dt: f64, w: Weighting) -> Result<Vec<f64>, ComfortError
 /// Evaluates one acceleration channel `a` (m/s², rad/s² for `we`) sampled at `dt` (s).
 pub fn evaluate(a: &[f64], dt: f64, w: Weighting) -> Result<ComfortReport, ComfortError> {
     let aw = weight(a, dt, w)?;
-    Ok(report_weighted(&aw, dt, w))
+    let r = report_weighted(&aw, dt, w);
+    // Values near the f64 limit (1e300 m/s²) overflow the fourth powers and squares.
+    if ![r.a_w, r.vdv, r.mtvv, r.crest_factor]
+        .iter()
+        .all(|v| v.is_finite())
+    {
+        return Err(ComfortError::Invalid(
+            "the evaluation overflows (accelerations beyond about 1e75 m/s²; is the unit right?)"
+                .into(),
+        ));
+    }
+    Ok(r)
 }
 
 /// The evaluation values of an already weighted signal.
@@ -244,6 +255,17 @@ mod tests {
     use super::*;
     use crate::comfort::absorbed::{absorbed_power, absorbed_power_filter, METRES_PER_FOOT};
     use std::f64::consts::PI;
+
+    /// A record near the f64 limit overflows the fourth powers: an error, not `null`s in
+    /// the JSON and a comfort label for an infinite a_w.
+    #[test]
+    fn overflowing_records_are_an_error() {
+        let a: Vec<f64> = (0..400).map(|k| 1e300 * (k as f64 * 0.1).sin()).collect();
+        let e = evaluate(&a, 0.01, Weighting::Wk).unwrap_err().to_string();
+        assert!(e.contains("overflows"), "{e}");
+        let small: Vec<f64> = a.iter().map(|v| v * 1e-300).collect();
+        assert!(evaluate(&small, 0.01, Weighting::Wk).is_ok());
+    }
 
     /// VDV of A sin(ωt) over whole periods T: (∫ A⁴ sin⁴ dt)^¼ = A (3T/8)^¼.
     #[test]
