@@ -943,6 +943,15 @@ fn batch_runs_jobs_reports_failures_skips_finished_and_merges_shards() {
     assert_eq!(csv_rows(&named), rows2);
     assert!(dir.path().join("named.parquet").exists());
     assert!(!dir.path().join("named.csv.csv").exists());
+    // merging only some shards works, with one warning naming the missing ones
+    let o = merge(&[&s0], &dir.path().join("partial"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert_eq!(
+        err.trim_end(),
+        "warning: merged 1 of 2 shards; missing shard 1 (the summary lacks their jobs)"
+    );
+    assert!(String::from_utf8_lossy(&merge(&[&s0, &s1], &merged).stderr).is_empty());
     // merging a shard twice is an error
     let o = merge(&[&s0, &s0], &merged);
     assert_one_line_error(&o, "more than one shard");

@@ -164,5 +164,14 @@ pub fn merge(args: MergeArgs) -> roadsim::Result<()> {
     }
     let rows = merge_rows(shards)?;
     write_summary(&roadsim::ident::batch::summary_prefix(&args.out), &rows)?;
+    if let Some((count, missing)) = roadsim::ident::batch::missing_shards(&args.summaries) {
+        let list: Vec<String> = missing.iter().map(usize::to_string).collect();
+        eprintln!(
+            "warning: merged {} of {count} shards; missing shard {} (the summary lacks their \
+             jobs)",
+            count - missing.len(),
+            list.join(", ")
+        );
+    }
     Ok(())
 }

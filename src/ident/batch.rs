@@ -244,6 +244,36 @@ fn same_folder(a: &Path, b: &Path) -> bool {
     norm(a) == norm(b)
 }
 
+/// The shard `I/N` a summary file's name says it holds (`….shard-I-of-N.csv` or
+/// `.parquet`, as `roadsim batch --shard` writes them), if it says one.
+pub fn shard_of_summary(path: &Path) -> Option<Shard> {
+    let name = path.file_name()?.to_str()?;
+    let (_, rest) = name.rsplit_once(".shard-")?;
+    let (tag, _ext) = rest.split_once('.')?;
+    let (i, n) = tag.split_once("-of-")?;
+    let (index, count) = (i.parse().ok()?, n.parse().ok()?);
+    (index < count).then_some(Shard { index, count })
+}
+
+/// The shards missing from a merge of summaries named as `roadsim batch --shard` names
+/// them: `(N, missing I)` when every name carries a tag with the same N and some I in
+/// 0..N is not among them; `None` when the set is complete or the names carry no (or mixed)
+/// tags.
+pub fn missing_shards(paths: &[PathBuf]) -> Option<(usize, Vec<usize>)> {
+    let tags: Vec<Shard> = paths
+        .iter()
+        .map(|p| shard_of_summary(p))
+        .collect::<Option<_>>()?;
+    let count = tags.first()?.count;
+    if tags.iter().any(|t| t.count != count) {
+        return None;
+    }
+    let missing: Vec<usize> = (0..count)
+        .filter(|i| !tags.iter().any(|t| t.index == *i))
+        .collect();
+    (!missing.is_empty()).then_some((count, missing))
+}
+
 /// A shard `I/N` of a job list.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Shard {
@@ -713,6 +743,27 @@ mod tests {
                 "{out_b}: {e}"
             );
         }
+    }
+
+    /// Shard tags are read off summary names; a merge of some shards of N names the rest.
+    #[test]
+    fn missing_shards_are_read_off_the_summary_names() {
+        let p = |s: &str| PathBuf::from(s);
+        assert_eq!(
+            shard_of_summary(Path::new("out/jobs.shard-3-of-16.parquet")),
+            Some(Shard {
+                index: 3,
+                count: 16
+            })
+        );
+        assert_eq!(shard_of_summary(Path::new("jobs.csv")), None);
+        assert_eq!(shard_of_summary(Path::new("jobs.shard-2-of-2.csv")), None);
+        let two = [p("a/s.shard-0-of-2.csv"), p("a/s.shard-1-of-2.parquet")];
+        assert_eq!(missing_shards(&two), None);
+        assert_eq!(missing_shards(&two[..1]), Some((2, vec![1])));
+        let mixed = [p("s.shard-0-of-2.csv"), p("t.shard-0-of-3.csv")];
+        assert_eq!(missing_shards(&mixed), None);
+        assert_eq!(missing_shards(&[p("merged.csv")]), None);
     }
 
     fn rows() -> Vec<SummaryRow> {
