@@ -656,3 +656,33 @@ fn list_dir_is_sorted_and_skips_folders() {
         &["no such folder"],
     );
 }
+
+/// A set that owns a family of numbered files removes the ones it did not write (an earlier
+/// run's `fit_overlay_1.svg` after a one-experiment refit), and only those.
+#[test]
+fn an_owned_family_loses_the_files_a_rerun_did_not_write() {
+    let d = tmp();
+    for name in [
+        "fit_overlay_0.svg",
+        "fit_overlay_1.svg",
+        "fit_overlay_.svg",
+        "notes.svg",
+    ] {
+        std::fs::write(d.path().join(name), "old").unwrap();
+    }
+    let mut set = OutputSet::new();
+    set.add_text("fit_overlay_0.svg", "new");
+    set.own_family("fit_overlay_", ".svg");
+    set.commit(d.path()).unwrap();
+    let mut left: Vec<String> = std::fs::read_dir(d.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    left.sort();
+    // The bare prefix + suffix is not a member (a member has something between them).
+    assert_eq!(left, ["fit_overlay_.svg", "fit_overlay_0.svg", "notes.svg"]);
+    assert_eq!(
+        std::fs::read_to_string(d.path().join("fit_overlay_0.svg")).unwrap(),
+        "new"
+    );
+}

@@ -96,6 +96,8 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
 #[derive(Debug, Default, Clone)]
 pub struct OutputSet {
     files: Vec<(PathBuf, Vec<u8>)>,
+    /// File families `(prefix, suffix)` this set owns in its folder (see [`Self::own_family`]).
+    families: Vec<(String, String)>,
 }
 
 impl OutputSet {
@@ -147,6 +149,13 @@ impl OutputSet {
             self.add(prefix.as_ref().join(p), b);
         }
     }
+    /// Declares that the files named `<prefix>…<suffix>` directly in the output folder are
+    /// this set's (numbered figures such as `fit_overlay_<e>.svg`): after a successful
+    /// commit, any such file that the set did not write — one left by an earlier run with
+    /// more experiments — is removed, so the folder never mixes two runs' figures.
+    pub fn own_family(&mut self, prefix: impl Into<String>, suffix: impl Into<String>) {
+        self.families.push((prefix.into(), suffix.into()));
+    }
     /// The relative paths gathered so far.
     pub fn paths(&self) -> impl Iterator<Item = &Path> {
         self.files.iter().map(|(p, _)| p.as_path())
@@ -193,7 +202,32 @@ impl OutputSet {
                 let _ = fs::remove_dir(d);
             }
         }
-        result
+        result?;
+        self.remove_stale(dir)
+    }
+
+    /// Removes the files of the set's families that it did not write (see
+    /// [`Self::own_family`]).
+    fn remove_stale(&self, dir: &Path) -> Result<(), IoError> {
+        if self.families.is_empty() {
+            return Ok(());
+        }
+        let entries = fs::read_dir(dir).map_err(|e| IoError::write(dir, io_msg(&e)))?;
+        for entry in entries.flatten() {
+            let name = entry.file_name();
+            let Some(name) = name.to_str() else { continue };
+            let owned = self.families.iter().any(|(p, s)| {
+                name.len() > p.len() + s.len()
+                    && name.starts_with(p.as_str())
+                    && name.ends_with(s.as_str())
+            });
+            let written = self.files.iter().any(|(rel, _)| rel.as_os_str() == name);
+            if owned && !written && entry.path().is_file() {
+                fs::remove_file(entry.path())
+                    .map_err(|e| IoError::write(&entry.path(), io_msg(&e)))?;
+            }
+        }
+        Ok(())
     }
 
     fn commit_inner(&self, dir: &Path, created: &mut Vec<PathBuf>) -> Result<(), IoError> {

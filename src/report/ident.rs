@@ -126,6 +126,8 @@ pub fn fit_outputs(out: &FitOutcome) -> crate::Result<crate::io::OutputSet> {
     for (name, svg) in fit_svgs(out)? {
         set.add_text(name, svg);
     }
+    set.own_family("fit_overlay_", ".svg");
+    set.own_family("fit_residuals_", ".svg");
     Ok(set)
 }
 
