@@ -108,6 +108,15 @@ fn accepts_crlf_bom_quotes_and_trailing_blank_lines() {
     let ts = io::read_timeseries(&p, &["u_fl"]).unwrap();
     assert_eq!(ts.len(), 20);
     assert_eq!(ts.names, vec!["u_fl", "u_fr"]);
+    // Classic Mac OS line ends (CR only) read the same (they were "header but no data").
+    let cr = d.path().join("cr.csv");
+    std::fs::write(&cr, good_csv(20).replace('\n', "\r")).unwrap();
+    let mac = io::read_timeseries(&cr, &["u_fl"]).unwrap();
+    let unix = d.path().join("lf.csv");
+    std::fs::write(&unix, good_csv(20)).unwrap();
+    let lf = io::read_timeseries(&unix, &["u_fl"]).unwrap();
+    assert_eq!(mac.column("u_fl"), lf.column("u_fl"));
+    assert_eq!(mac.t, lf.t);
 }
 
 #[test]
@@ -172,6 +181,24 @@ fn nan_and_infinite_values_name_column_and_row() {
         );
         check(ts_err(&p, &["u_fl"]), &p, &["column 'u_fr'", "row 7"]);
     }
+}
+
+/// Digits of another script parse as nothing: the cell is named, not polars' inference
+/// advice (it said "try increasing `infer_schema_length`" and named no row).
+#[test]
+fn digits_of_another_script_name_column_and_row() {
+    let d = tmp();
+    let p = write(
+        d.path(),
+        "ar.csv",
+        &edit(&good_csv(30), 5, 1, "\u{661}\u{662}"),
+    );
+    let msg = check(
+        ts_err(&p, &["u_fl"]),
+        &p,
+        &["column 'u_fl'", "row 5", "is not a number"],
+    );
+    assert!(!msg.contains("infer_schema_length"), "{msg}");
 }
 
 #[test]

@@ -40,7 +40,8 @@ pub(crate) fn format_of(path: &std::path::Path) -> Result<Format, String> {
 ///
 /// Fast path: every column parsed directly as `Float64` (polars' correctly rounded float
 /// parser). If any cell is not a plain number (a text column, `Infinity`, padded numbers),
-/// the file is parsed again with full type inference, so the caller can name the cell.
+/// the file is parsed again with full type inference, and if that fails too, as text, so
+/// the caller can name the cell.
 pub(crate) fn read_csv(bytes: Vec<u8>, columns: usize) -> Result<DataFrame, String> {
     let options = || {
         CsvReadOptions::default()
@@ -54,8 +55,17 @@ pub(crate) fn read_csv(bytes: Vec<u8>, columns: usize) -> Result<DataFrame, Stri
     if let Ok(df) = fast {
         return Ok(df);
     }
-    options()
+    let inferred = options()
         .with_infer_schema_length(None)
+        .into_reader_with_file_handle(Cursor::new(bytes.as_slice()))
+        .finish();
+    if let Ok(df) = inferred {
+        return Ok(df);
+    }
+    // Inference can still fail on a cell that looks numeric to it but is not (digits of
+    // another script, `١٢`): read every column as text, so the caller names the cell's row.
+    options()
+        .with_dtype_overwrite(Some(Arc::new(vec![DataType::String; columns])))
         .into_reader_with_file_handle(Cursor::new(bytes))
         .finish()
         .map_err(|e| one_line(&e.to_string()))

@@ -319,6 +319,15 @@ pub fn read_table_with(
     }
     let df = match format {
         Format::Csv => {
+            // Classic Mac OS line ends (CR only, no LF anywhere) are line ends too.
+            let bytes = if bytes.contains(&b'\r') && !bytes.contains(&b'\n') {
+                bytes
+                    .iter()
+                    .map(|&b| if b == b'\r' { b'\n' } else { b })
+                    .collect()
+            } else {
+                bytes
+            };
             let layout = csv::scan(&bytes).map_err(|m| IoError::format(path, m))?;
             if let [only] = layout.header.as_slice() {
                 if let Some(sep) = [';', '\t', '|'].into_iter().find(|c| only.contains(*c)) {
