@@ -3,7 +3,7 @@
 //! `roadsim batch` / `batch-merge`.
 
 mod support;
-use support::{assert_one_line_error, data_path, roadsim};
+use support::{assert_one_line_error, data_path, fit, roadsim};
 
 use std::path::{Path, PathBuf};
 
@@ -19,17 +19,6 @@ fn merge(shards: &[&Path], out: &Path) -> std::process::Output {
     let mut a = vec!["batch-merge"];
     a.extend(shards.iter().map(|s| s.to_str().unwrap()));
     a.extend_from_slice(&["--out", out.to_str().unwrap()]);
-    roadsim(&a)
-}
-
-/// `roadsim fit --vehicle veh --data d… --out out` then `extra` options.
-fn fit(veh: &Path, data: &[&Path], out: &Path, extra: &[&str]) -> std::process::Output {
-    let mut a = vec!["fit", "--vehicle", veh.to_str().unwrap()];
-    for d in data {
-        a.extend_from_slice(&["--data", d.to_str().unwrap()]);
-    }
-    a.extend_from_slice(&["--out", out.to_str().unwrap()]);
-    a.extend_from_slice(extra);
     roadsim(&a)
 }
 
@@ -753,19 +742,7 @@ fn cli_fit_bad_requests_exit_1_and_leave_no_output() {
     let veh = start_vehicle(dir.path());
     let d = data_path("ident_m151_acc.csv");
     let out = dir.path().join("never");
-    let base = |extra: &[&str]| {
-        let mut a = vec![
-            "fit",
-            "--vehicle",
-            veh.to_str().unwrap(),
-            "--data",
-            d.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ];
-        a.extend_from_slice(extra);
-        roadsim(&a)
-    };
+    let base = |extra: &[&str]| fit(&veh, &[&d], &out, extra);
     // a free parameter that no channel can see (tires do not act in rig mode)
     let o = base(&["--free", "corner.fl.spring,corner.fl.tire_stiffness"]);
     assert_one_line_error(&o, "corner.fl.tire_stiffness has no effect");

@@ -383,45 +383,17 @@ fn cli_commands_run_and_reject_bad_input() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = std::fs::read_to_string(dir.join("disp.csv")).unwrap();
     assert!(text.starts_with("t,a_fl_disp"));
-    assert_one_line_error(
-        &roadsim(&[
-            "integrate",
-            "--data",
-            a,
-            "--column",
-            "a_rr",
-            "--out",
-            &out("x.csv"),
-        ]),
-        "a_rr",
-    );
-    assert_one_line_error(
-        &roadsim(&[
-            "integrate",
-            "--data",
-            a,
-            "--column",
-            "a_fl",
-            "--k",
-            "0",
-            "--out",
-            &out("x.csv"),
-        ]),
-        "gain K",
-    );
+    let integrate = |column: &str, extra: &[&str]| {
+        let x = out("x.csv");
+        let mut args = vec!["integrate", "--data", a, "--column", column, "--out", &x];
+        args.extend_from_slice(extra);
+        roadsim(&args)
+    };
+    assert_one_line_error(&integrate("a_rr", &[]), "a_rr");
+    assert_one_line_error(&integrate("a_fl", &["--k", "0"]), "gain K");
     // A pole far beyond the sample rate: refused (it gave wrong output silently).
     assert_one_line_error(
-        &roadsim(&[
-            "integrate",
-            "--data",
-            a,
-            "--column",
-            "a_fl",
-            "--a",
-            "1e12",
-            "--out",
-            &out("x.csv"),
-        ]),
+        &integrate("a_fl", &["--a", "1e12"]),
         "too fast for the sample interval",
     );
 
@@ -495,50 +467,36 @@ fn cli_commands_run_and_reject_bad_input() {
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    // A spiky (multisine-like) PSD that no low-order H(s) follows: written, with a warning.
-    let mut spiky = String::from("f,psd\n");
-    for k in 1..=1000 {
-        let f = 0.1 * k as f64;
-        let peak = if k % 50 == 0 { 1e3 } else { 1e-3 };
-        spiky.push_str(&format!("{f},{peak:e}\n"));
-    }
-    let spiky = write(dir, "spiky_psd.csv", &spiky);
-    let o = roadsim(&[
-        "shape",
-        "--psd",
-        spiky.to_str().unwrap(),
-        "--order",
-        "2",
-        "--out",
-        &out("spiky.json"),
-    ]);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "{err}");
-    assert!(err.starts_with("warning:") && err.contains("dB"), "{err}");
-    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
-    let spiky_fit: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("spiky.json")).unwrap()).unwrap();
+    // A PSD on f = 0.1 … 100 Hz that `shape` fits poorly: the filter is written, with one
+    // warning line; returns the filter JSON.
+    let poor_fit = |name: &str, level: &dyn Fn(usize) -> f64, order: &str| -> Value {
+        let mut text = String::from("f,psd\n");
+        for k in 1..=1000 {
+            text.push_str(&format!("{},{:e}\n", 0.1 * k as f64, level(k)));
+        }
+        let psd = write(dir, &format!("{name}_psd.csv"), &text);
+        let json = format!("{name}.json");
+        let o = roadsim(&[
+            "shape",
+            "--psd",
+            psd.to_str().unwrap(),
+            "--order",
+            order,
+            "--out",
+            &out(&json),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{err}");
+        assert!(err.starts_with("warning:") && err.contains("dB"), "{err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        serde_json::from_str(&std::fs::read_to_string(dir.join(json)).unwrap()).unwrap()
+    };
+    // A spiky (multisine-like) PSD that no low-order H(s) follows.
+    let spiky_fit = poor_fit("spiky", &|k| if k % 50 == 0 { 1e3 } else { 1e-3 }, "2");
     assert!(spiky_fit["max_error_db"].as_f64().unwrap() > 6.0);
-    // A jagged PSD (alternating 1e-6 and 1e6) at order 8: the start's SVD never converged and
-    // `shape` never returned; now it gives up on that start and finishes with a warning.
-    let mut jagged = String::from("f,psd\n");
-    for k in 1..=1000 {
-        let level = if k % 2 == 0 { 1e6 } else { 1e-6 };
-        jagged.push_str(&format!("{},{level:e}\n", 0.1 * k as f64));
-    }
-    let jagged = write(dir, "jagged_psd.csv", &jagged);
-    let o = roadsim(&[
-        "shape",
-        "--psd",
-        jagged.to_str().unwrap(),
-        "--order",
-        "8",
-        "--out",
-        &out("jagged.json"),
-    ]);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "{err}");
-    assert!(err.starts_with("warning:"), "{err}");
+    // A jagged PSD (alternating 1e6 and 1e-6) at order 8: the start's SVD never converged and
+    // `shape` never returned; now it gives up on that start and finishes.
+    poor_fit("jagged", &|k| if k % 2 == 0 { 1e6 } else { 1e-6 }, "8");
     let bad_psd = write(dir, "bad_psd.csv", "f,psd\n1,2\n2,-3\n3,1\n4,1\n5,1\n6,1\n7,1\n8,1\n9,1\n10,1\n11,1\n12,1\n13,1\n14,1\n15,1\n16,1\n");
     assert_one_line_error(
         &roadsim(&[

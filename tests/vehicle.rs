@@ -1372,15 +1372,7 @@ fn fit_cli(dir: &Path, vehicle: &str, out: &str) -> (PathBuf, Vehicle) {
     let d = support::write(dir, "run500.csv", &data);
     let v = support::write(dir, &format!("{out}.toml"), vehicle);
     let out = dir.join(out);
-    let o = roadsim(&[
-        "fit",
-        "--vehicle",
-        v.to_str().unwrap(),
-        "--data",
-        d.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = support::fit(&v, &[&d], &out, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // The written vehicle file loads again.
     let fitted = out.join("fitted_vehicle.toml");

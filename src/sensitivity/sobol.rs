@@ -254,6 +254,7 @@ pub fn indices_from_evaluations(
 mod tests {
     use super::*;
     use crate::sensitivity::problem::{ishigami_indices, Ishigami};
+    use crate::sensitivity::NoProgress;
 
     /// Resample counts that give no interval (0 gave the zero-width [S, S]) and absurd ones
     /// are errors naming the option.
@@ -276,7 +277,6 @@ mod tests {
         .validate(3)
         .is_ok());
     }
-    use crate::sensitivity::NoProgress;
 
     /// Ishigami (a = 7, b = 0.1) against the analytic indices S = (0.3139, 0.4424, 0),
     /// ST = (0.5576, 0.4424, 0.2437).

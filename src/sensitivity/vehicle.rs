@@ -672,12 +672,6 @@ pub fn iso8608_profile(
 /// about 2e-4 of the elasticity at this step on the smooth reference road of the tests.
 pub const TERRAIN_GRADIENT_STEP: f64 = 1e-2;
 
-/// Relative step of a road-test study's check differences (`elasticity_fd`) with the
-/// default gradient step: half the gradient's (it is always half), so that the two columns
-/// differ by the truncation error and the traverse's roughness, which is what they are there
-/// to show.
-pub const TERRAIN_CHECK_STEP: f64 = 5e-3;
-
 /// Relative spacing of [`TerrainDesign::calibrate_step`]'s noise points: wide enough that
 /// the diagonal's points straddle touchdowns (the roughness is a sum of sparse jumps, and at
 /// 1e-5 the finer points could miss them all and pass for smooth), still far too narrow for
@@ -698,8 +692,9 @@ const ROAD_STEP_RANGE: (f64, f64) = (1e-5, 5e-2);
 /// As an [`Index`], J(p) is that chain's a_w, the index of a road test. (The fixed-spindle
 /// index of a rig test on the nominal traverse's spindle motion is a [`ComfortIndex`] on
 /// [`terrain_excitation`].) Its gradient is by central differences with relative step
-/// [`TERRAIN_GRADIENT_STEP`]: the traverse's tires lift off, a non-smooth non-linearity
-/// that forward sensitivities would not follow.
+/// [`TerrainDesign::step`] ([`TERRAIN_GRADIENT_STEP`] until [`TerrainDesign::calibrate_step`]
+/// or [`TerrainDesign::set_step`] changes it): the traverse's tires lift off, a non-smooth
+/// non-linearity that forward sensitivities would not follow.
 #[derive(Debug, Clone)]
 pub struct TerrainDesign {
     index: ComfortIndex,
@@ -742,6 +737,10 @@ impl TerrainDesign {
         })
     }
 
+    /// Traverses one [`TerrainDesign::calibrate_step`] runs: J at the nominal point and at
+    /// the noise estimate's points.
+    pub const CALIBRATION_RUNS: usize = 2 * super::noise::NOISE_POINTS + 1;
+
     /// The relative step of the gradient's central differences.
     pub fn step(&self) -> f64 {
         self.step
@@ -765,7 +764,7 @@ impl TerrainDesign {
     /// J/J₀ (`sensitivity::noise`), and the step `(3ε)^⅓` that balances noise against
     /// truncation, kept within 1e-5 … 5e-2. A road that lifts no tire gives ε at rounding
     /// level and the step 1e-5; the Belgian block's touchdowns give ε ≈ 3e-6 … 5e-6 and a
-    /// step ≈ 0.02. Costs 31 traverses, run in parallel.
+    /// step ≈ 0.02. Costs [`TerrainDesign::CALIBRATION_RUNS`] traverses, run in parallel.
     pub fn calibrate_step(&mut self) -> Result<f64, SensitivityError> {
         use super::noise::{central_step, multiples, noise_level};
         use rayon::prelude::*;
@@ -960,7 +959,7 @@ pub fn terrain_study(
         progress,
     )?;
     if noise.is_some() {
-        report.evaluations += 2 * super::noise::NOISE_POINTS + 1;
+        report.evaluations += TerrainDesign::CALIBRATION_RUNS;
     }
     report.gradient_step = Some(design.step());
     report.index_noise = noise;

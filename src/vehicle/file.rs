@@ -28,6 +28,34 @@ pub struct VehicleFile {
     pub fit: Option<FitSpec>,
 }
 
+impl VehicleFile {
+    /// The first corner key that the terrain path needs and the file leaves out, as
+    /// `corner.<name>.<key>` ([`TERRAIN_KEYS`], corners in file order).
+    pub fn missing_terrain_key(&self) -> Option<String> {
+        self.corners.iter().find_map(|c| {
+            TERRAIN_KEYS
+                .iter()
+                .zip(c.terrain_values())
+                .find(|(_, v)| v.is_none())
+                .map(|(key, _)| format!("corner.{}.{key}", c.name))
+        })
+    }
+}
+
+impl Corner {
+    /// The terrain keys' values, in [`TERRAIN_KEYS`] order.
+    pub fn terrain_values(&self) -> [Option<f64>; 3] {
+        [self.unsprung_mass, self.tire_stiffness, self.tire_damping]
+    }
+}
+
+/// The corner keys that only the terrain path needs, in the order they are checked.
+pub const TERRAIN_KEYS: [&str; 3] = ["unsprung_mass", "tire_stiffness", "tire_damping"];
+
+/// The message of a missing terrain key ([`VehicleFile::missing_terrain_key`]).
+pub const TERRAIN_KEYS_NEEDED: &str =
+    "missing: the terrain path needs unsprung_mass, tire_stiffness and tire_damping on every corner";
+
 /// The rigid sprung body.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -478,21 +478,11 @@ impl TerrainModel {
                 })
             }
         };
-        for c in &vehicle.corners {
-            for (key, v) in [
-                ("unsprung_mass", c.unsprung_mass),
-                ("tire_stiffness", c.tire_stiffness),
-                ("tire_damping", c.tire_damping),
-            ] {
-                if v.is_none() {
-                    return Err(TerrainError::Parameter {
-                        key: format!("corner.{}.{key}", c.name),
-                        msg: "missing (the terrain path needs unsprung_mass, tire_stiffness \
-                              and tire_damping on every corner)"
-                            .into(),
-                    });
-                }
-            }
+        if let Some(key) = vehicle.missing_terrain_key() {
+            return Err(TerrainError::Parameter {
+                key,
+                msg: super::file::TERRAIN_KEYS_NEEDED.into(),
+            });
         }
         let loads = static_ground_loads(vehicle)?;
         let x_front = vehicle

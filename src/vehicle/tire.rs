@@ -120,9 +120,9 @@ impl Tire {
 /// ground, so each corner carries the corner weight that the scales give with the wheels on,
 /// which is why the tires stay in series here although they are off on the rig. A corner
 /// without `tire_stiffness` / `unsprung_mass` (a rig-only vehicle file) counts a rigid tire
-/// and no unsprung weight. (Levelling
-/// all actuators to one height instead would share the load by the suspension rates alone;
-/// the two agree for a left–right symmetric 4-corner vehicle, where the lever rule fixes it.)
+/// and no unsprung weight. (Levelling all actuators to one height instead would share the
+/// load by the suspension rates alone; the two agree for a left–right symmetric 4-corner
+/// vehicle, where the lever rule fixes it.)
 pub fn static_sprung_loads(vehicle: &VehicleFile) -> Result<Vec<f64>, TerrainError> {
     static_loads(vehicle, false)
 }
@@ -168,18 +168,16 @@ impl Support {
 fn static_loads(vehicle: &VehicleFile, unilateral: bool) -> Result<Vec<f64>, TerrainError> {
     let body = &vehicle.body;
     let weight = body.mass * GRAVITY;
+    // The terrain path needs the tires and unsprung masses; the rig's preload (bilateral)
+    // takes a corner without them as a rigid tire and no unsprung weight.
+    if let Some(key) = vehicle.missing_terrain_key().filter(|_| unilateral) {
+        return Err(TerrainError::Parameter {
+            key,
+            msg: super::file::TERRAIN_KEYS_NEEDED.into(),
+        });
+    }
     let mut geo = Vec::with_capacity(vehicle.corners.len());
     for c in &vehicle.corners {
-        // The terrain path needs the tire and unsprung mass; the rig's preload (bilateral)
-        // takes a corner without them as a rigid tire and no unsprung weight.
-        let missing = |key: &str| TerrainError::Parameter {
-            key: format!("corner.{}.{key}", c.name),
-            msg: "missing (the terrain path needs it)".into(),
-        };
-        if unilateral {
-            c.tire_stiffness.ok_or_else(|| missing("tire_stiffness"))?;
-            c.unsprung_mass.ok_or_else(|| missing("unsprung_mass"))?;
-        }
         let ks = c.spring;
         let kt = c.tire_stiffness.unwrap_or(f64::INFINITY);
         let k = if ks > 0.0 && kt > 0.0 {

@@ -334,11 +334,7 @@ pub fn check_values(file: &VehicleFile, path: &Path) -> Result<(), VehicleError>
         finite(path, k("y"), c.y)?;
         positive(path, k("spring"), c.spring)?;
         positive(path, k("damper"), c.damper)?;
-        for (key, value) in [
-            ("unsprung_mass", c.unsprung_mass),
-            ("tire_stiffness", c.tire_stiffness),
-            ("tire_damping", c.tire_damping),
-        ] {
+        for (key, value) in super::file::TERRAIN_KEYS.iter().zip(c.terrain_values()) {
             if let Some(v) = value {
                 positive(path, k(key), v)?;
             }
@@ -456,29 +452,13 @@ fn check_columns(file: &VehicleFile, path: &Path) -> Result<(), VehicleError> {
     Ok(())
 }
 
-/// The corner keys that only the terrain path needs, in the order they are checked.
-pub const TERRAIN_KEYS: [&str; 3] = ["unsprung_mass", "tire_stiffness", "tire_damping"];
-
-/// Checks that every corner sets the terrain keys ([`TERRAIN_KEYS`]); the error names the
-/// file and the first missing key, e.g. `corner.fl.tire_stiffness`.
+/// Checks that every corner sets the terrain keys ([`super::file::TERRAIN_KEYS`]); the error
+/// names the file and the first missing key, e.g. `corner.fl.tire_stiffness`.
 pub fn check_terrain_keys(file: &VehicleFile, path: &Path) -> Result<(), VehicleError> {
-    for c in &file.corners {
-        for (key, value) in
-            TERRAIN_KEYS
-                .iter()
-                .zip([c.unsprung_mass, c.tire_stiffness, c.tire_damping])
-        {
-            if value.is_none() {
-                return Err(key_err(
-                    path,
-                    format!("corner.{}.{key}", c.name),
-                    "missing: the terrain path needs unsprung_mass, tire_stiffness and \
-                     tire_damping on every corner",
-                ));
-            }
-        }
+    match file.missing_terrain_key() {
+        Some(key) => Err(key_err(path, key, super::file::TERRAIN_KEYS_NEEDED)),
+        None => Ok(()),
     }
-    Ok(())
 }
 
 /// Checks the `[fit]` table through the registry.
@@ -550,8 +530,8 @@ pub fn check_fit(v: &Vehicle) -> Result<(), VehicleError> {
     // A tie group is one parameter: one kind, bounds that overlap (start values are checked
     // where the ties are used, params::FreeSet::resolve).
     for &(f, l) in &tie_graph {
-        let key = format!("fit.tie.\"{}\"", v.param_name(f));
         let (fname, lname) = (v.param_name(f), v.param_name(l));
+        let key = format!("fit.tie.\"{fname}\"");
         if f.unit() != l.unit() {
             return Err(key_err(
                 path,

@@ -67,3 +67,14 @@ pub fn no_files_but(dir: &Path, keep: &[&str]) {
         assert!(keep.contains(&name.as_str()), "left behind: {name}");
     }
 }
+
+/// `roadsim fit --vehicle veh --data d… --out out` then `extra` options.
+pub fn fit(veh: &Path, data: &[&Path], out: &Path, extra: &[&str]) -> Output {
+    let mut a = vec!["fit", "--vehicle", veh.to_str().unwrap()];
+    for d in data {
+        a.extend_from_slice(&["--data", d.to_str().unwrap()]);
+    }
+    a.extend_from_slice(&["--out", out.to_str().unwrap()]);
+    a.extend_from_slice(extra);
+    roadsim(&a)
+}
