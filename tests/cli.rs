@@ -99,6 +99,21 @@ fn failures_exit_1_with_one_line() {
     assert_eq!(std::fs::read_to_string(&file).unwrap(), "x");
 }
 
+/// Values that `Display` would spell out in hundreds of digits are printed in scientific
+/// notation in the error line (`-1e300`, not 301 digits).
+#[test]
+fn huge_values_print_compactly_in_errors() {
+    let d = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(support::fixture_path("m151.toml"))
+        .unwrap()
+        .replacen("mass = 1050.0", "mass = -1e300", 1);
+    let v = support::write(d.path(), "neg.toml", &text);
+    let rec = support::fixture_path("m151_rig_run.csv");
+    let o = support::simulate(&v, &rec, &d.path().join("o.csv"));
+    assert_one_line_error(&o, "key `body.mass`: must be positive, got -1e300");
+    assert!(stderr(&o).len() < 200, "{}", stderr(&o));
+}
+
 /// An output path that names one of the run's inputs is refused before anything is
 /// written: table commands (`simulate`, `integrate`) and a folder command whose folder
 /// holds the input (`fit --vehicle DIR/fitted_vehicle.toml --out DIR`).

@@ -336,16 +336,55 @@ fn binary_garbage_is_a_one_line_error() {
         std::fs::write(&p, &bytes).unwrap();
         check(ts_err(&p, &[]), &p, &[]);
     }
-    // Invalid UTF-8 without NUL bytes.
+    // Invalid UTF-8 without NUL bytes, in a column that is needed.
     let p = d.path().join("latin1.csv");
     std::fs::write(&p, b"t,a\n0,\xe9\xe9\n").unwrap();
-    check(ts_err(&p, &[]), &p, &["UTF-8"]);
+    check(ts_err(&p, &["a"]), &p, &["column 'a'", "row 1", "UTF-8"]);
     // A CSV text renamed to .parquet.
     let p = write(d.path(), "text.parquet", &good_csv(20));
     check(ts_err(&p, &[]), &p, &["Parquet"]);
     let p = d.path().join("bin.toml");
     std::fs::write(&p, b"\xff\xfe\x00").unwrap();
     check(io::read_text(&p).unwrap_err(), &p, &["UTF-8"]);
+}
+
+/// A spreadsheet export with a Latin-1 comment column (not UTF-8) reads: the column is
+/// ignored like any other text column, and the numbers are untouched.
+#[test]
+fn latin1_text_in_an_ignored_column_is_accepted() {
+    let d = tmp();
+    let mut bytes = Vec::new();
+    for (i, line) in good_csv(20).lines().enumerate() {
+        bytes.extend_from_slice(line.as_bytes());
+        bytes.extend_from_slice(if i == 0 { b",note\n" } else { b",caf\xe9\n" });
+    }
+    let p = d.path().join("latin1_note.csv");
+    std::fs::write(&p, &bytes).unwrap();
+    let ts = io::read_timeseries(&p, &["u_fl"]).unwrap();
+    let clean = write(d.path(), "clean.csv", &good_csv(20));
+    let reference = io::read_timeseries(&clean, &["u_fl"]).unwrap();
+    assert_eq!(
+        ts.column("u_fl").unwrap(),
+        reference.column("u_fl").unwrap()
+    );
+    assert_eq!(
+        ts.column("u_fr").unwrap(),
+        reference.column("u_fr").unwrap()
+    );
+    assert!(ts.column("note").is_none());
+}
+
+/// A stray quote in the header used to swallow the whole file into one header field and
+/// report "header but no data rows"; it now names the line of the unclosed quote.
+#[test]
+fn unclosed_quote_names_its_line() {
+    let d = tmp();
+    let p = write(
+        d.path(),
+        "quote.csv",
+        &good_csv(20).replacen("u_fl", "\"u_fl", 1),
+    );
+    check(ts_err(&p, &[]), &p, &["line 1", "never closed"]);
 }
 
 #[test]

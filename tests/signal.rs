@@ -248,6 +248,42 @@ fn shape_fit_of_fixture_psd_matches_eq6() {
     }
 }
 
+/// On a PSD as users measure it — scipy's Welch estimate of a record of a known order-5/3
+/// process (`tests/reference/shape_welch.py`) — the fit reaches the least-squares optimum that
+/// scipy finds from 40 random starts, and so scores better than the true H on the same data.
+/// With its former four starts it stopped in a local minimum at 3.66 dB r.m.s. (14.3 dB max).
+#[test]
+fn shape_reaches_the_optimum_on_a_welch_psd() {
+    let reference: Value = serde_json::from_str(
+        &std::fs::read_to_string(support::data_path("shape_welch_o5.json")).unwrap(),
+    )
+    .unwrap();
+    let table =
+        roadsim::io::read_table(&support::data_path("shape_welch_o5.csv"), &["f", "psd"]).unwrap();
+    let d = desired_response(table.column("f").unwrap(), table.column("psd").unwrap()).unwrap();
+    let fit = fit_shape(
+        &d.f,
+        &d.magnitude,
+        &ShapeSettings {
+            order: 5,
+            num_order: Some(3),
+            band_hz: (0.2, 70.0),
+            ..ShapeSettings::default()
+        },
+    )
+    .unwrap();
+    let best = reference["scipy_best_rms_db"].as_f64().unwrap();
+    let truth = reference["true_rms_db"].as_f64().unwrap();
+    // Measured: 1.2943296490402 dB against scipy's 1.2943296490433 dB.
+    assert!(
+        fit.rms_error_db <= best * (1.0 + 1e-9),
+        "{} vs {best}",
+        fit.rms_error_db
+    );
+    assert!(fit.rms_error_db < truth);
+    assert!(fit.tf.is_stable().unwrap());
+}
+
 /// Filtered noise: output variance = ∫|H|² df and output PSD = |H|² (eq. 2 with S_nn = 1).
 #[test]
 fn noise_output_matches_h_squared() {
@@ -467,6 +503,46 @@ fn cli_commands_run_and_reject_bad_input() {
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
+    // A band reaching beyond the PSD's 0.1–100 Hz is fitted, and reported, where there is
+    // data, with one warning line (it used to be echoed as the fit band): the same filter as
+    // the band cut by hand.
+    let json = |name: &str| -> Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join(name)).unwrap()).unwrap()
+    };
+    let o = roadsim(&[
+        "shape",
+        "--psd",
+        p,
+        "--band",
+        "0.5,500",
+        "--out",
+        &out("wide.json"),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.starts_with("warning: --band 0.5,500 reaches beyond")
+            && err.contains("fitted over 0.5-100 Hz")
+            && err.trim_end().lines().count() == 1,
+        "{err}"
+    );
+    let o = roadsim(&[
+        "shape",
+        "--psd",
+        p,
+        "--band",
+        "0.5,100",
+        "--out",
+        &out("cut.json"),
+    ]);
+    assert!(o.status.success() && o.stderr.is_empty());
+    let (wide, cut) = (json("wide.json"), json("cut.json"));
+    assert_eq!(vec_of(&wide["band_hz"]), vec![0.5, 100.0]);
+    assert_eq!(wide["num"], cut["num"]);
+    assert_eq!(wide["den"], cut["den"]);
+    for f in ["wide.json", "wide.svg", "cut.json", "cut.svg"] {
+        std::fs::remove_file(dir.join(f)).unwrap();
+    }
     // A PSD on f = 0.1 … 100 Hz that `shape` fits poorly: the filter is written, with one
     // warning line; returns the filter JSON.
     let poor_fit = |name: &str, level: &dyn Fn(usize) -> f64, order: &str| -> Value {

@@ -977,6 +977,50 @@ fn error_corners_do_not_support_body() {
     expect(&text, &["`corner`", "support"]);
 }
 
+/// A rate spread so wide that the stiffness is numerically singular names the rates, not
+/// the geometry (it used to say the corners lie on one line, which they do not).
+#[test]
+fn error_spring_rates_too_far_apart() {
+    let text = m151_text().replacen("spring = 30000.0", "spring = 1e20", 1);
+    let msg = err_of(&text);
+    assert!(
+        msg.contains("`corner`")
+            && msg.contains("corner.fl.spring = 100000000000000000000")
+            && msg.contains("corner.fr.spring = 30000")
+            && msg.contains("numerically singular")
+            && !msg.contains("one line"),
+        "{msg}"
+    );
+    // 1e12 N/m (a rigid link) against 3e4 is still solvable: accepted (without the fit
+    // table, whose bounds would exclude it).
+    let t = m151_text();
+    let text = t[..t.find("[fit]").unwrap()].replacen("spring = 30000.0", "spring = 1e12", 1);
+    Vehicle::from_toml(&text, Path::new("v.toml")).unwrap();
+}
+
+/// A cubic spring term too stiff for the static equilibrium blames the vehicle file, not the
+/// data file whose inputs it was solved under.
+#[test]
+fn implausible_cubic_spring_blames_the_vehicle() {
+    let d = tempfile::tempdir().unwrap();
+    let text = m151_text().replacen(
+        "spring = 30000.0",
+        "spring = 30000.0\nspring_cubic = 1e300",
+        1,
+    );
+    let v = support::write(d.path(), "cubic.toml", &text);
+    let out = d.path().join("o.csv");
+    let rec = support::fixture_path("m151_rig_run.csv");
+    let o = support::simulate(&v, &rec, &out);
+    let err = support::stderr(&o);
+    support::assert_one_line_error(&o, "cubic.toml: model: static equilibrium");
+    assert!(
+        err.contains("spring_cubic") && err.contains("inputs from"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
+
 #[test]
 fn error_unknown_parameter_in_free() {
     expect(

@@ -118,8 +118,55 @@ fn signal_column<'a>(
     })
 }
 
+/// An error message as the one line the CLI prints: whitespace runs become one space, and
+/// numbers that Rust's `Display` spells out in full (`1e300` as 301 digits, `1e-300` as 302
+/// characters) are written in scientific notation instead (see [`compact_numbers`]).
 fn one_line(s: &str) -> String {
-    s.split_whitespace().collect::<Vec<_>>().join(" ")
+    compact_numbers(&s.split_whitespace().collect::<Vec<_>>().join(" "))
+}
+
+/// Longest plain decimal number left as it is (`f64`'s `Display` stays below this length for
+/// magnitudes between about 1e-16 and 1e21; integer counts never reach it).
+const LONGEST_PLAIN_NUMBER: usize = 24;
+
+/// Rewrites each stand-alone decimal number longer than [`LONGEST_PLAIN_NUMBER`] characters
+/// in scientific notation: the same `f64` (the shortest round-trip digits, so nothing is
+/// lost), e.g. `1e300` instead of `1000…0`. A number is stand-alone when it neither
+/// continues a word, path or file name (letter, digit, `_`, `.`, `/` or `\` before it) nor
+/// runs on into one (letter or `_` after it); a sentence's final `.` is not part of it.
+fn compact_numbers(s: &str) -> String {
+    let b = s.as_bytes();
+    let mut out = String::with_capacity(s.len());
+    let mut copied = 0;
+    let mut i = 0;
+    while i < b.len() {
+        let starts = b[i].is_ascii_digit()
+            && (i == 0 || !(b[i - 1].is_ascii_alphanumeric() || b"_./\\".contains(&b[i - 1])));
+        if !starts {
+            i += 1;
+            continue;
+        }
+        let mut end = i;
+        let mut dot = false;
+        while end < b.len() && (b[end].is_ascii_digit() || (b[end] == b'.' && !dot)) {
+            dot |= b[end] == b'.';
+            end += 1;
+        }
+        if b[end - 1] == b'.' {
+            end -= 1;
+        }
+        let runs_on = end < b.len() && (b[end].is_ascii_alphabetic() || b[end] == b'_');
+        if end - i > LONGEST_PLAIN_NUMBER && !runs_on {
+            if let Ok(x) = s[i..end].parse::<f64>() {
+                out.push_str(&s[copied..i]);
+                out.push_str(&format!("{x:e}"));
+                copied = end;
+            }
+        }
+        i = end.max(i + 1);
+    }
+    out.push_str(&s[copied..]);
+    out
 }
 
 fn run(command: Command) -> roadsim::Result<()> {
@@ -139,5 +186,40 @@ fn run(command: Command) -> roadsim::Result<()> {
         Command::Batch(a) => batch::run(a),
         Command::BatchMerge(a) => batch::merge(a),
         Command::Demo(a) => demo::run(a),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::compact_numbers;
+
+    #[test]
+    fn long_numbers_are_written_in_scientific_notation() {
+        let big = format!("must be positive, got {}", -1e300);
+        assert!(big.len() > 300);
+        assert_eq!(compact_numbers(&big), "must be positive, got -1e300");
+        let tiny = format!("step {} is too small.", 1.5e-300);
+        assert_eq!(compact_numbers(&tiny), "step 1.5e-300 is too small.");
+        let odd = format!("({}, {})", 123456789.0e20, 2.0f64.powi(-70));
+        assert_eq!(
+            compact_numbers(&odd),
+            "(1.23456789e28, 8.470329472543003e-22)"
+        );
+        // Round trip: the rewritten number is the same f64.
+        let x = 6.02214076e123;
+        assert_eq!(compact_numbers(&x.to_string()).parse::<f64>().unwrap(), x);
+    }
+
+    #[test]
+    fn short_numbers_paths_and_names_are_left_alone() {
+        for s in [
+            "got 30000 at row 12345678901234567890",
+            "/data/run_000000000000000000000000000001.csv: bad",
+            "corner.a1000000000000000000000000000.spring",
+            "file 0000000000000000000000000000001x.csv",
+            "0.000001 and 12345.678",
+        ] {
+            assert_eq!(compact_numbers(s), s);
+        }
     }
 }

@@ -59,6 +59,18 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     };
     let fit = fit_shape(&desired.f, &desired.magnitude, &settings)
         .map_err(|e| roadsim::Error::Invalid(format!("{}: {e}", args.psd.display())))?;
+    if fit.band_hz != band {
+        eprintln!(
+            "warning: --band {},{} reaches beyond the frequencies of {}; H(s) is fitted \
+             over {}-{} Hz, where the PSD has data (band_hz in {})",
+            band.0,
+            band.1,
+            args.psd.display(),
+            fit.band_hz.0,
+            fit.band_hz.1,
+            args.out.display()
+        );
+    }
     let svg = roadsim::report::signal::figure4(&fit, None)?;
     let (dir, name, svg_name) = output_beside(&args.out)?;
     let mut set = OutputSet::new();
@@ -72,8 +84,8 @@ pub fn run(args: Args) -> roadsim::Result<()> {
              (the filter is written; max_error_db in {})",
             fit.max_error_db,
             fit.rms_error_db,
-            band.0,
-            band.1,
+            fit.band_hz.0,
+            fit.band_hz.1,
             args.out.display()
         );
     }

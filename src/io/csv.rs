@@ -24,8 +24,10 @@ struct Record {
 }
 
 /// Splits CSV text into records, honouring double-quoted fields (which may contain commas,
-/// doubled quotes and newlines). Only field counts are kept (no allocation per field).
-fn records(text: &str) -> Vec<Record> {
+/// doubled quotes and newlines). Only field counts are kept (no allocation per field). A
+/// quote that is never closed is an error naming the line it opens on (it would otherwise
+/// swallow the rest of the file into one field).
+fn records(text: &str) -> Result<Vec<Record>, String> {
     let bytes = text.as_bytes();
     let mut out = Vec::new();
     let mut fields = 1usize;
@@ -33,6 +35,7 @@ fn records(text: &str) -> Vec<Record> {
     let mut has_content = false;
     let mut line = 1usize;
     let mut start_line = 1usize;
+    let mut quote_line = 0usize;
     let mut i = 0usize;
     while i < bytes.len() {
         let b = bytes[i];
@@ -49,6 +52,7 @@ fn records(text: &str) -> Vec<Record> {
         match b {
             b'"' => {
                 in_quotes = true;
+                quote_line = line;
                 has_content = true;
             }
             b',' => {
@@ -71,6 +75,11 @@ fn records(text: &str) -> Vec<Record> {
         }
         i += 1;
     }
+    if in_quotes {
+        return Err(format!(
+            "line {quote_line}: a '\"' opens a quoted field that is never closed"
+        ));
+    }
     if has_content {
         out.push(Record {
             fields,
@@ -78,7 +87,7 @@ fn records(text: &str) -> Vec<Record> {
             end: bytes.len(),
         });
     }
-    out
+    Ok(out)
 }
 
 /// Splits the header line (no newline) into trimmed, unquoted names.
@@ -102,34 +111,21 @@ fn header_names(line: &str) -> Vec<String> {
     names
 }
 
-/// Checks a CSV file's structure. Errors are one line (without the file name, which the
+/// Checks the structure of a CSV file's text (already made UTF-8 by the caller). Errors are one line (without the file name, which the
 /// caller adds): empty file, binary content, missing or duplicate header names, blank rows
 /// between data rows, and rows whose field count differs from the header's.
-pub(crate) fn scan(bytes: &[u8]) -> Result<CsvLayout, String> {
-    let start = if bytes.starts_with(&[0xEF, 0xBB, 0xBF]) {
-        3
-    } else {
-        0
-    };
-    let body = &bytes[start..];
-    if body.iter().all(|b| b.is_ascii_whitespace()) {
+pub(crate) fn scan(file: &str) -> Result<CsvLayout, String> {
+    let start = if file.starts_with('\u{FEFF}') { 3 } else { 0 };
+    let text = &file[start..];
+    if text.bytes().all(|b| b.is_ascii_whitespace()) {
         return Err("empty file (no header and no data)".into());
     }
-    if let Some(pos) = body.iter().position(|&b| b == 0) {
+    if let Some(pos) = text.bytes().position(|b| b == 0) {
         return Err(format!(
             "not a CSV text file (binary data: NUL byte at byte offset {})",
             pos + start
         ));
     }
-    let text = match std::str::from_utf8(body) {
-        Ok(t) => t,
-        Err(e) => {
-            return Err(format!(
-                "not a CSV text file (invalid UTF-8 at byte offset {})",
-                e.valid_up_to() + start
-            ))
-        }
-    };
     if let Some(pos) = text
         .bytes()
         .position(|b| b.is_ascii_control() && !matches!(b, b'\n' | b'\r' | b'\t'))
@@ -139,7 +135,7 @@ pub(crate) fn scan(bytes: &[u8]) -> Result<CsvLayout, String> {
             pos + start
         ));
     }
-    let mut recs = records(text);
+    let mut recs = records(text)?;
     // Trailing blank lines are harmless.
     while recs.last().is_some_and(|r| r.fields == 0) {
         recs.pop();
@@ -203,26 +199,38 @@ mod tests {
 
     #[test]
     fn scans_quoted_fields_and_crlf() {
-        let l = scan(b"\"t\",\"a,b\"\r\n0,\"1\"\r\n1,2\r\n\r\n").unwrap();
+        let l = scan("\"t\",\"a,b\"\r\n0,\"1\"\r\n1,2\r\n\r\n").unwrap();
         assert_eq!(l.header, vec!["t".to_string(), "a,b".to_string()]);
         assert_eq!(l.rows, 2);
     }
 
     #[test]
     fn reports_ragged_row_with_line() {
-        let e = scan(b"t,a\n0,1\n1\n2,3\n").unwrap_err();
+        let e = scan("t,a\n0,1\n1\n2,3\n").unwrap_err();
         assert!(e.contains("row 2 (line 3)"), "{e}");
     }
 
     #[test]
     fn reports_interior_blank_line() {
-        let e = scan(b"t,a\n0,1\n\n2,3\n").unwrap_err();
+        let e = scan("t,a\n0,1\n\n2,3\n").unwrap_err();
         assert!(e.contains("row 2 (line 3)"), "{e}");
     }
 
     #[test]
+    fn unclosed_quote_names_its_line() {
+        let e = scan("t,a\n0,1\n1,\"2\n2,3\n").unwrap_err();
+        assert!(
+            e.starts_with("line 3:") && e.contains("never closed"),
+            "{e}"
+        );
+        // A stray quote in the header used to swallow the file ("header but no data rows").
+        let e = scan("t,\"u_fl\n0,1\n1,2\n").unwrap_err();
+        assert!(e.starts_with("line 1:"), "{e}");
+    }
+
+    #[test]
     fn bom_is_skipped() {
-        let l = scan(b"\xEF\xBB\xBFt,a\n0,1\n").unwrap();
+        let l = scan("\u{FEFF}t,a\n0,1\n").unwrap();
         assert_eq!(l.start, 3);
         assert_eq!(l.header[0], "t");
     }

@@ -317,7 +317,7 @@ pub fn read_table_with(
     if bytes.is_empty() {
         return Err(IoError::format(path, "empty file"));
     }
-    let df = match format {
+    let (df, lossy) = match format {
         Format::Csv => {
             // Classic Mac OS line ends (CR only, no LF anywhere) are line ends too.
             let bytes = if bytes.contains(&b'\r') && !bytes.contains(&b'\n') {
@@ -328,7 +328,14 @@ pub fn read_table_with(
             } else {
                 bytes
             };
-            let layout = csv::scan(&bytes).map_err(|m| IoError::format(path, m))?;
+            // Text that is not UTF-8 (e.g. a Latin-1 comment column from a spreadsheet) is
+            // read with U+FFFD in place of the bad bytes: ignored columns do not matter, and a
+            // required one then fails as a cell that is not a number, named by row.
+            let (text, lossy) = match String::from_utf8(bytes) {
+                Ok(t) => (t, false),
+                Err(e) => (String::from_utf8_lossy(e.as_bytes()).into_owned(), true),
+            };
+            let layout = csv::scan(&text).map_err(|m| IoError::format(path, m))?;
             if let [only] = layout.header.as_slice() {
                 if let Some(sep) = [';', '\t', '|'].into_iter().find(|c| only.contains(*c)) {
                     return Err(IoError::format(
@@ -343,7 +350,8 @@ pub fn read_table_with(
             if layout.rows == 0 {
                 return Err(IoError::format(path, "header but no data rows"));
             }
-            let mut body = bytes
+            let mut body = text
+                .as_bytes()
                 .get(layout.start..layout.end)
                 .unwrap_or_default()
                 .to_vec();
@@ -360,7 +368,7 @@ pub fn read_table_with(
                     ),
                 ));
             }
-            df
+            (df, lossy)
         }
         Format::Parquet => {
             let (df, skipped) = frame::read_parquet(bytes).map_err(|m| IoError::format(path, m))?;
@@ -377,7 +385,7 @@ pub fn read_table_with(
             if df.height() == 0 {
                 return Err(IoError::format(path, "no data rows"));
             }
-            df
+            (df, false)
         }
     };
     let mut names = Vec::new();
@@ -402,6 +410,11 @@ pub fn read_table_with(
             }
             Numeric::BadValue(i, text) if checked || text.is_none() => {
                 let msg = match text {
+                    Some(s) if lossy && s.contains('\u{FFFD}') => format!(
+                        "'{}' is not a number (bytes that are not UTF-8 text; save the file \
+                         as UTF-8)",
+                        one_line(&s)
+                    ),
                     Some(s) => format!("'{}' is not a number", one_line(&s)),
                     None => "missing value".to_string(),
                 };

@@ -17,8 +17,11 @@
 //!    `ω_n` and damping ratios `ζ` of the quadratic factors `s² + 2ζω_n s + ω_n²` of the
 //!    denominator and numerator (and of the real root of an odd order). Every `ω_n, ζ > 0`
 //!    is a stable (resp. minimum-phase) factor, so the iterates stay stable by construction;
-//!    the gain is eliminated in closed form (variable projection). Besides the SK start, a
-//!    few log-spaced starts are polished too and the best result is kept.
+//!    the gain is eliminated in closed form (variable projection). Besides the SK start, nine
+//!    log-spaced starts (three spreads of the factors over the band, each with ζ = 0.5, 0.15
+//!    and 1.2) are polished too and the best result is kept: on noisy Welch estimates an
+//!    order-5 fit from the first four starts alone stopped in a local minimum 2.8 times the
+//!    optimum's r.m.s. error (test `shape_reaches_the_optimum_on_a_welch_psd`).
 
 use std::f64::consts::{LN_10, PI};
 
@@ -166,7 +169,8 @@ pub enum FitStatus {
 pub struct ShapeFit {
     /// The filter `H(s)` (`den[0] = 1`).
     pub tf: TransferFunction,
-    /// Fit band, Hz.
+    /// Fit band, Hz: the requested band, cut to the frequencies the PSD covers (a band
+    /// reaching beyond the data is fitted, and reported, only where there is data).
     pub band_hz: (f64, f64),
     /// Largest |20 log10 |H_fit| − 20 log10 |H_desired|| over the band's grid points, dB.
     pub max_error_db: f64,
@@ -532,7 +536,7 @@ fn sk_start(
 }
 
 /// Log-spaced starts: factors spread over the band with ζ = 0.5.
-fn spread_start(layout: &Layout, w_lo: f64, w_hi: f64, shift: f64) -> Vec<f64> {
+fn spread_start(layout: &Layout, w_lo: f64, w_hi: f64, shift: f64, zeta: f64) -> Vec<f64> {
     let mut theta = Vec::with_capacity(layout.len());
     let spread = |count: usize, frac: f64| -> Vec<f64> {
         (0..count)
@@ -544,7 +548,7 @@ fn spread_start(layout: &Layout, w_lo: f64, w_hi: f64, shift: f64) -> Vec<f64> {
     };
     for v in spread(layout.pole_pairs, 0.3 * shift + 0.2) {
         theta.push(v);
-        theta.push(0.5f64.ln());
+        theta.push(zeta.ln());
     }
     if layout.pole_real {
         theta.push(w_lo.ln());
@@ -634,8 +638,10 @@ pub fn fit_shape(
     if let Some(t) = sk_start(&w, &desired, &weight, &layout, settings.sk_iterations) {
         starts.push(t);
     }
-    for shift in [0.0, 1.0, 2.0] {
-        starts.push(spread_start(&layout, w_lo, w_hi, shift));
+    for zeta in [0.5, 0.15, 1.2] {
+        for shift in [0.0, 1.0, 2.0] {
+            starts.push(spread_start(&layout, w_lo, w_hi, shift, zeta));
+        }
     }
     let mut best: Option<(Vec<f64>, f64, FitStatus, usize)> = None;
     for start in starts {
@@ -681,9 +687,17 @@ pub fn fit_shape(
         .map(|(e, wt)| wt * e * e)
         .sum::<f64>()
         .sqrt();
+    // The data's own range: positive, finite points anywhere in the table.
+    let (f_min, f_max) = f
+        .iter()
+        .zip(magnitude)
+        .filter(|(fi, mi)| fi.is_finite() && mi.is_finite() && **mi > 0.0)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (fi, _)| {
+            (a.min(*fi), b.max(*fi))
+        });
     Ok(ShapeFit {
         tf,
-        band_hz: settings.band_hz,
+        band_hz: (lo.max(f_min), hi.min(f_max)),
         max_error_db,
         rms_error_db,
         status,

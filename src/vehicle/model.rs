@@ -69,7 +69,7 @@
 use nalgebra::{DMatrix, Matrix3, Vector3};
 use rayon::prelude::*;
 
-use super::file::VehicleFile;
+use super::file::{Corner, VehicleFile};
 use super::kernels::{self, madd, Isa};
 use super::params::ParamId;
 use super::sensitivity::{self, GroupDerivative};
@@ -314,25 +314,49 @@ pub(crate) fn solve_active(
 }
 
 /// Checks that the corners support the body: the stiffness on the active degrees of freedom
-/// must be positive definite (scaled to unit diagonal, smallest eigenvalue > 1e-9).
+/// must be positive definite (scaled to unit diagonal, smallest eigenvalue > 1e-9). When the
+/// geometry itself supports the body (all rates equal) but the file's rates do not, the
+/// rates are named instead: their spread makes the stiffness numerically singular.
 pub(crate) fn check_support(file: &VehicleFile) -> Result<(), String> {
+    if supported(file) {
+        return Ok(());
+    }
+    let mut even = file.clone();
+    for c in &mut even.corners {
+        c.spring = 1.0;
+    }
+    if !supported(&even) {
+        return Err(
+            "the corners do not support the body (they lie on one line that does not pass \
+             through the CG, so the body could rotate freely about it)"
+                .into(),
+        );
+    }
+    let by_rate = |a: &&Corner, b: &&Corner| a.spring.total_cmp(&b.spring);
+    let (lo, hi) = match (
+        file.corners.iter().min_by(by_rate),
+        file.corners.iter().max_by(by_rate),
+    ) {
+        (Some(lo), Some(hi)) => (lo, hi),
+        _ => return Err("the vehicle has no corners".into()),
+    };
+    Err(format!(
+        "the spring rates span too wide a range (corner.{}.spring = {} to corner.{}.spring = \
+         {}): the stiffness matrix is numerically singular",
+        lo.name, lo.spring, hi.name, hi.spring
+    ))
+}
+
+/// Whether the stiffness of `file` on its active degrees of freedom is positive definite
+/// (scaled to unit diagonal, smallest eigenvalue > 1e-9).
+fn supported(file: &VehicleFile) -> bool {
     let m = RigModel::from_file(file);
     let idx: Vec<usize> = (0..3).filter(|&i| m.active[i]).collect();
     let d: Vec<f64> = idx.iter().map(|&i| m.k[(i, i)].sqrt()).collect();
     let sub = DMatrix::from_fn(idx.len(), idx.len(), |r, c| {
         m.k[(idx[r], idx[c])] / (d[r] * d[c])
     });
-    let ok =
-        sub.iter().all(|v| v.is_finite()) && sub.symmetric_eigenvalues().iter().all(|&l| l > 1e-9);
-    if ok {
-        Ok(())
-    } else {
-        Err(
-            "the corners do not support the body (they lie on one line that does not pass \
-             through the CG, so the body could rotate freely about it)"
-                .into(),
-        )
-    }
+    sub.iter().all(|v| v.is_finite()) && sub.symmetric_eigenvalues().iter().all(|&l| l > 1e-9)
 }
 
 /// The Van Loan integrals of `ẋ = A x + G f(σ)` with `f` a cubic in σ = (t − t_k)/h:
@@ -2081,8 +2105,15 @@ pub fn simulate_series(
         })?;
         u.push(col);
     }
-    let values = simulate(vehicle, series.dt, &u, channels)
-        .map_err(|e| VehicleError::Input(format!("{}: {e}", series.path.display())))?;
+    // A model failure is the vehicle's (its values), seen under this file's inputs.
+    let values = simulate(vehicle, series.dt, &u, channels).map_err(|e| match e {
+        VehicleError::Model(msg) => VehicleError::Invalid(format!(
+            "{}: model: {msg} (inputs from {})",
+            vehicle.path().display(),
+            series.path.display()
+        )),
+        e => VehicleError::Input(format!("{}: {e}", series.path.display())),
+    })?;
     Ok(Response {
         t: series.t.clone(),
         inputs: names

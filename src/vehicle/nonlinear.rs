@@ -137,7 +137,14 @@ pub fn equilibrium(vehicle: &Vehicle, u0: &[f64]) -> Result<Vector3<f64>, Vehicl
             r -= gi * extra_force(c, delta, 0.0);
             jac -= gi * gi.transpose() * extra_stiffness(c, delta);
         }
-        let dq = model::solve_active(&jac, m.active, &r)?;
+        let dq = model::solve_active(&jac, m.active, &r).map_err(|_| {
+            VehicleError::Model(
+                "static equilibrium of the non-linear corners: the tangent stiffness is \
+                 singular at the first sample's inputs (are the spring_cubic and bumpstop_rate \
+                 values plausible?)"
+                    .into(),
+            )
+        })?;
         q -= dq;
         if dq.amax() <= scale {
             return Ok(q);

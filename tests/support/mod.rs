@@ -78,3 +78,16 @@ pub fn fit(veh: &Path, data: &[&Path], out: &Path, extra: &[&str]) -> Output {
     a.extend_from_slice(extra);
     roadsim(&a)
 }
+
+/// `roadsim simulate --vehicle veh --data data --out out`.
+pub fn simulate(veh: &Path, data: &Path, out: &Path) -> Output {
+    roadsim(&[
+        "simulate",
+        "--vehicle",
+        veh.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
