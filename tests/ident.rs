@@ -551,6 +551,7 @@ fn cli_fit_writes_the_contract_outputs() {
         assert!(json.get(key).is_some(), "fit.json lacks {key}");
     }
     assert_eq!(json["status"], "converged");
+    assert_eq!(json["jacobian"], "sensitivities");
     let p0 = &json["parameters"][0];
     for key in ["name", "initial", "value", "std_error", "ci95", "at_bound"] {
         assert!(p0.get(key).is_some(), "parameter lacks {key}");
@@ -589,6 +590,60 @@ fn cli_fit_writes_the_contract_outputs() {
         let s = std::fs::read_to_string(out.join(svg)).unwrap();
         assert!(s.contains("<svg"), "{svg}");
     }
+}
+
+/// A vehicle with non-linear corners (progressive springs, bump stops that engage, rebound
+/// rates above bump) is fitted — the fit used to refuse it — on the scipy DOP853 record of
+/// that model (`tests/reference/vehicle_rk.py`, not made by roadsim), from starts 15–20 %
+/// off: spring, bump and rebound damping of every corner and one cubic term. The estimates
+/// are biased only by the non-linear integrator's own error at 500 Hz (1.4e-4 to 4.1e-4
+/// r.m.s. on the responses, module docs of `vehicle::nonlinear`): measured 7.6e-4 relative at
+/// most (the cubic term), 3.8e-4 for the rates. The fitted file keeps the non-linear keys.
+#[test]
+fn cli_fit_recovers_nonlinear_corners_from_solve_ivp_data() {
+    let dir = tempfile::tempdir().unwrap();
+    let truth_path = data_path("vehicle_rk_nonlinear.toml");
+    let text = std::fs::read_to_string(&truth_path).unwrap();
+    let truth = Vehicle::from_toml(&text, &truth_path).unwrap();
+    let mut start = text.clone();
+    for (from, to) in [
+        ("spring = 30000.0", "spring = 36000.0"),
+        ("damper = 2400.0", "damper = 2000.0"),
+        ("damper_rebound = 3600.0", "damper_rebound = 4300.0"),
+        ("spring_cubic = 4.0e7", "spring_cubic = 3.3e7"),
+        ("spring = 34000.0", "spring = 29000.0"),
+        ("damper_rebound = 4200.0", "damper_rebound = 3500.0"),
+    ] {
+        assert!(start.contains(from), "{from}");
+        start = start.replacen(from, to, 1);
+    }
+    start.push_str(
+        "\n[fit]\nfree = [\"corner.*.spring\", \"corner.*.damper\", \"corner.*.damper_rebound\", \
+         \"corner.fl.spring_cubic\"]\n[fit.bounds]\n\"corner.*.spring\" = [5000.0, 200000.0]\n\
+         \"corner.*.damper\" = [100.0, 20000.0]\n\"corner.*.damper_rebound\" = [100.0, 20000.0]\n\
+         \"corner.*.spring_cubic\" = [0.0, 1e9]\n",
+    );
+    let veh = support::write(dir.path(), "start.toml", &start);
+    let out = dir.path().join("fit");
+    let o = fit(&veh, &[&data_path("vehicle_rk_nonlinear.csv")], &out, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    assert_eq!(json["status"], "converged");
+    assert_eq!(json["jacobian"], "differences");
+    let params = json["parameters"].as_array().unwrap();
+    assert_eq!(params.len(), 13);
+    for p in params {
+        let name = p["name"].as_str().unwrap();
+        let t = truth.get(truth.param(name).unwrap());
+        let rel = (p["value"].as_f64().unwrap() - t).abs() / t;
+        assert!(rel < 2e-3, "{name}: {} vs {t} ({rel:e})", p["value"]);
+    }
+    let fitted_path = out.join("fitted_vehicle.toml");
+    let fitted = std::fs::read_to_string(&fitted_path).unwrap();
+    let fitted = Vehicle::from_toml(&fitted, &fitted_path).unwrap();
+    assert!(!fitted.is_linear());
+    assert_eq!(fitted.corners()[3].bumpstop_clearance, Some(0.015));
 }
 
 /// `roadsim fit --weighting noise` on the committed M151 record: every channel's `sigma` in

@@ -122,6 +122,10 @@ pub struct FitJson {
     pub evaluations: u64,
     /// Wall-clock time of the fit, s.
     pub wall_time_s: f64,
+    /// How the Jacobian was computed: `sensitivities` (the linear model's forward
+    /// sensitivity equations) or `differences` (central differences of the non-linear
+    /// simulation, for vehicles with non-linear corner keys).
+    pub jacobian: &'static str,
     /// Parameters.
     pub parameters: Vec<ParamResult>,
     /// Fit quality per channel.
@@ -485,6 +489,11 @@ pub fn fit_vehicle(
         iterations,
         evaluations,
         wall_time_s: started.elapsed().as_secs_f64(),
+        jacobian: if problem.is_nonlinear() {
+            "differences"
+        } else {
+            "sensitivities"
+        },
         parameters,
         channels,
         correlation: Correlation {

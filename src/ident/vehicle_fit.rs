@@ -2,6 +2,15 @@
 //! channel of every experiment, weighted by that channel's noise level, and the Jacobian comes
 //! from the ride model's forward sensitivities ([`crate::vehicle::model::Simulator`]).
 //!
+//! A vehicle with non-linear corner keys (`spring_cubic`, `bumpstop_clearance`,
+//! `bumpstop_rate`, `damper_rebound`, even when they are zero or equal to `damper`) is
+//! simulated by the non-linear integrator ([`crate::vehicle::nonlinear`]), for which there
+//! are no sensitivity equations: its Jacobian is central differences of the whole
+//! simulation, step [`NONLINEAR_FD_STEP`] relative (one-sided at a bound), the parameter
+//! points run in parallel. With those keys even a zero term has a non-zero derivative
+//! (`∂F/∂spring_cubic = −δ³`), and a free `damper` is then the bump rate alone, so the
+//! linear sensitivities would be wrong there, not just approximate.
+//!
 //! Residual of channel `c`, sample `k` of experiment `e`: `r = (ŷ − y) / σ_{e,c}`, with `σ`
 //! the channel's weight scale — by default ([`Weighting::Rms`]) the r.m.s. of the measured
 //! channel about its mean, so that channels in different units (m, rad, m/s²) count alike;
@@ -13,6 +22,8 @@
 //! fixed at the file's values.
 
 use std::sync::Mutex;
+
+use rayon::prelude::*;
 
 use crate::vehicle::model::{Channel, Simulator};
 use crate::vehicle::params::FreeSet;
@@ -80,6 +91,16 @@ impl Experiment {
     }
 }
 
+/// Receives one channel's model response: `(channel index, values)`.
+type ChannelVisitor<'a> = dyn FnMut(usize, &[f64]) -> Result<(), IdentError> + 'a;
+
+/// Relative step of the central differences that give the Jacobian of a fit with
+/// non-linear corners: `h = NONLINEAR_FD_STEP · max(|p|, scale)`. The simulation is smooth in
+/// its parameters apart from the kinks of bump-stop contact and of the asymmetric damper,
+/// so the truncation error is about `h²` relative and the rounding error about `1e-16 / h`,
+/// both near 1e-10 here.
+pub const NONLINEAR_FD_STEP: f64 = 1e-6;
+
 struct Workspace {
     sim: Simulator,
     outputs: Vec<f64>,
@@ -96,7 +117,11 @@ pub struct VehicleFitProblem {
     upper: Vec<f64>,
     scale: Vec<f64>,
     n_res: usize,
+    /// Linear model: one simulator (with the free groups' sensitivities) per experiment.
+    /// Empty for the non-linear model.
     work: Vec<Mutex<Workspace>>,
+    /// Whether the non-linear integrator (and a difference Jacobian) is used.
+    nonlinear: bool,
 }
 
 impl std::fmt::Debug for VehicleFitProblem {
@@ -128,12 +153,12 @@ impl VehicleFitProblem {
         if free.is_empty() {
             return Err(IdentError::Invalid("no free parameters".into()));
         }
-        if !vehicle.is_linear() {
-            return Err(IdentError::Invalid(format!(
-                "{}: the fit supports linear corners only (remove the non-linear corner keys)",
-                vehicle.path().display()
-            )));
-        }
+        let nonlinear = vehicle.corners().iter().any(|c| {
+            c.spring_cubic.is_some()
+                || c.bumpstop_clearance.is_some()
+                || c.bumpstop_rate.is_some()
+                || c.damper_rebound.is_some()
+        });
         let groups = free.groups();
         let mut work = Vec::with_capacity(experiments.len());
         let mut inv_sigma = Vec::with_capacity(experiments.len());
@@ -178,10 +203,15 @@ impl VehicleFitProblem {
                 inv.push(1.0 / s);
             }
             inv_sigma.push(inv);
-            let sim = Simulator::new(vehicle, exp.dt, len, &exp.channels, &groups)
-                .map_err(vehicle_err)?;
-            let outputs = vec![0.0; sim.outputs_len()];
-            work.push(Mutex::new(Workspace { sim, outputs }));
+            if nonlinear {
+                // The argument checks only (the integrator builds its own matrices).
+                Simulator::new(vehicle, exp.dt, len, &exp.channels, &[]).map_err(vehicle_err)?;
+            } else {
+                let sim = Simulator::new(vehicle, exp.dt, len, &exp.channels, &groups)
+                    .map_err(vehicle_err)?;
+                let outputs = vec![0.0; sim.outputs_len()];
+                work.push(Mutex::new(Workspace { sim, outputs }));
+            }
             n_res += len * exp.channels.len();
         }
         let mut lower = Vec::with_capacity(free.len());
@@ -218,7 +248,50 @@ impl VehicleFitProblem {
             scale,
             n_res,
             work,
+            nonlinear,
         })
+    }
+
+    /// Whether the fit uses the non-linear integrator and a difference Jacobian (module
+    /// docs).
+    pub fn is_nonlinear(&self) -> bool {
+        self.nonlinear
+    }
+
+    /// Runs the model of experiment `e` for vehicle `v` and hands each channel's response to
+    /// `f(channel, values)`.
+    fn with_outputs(
+        &self,
+        v: &Vehicle,
+        e: usize,
+        f: &mut ChannelVisitor<'_>,
+    ) -> Result<(), IdentError> {
+        let exp = &self.experiments[e];
+        let u: Vec<&[f64]> = exp.u.iter().map(Vec::as_slice).collect();
+        if self.nonlinear {
+            let out = crate::vehicle::nonlinear::simulate(v, exp.dt, &u, &exp.channels)
+                .map_err(|e| IdentError::ModelFailure(e.to_string()))?;
+            for (c, y) in out.iter().enumerate() {
+                f(c, y)?;
+            }
+            return Ok(());
+        }
+        let w = self
+            .work
+            .get(e)
+            .ok_or_else(|| IdentError::Solver("no workspace for the experiment".into()))?;
+        let mut w = w
+            .lock()
+            .map_err(|_| IdentError::Solver("workspace lock poisoned".into()))?;
+        let ws = &mut *w;
+        ws.sim
+            .run(v, &u, &mut ws.outputs, None)
+            .map_err(|e| IdentError::ModelFailure(e.to_string()))?;
+        let len = exp.len();
+        for (c, y) in ws.outputs.chunks(len).enumerate() {
+            f(c, y)?;
+        }
+        Ok(())
     }
 
     /// The free set.
@@ -245,18 +318,18 @@ impl VehicleFitProblem {
     /// Model outputs at `p`: `out[e][c][k]`.
     pub fn predict(&self, p: &[f64]) -> Result<Vec<Vec<Vec<f64>>>, IdentError> {
         let v = self.vehicle_at(p)?;
+        self.predict_vehicle(&v)
+    }
+
+    fn predict_vehicle(&self, v: &Vehicle) -> Result<Vec<Vec<Vec<f64>>>, IdentError> {
         let mut out = Vec::with_capacity(self.experiments.len());
-        for (exp, w) in self.experiments.iter().zip(&self.work) {
-            let mut w = w
-                .lock()
-                .map_err(|_| IdentError::Solver("workspace lock poisoned".into()))?;
-            let ws = &mut *w;
-            let u: Vec<&[f64]> = exp.u.iter().map(Vec::as_slice).collect();
-            ws.sim
-                .run(&v, &u, &mut ws.outputs, None)
-                .map_err(|e| IdentError::ModelFailure(e.to_string()))?;
-            let len = exp.len();
-            out.push(ws.outputs.chunks(len).map(<[f64]>::to_vec).collect());
+        for e in 0..self.experiments.len() {
+            let mut chans = Vec::new();
+            self.with_outputs(v, e, &mut |_, y| {
+                chans.push(y.to_vec());
+                Ok(())
+            })?;
+            out.push(chans);
         }
         Ok(out)
     }
@@ -327,26 +400,18 @@ impl LeastSquaresProblem for VehicleFitProblem {
     fn residuals(&self, p: &[f64], r: &mut [f64]) -> Result<(), IdentError> {
         let v = self.vehicle_at(p)?;
         let mut off = 0;
-        for ((exp, w), inv) in self.experiments.iter().zip(&self.work).zip(&self.inv_sigma) {
-            let mut w = w
-                .lock()
-                .map_err(|_| IdentError::Solver("workspace lock poisoned".into()))?;
-            let ws = &mut *w;
-            let u: Vec<&[f64]> = exp.u.iter().map(Vec::as_slice).collect();
-            ws.sim
-                .run(&v, &u, &mut ws.outputs, None)
-                .map_err(|e| IdentError::ModelFailure(e.to_string()))?;
-            let len = exp.len();
-            for (c, y) in exp.measured.iter().enumerate() {
-                let yh = &ws.outputs[c * len..(c + 1) * len];
+        for (e, (exp, inv)) in self.experiments.iter().zip(&self.inv_sigma).enumerate() {
+            self.with_outputs(&v, e, &mut |c, yh| {
+                let len = yh.len();
                 let dst = r
                     .get_mut(off..off + len)
                     .ok_or_else(|| IdentError::Solver("residual buffer too short".into()))?;
-                for ((d, a), b) in dst.iter_mut().zip(yh).zip(y) {
+                for ((d, a), b) in dst.iter_mut().zip(yh).zip(&exp.measured[c]) {
                     *d = (a - b) * inv[c];
                 }
                 off += len;
-            }
+                Ok(())
+            })?;
         }
         if r[..off].iter().any(|v| !v.is_finite()) {
             return Err(IdentError::ModelFailure(
@@ -360,7 +425,13 @@ impl LeastSquaresProblem for VehicleFitProblem {
     /// [`crate::vehicle::model::STREAM_BLOCK`] samples, channel by channel: the Jacobian is
     /// never held for the whole record (memory: groups × channels × block, whatever the
     /// record length).
+    ///
+    /// With non-linear corners the rows come experiment by experiment, channel by channel,
+    /// each channel's whole record at once.
     fn linearize(&self, p: &[f64], sink: &mut dyn JacobianSink) -> Result<(), IdentError> {
+        if self.nonlinear {
+            return self.linearize_by_differences(p, sink);
+        }
         let v = self.vehicle_at(p)?;
         let n = self.free.len();
         let mut rbuf = Vec::new();
@@ -385,6 +456,65 @@ impl LeastSquaresProblem for VehicleFitProblem {
                     }
                 })
                 .map_err(|e| IdentError::ModelFailure(e.to_string()))?;
+        }
+        Ok(())
+    }
+}
+
+impl VehicleFitProblem {
+    /// The Jacobian of the non-linear model by central differences (module docs): column j
+    /// is `(ŷ(p + h e_j) − ŷ(p − h e_j)) / 2h`, the two points cut to the bounds.
+    fn linearize_by_differences(
+        &self,
+        p: &[f64],
+        sink: &mut dyn JacobianSink,
+    ) -> Result<(), IdentError> {
+        let nominal = self.predict(p)?;
+        let columns: Vec<Vec<Vec<Vec<f64>>>> = (0..p.len())
+            .into_par_iter()
+            .map(|j| {
+                let h = NONLINEAR_FD_STEP * p[j].abs().max(self.scale[j]);
+                let (mut a, mut b) = (p.to_vec(), p.to_vec());
+                a[j] = (p[j] - h).max(self.lower[j]);
+                b[j] = (p[j] + h).min(self.upper[j]);
+                let width = b[j] - a[j];
+                if width <= 0.0 || width.is_nan() {
+                    // Bounds that pin the parameter: it cannot move, the column is zero.
+                    return Ok(nominal
+                        .iter()
+                        .map(|e| e.iter().map(|c| vec![0.0; c.len()]).collect())
+                        .collect());
+                }
+                let (ya, yb) = (self.predict(&a)?, self.predict(&b)?);
+                Ok(ya
+                    .iter()
+                    .zip(&yb)
+                    .map(|(ea, eb)| {
+                        ea.iter()
+                            .zip(eb)
+                            .map(|(ca, cb)| {
+                                ca.iter().zip(cb).map(|(x, y)| (y - x) / width).collect()
+                            })
+                            .collect()
+                    })
+                    .collect())
+            })
+            .collect::<Result<_, IdentError>>()?;
+        let mut rbuf = Vec::new();
+        let mut cols: Vec<&[f64]> = Vec::with_capacity(p.len());
+        for (e, (exp, inv)) in self.experiments.iter().zip(&self.inv_sigma).enumerate() {
+            for (c, y) in exp.measured.iter().enumerate() {
+                rbuf.clear();
+                rbuf.extend(nominal[e][c].iter().zip(y).map(|(a, m)| (a - m) * inv[c]));
+                if rbuf.iter().any(|v| !v.is_finite()) {
+                    return Err(IdentError::ModelFailure(
+                        "the model response is not finite".into(),
+                    ));
+                }
+                cols.clear();
+                cols.extend(columns.iter().map(|col| col[e][c].as_slice()));
+                sink.push_columns(&rbuf, &cols, inv[c]);
+            }
         }
         Ok(())
     }
@@ -416,6 +546,107 @@ mod tests {
                     .collect()
             })
             .collect()
+    }
+
+    /// The difference Jacobian of the non-linear path against the exact forward
+    /// sensitivities: with zero-effect non-linear keys (`spring_cubic = 0`, each
+    /// `damper_rebound` tied to its `damper`) the model is the linear one, so every column —
+    /// springs, a damper with its tied rebound rate, CG and inertia — must equal the linear
+    /// problem's. Measured agreement 6e-9 to 7e-8 relative to the column's largest entry (the
+    /// sensitivities' own agreement with differences of the discrete simulation).
+    #[test]
+    fn difference_jacobian_of_the_nonlinear_path_matches_the_sensitivities() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/m151.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut keyed = text.replace(
+            "damper = 2400.0\n",
+            "damper = 2400.0\ndamper_rebound = 2400.0\nspring_cubic = 0.0\n",
+        );
+        keyed.push_str(
+            "\"corner.*.damper_rebound\" = [100.0, 20000.0]\n[fit.tie]\n\
+             \"corner.fl.damper_rebound\" = \"corner.fl.damper\"\n",
+        );
+        let linear = fixture();
+        let nonlinear = Vehicle::from_toml(&keyed, std::path::Path::new("keyed.toml")).unwrap();
+        assert!(nonlinear.corners()[0].damper_rebound.is_some());
+        let names = [
+            "corner.*.spring".to_string(),
+            "corner.fl.damper".to_string(),
+            "body.cg_x".to_string(),
+            "body.iyy".to_string(),
+        ];
+        let dt = 0.002;
+        let len = 600;
+        let u = inputs(4, len, dt);
+        let channels = vec![Channel::Bounce, Channel::RollAcc, Channel::SensorAz(0)];
+        let problem = |v: &Vehicle| {
+            let free = FreeSet::resolve(v, Some(&names)).unwrap();
+            let truth = crate::vehicle::model::simulate(
+                v,
+                dt,
+                &u.iter().map(Vec::as_slice).collect::<Vec<_>>(),
+                &channels,
+            )
+            .unwrap();
+            let exp = Experiment {
+                label: "synthetic".into(),
+                dt,
+                u: u.clone(),
+                channels: channels.clone(),
+                measured: truth
+                    .iter()
+                    .map(|c| c.iter().map(|v| v * 0.9).collect())
+                    .collect(),
+            };
+            let sigma = vec![exp.channel_rms()];
+            VehicleFitProblem::new(v, free, vec![exp], &sigma).unwrap()
+        };
+        let (lin, nl) = (problem(&linear), problem(&nonlinear));
+        assert!(!lin.is_nonlinear() && nl.is_nonlinear());
+        assert_eq!(lin.free().names(), nl.free().names());
+        let p: Vec<f64> = lin.free().params.iter().map(|q| q.start * 1.05).collect();
+        let n = p.len();
+        let (mut a, mut b) = (DenseJacobian::new(n), DenseJacobian::new(n));
+        lin.linearize(&p, &mut a).unwrap();
+        nl.linearize(&p, &mut b).unwrap();
+        // Rows: the linear path streams blocks, the difference path whole channels; compare
+        // the residual-vector order of both (channel-major).
+        let order = |d: &DenseJacobian, blocked: bool| -> Vec<usize> {
+            let block = if blocked {
+                crate::vehicle::model::STREAM_BLOCK
+            } else {
+                len
+            };
+            let mut perm = vec![0; d.r.len()];
+            let mut i = 0;
+            for b0 in (0..len).step_by(block) {
+                for c in 0..channels.len() {
+                    for k in b0..(b0 + block).min(len) {
+                        perm[c * len + k] = i;
+                        i += 1;
+                    }
+                }
+            }
+            perm
+        };
+        let (pa, pb) = (order(&a, true), order(&b, false));
+        for i in 0..a.r.len() {
+            let (x, y) = (a.r[pa[i]], b.r[pb[i]]);
+            assert!(
+                (x - y).abs() <= 1e-9 * x.abs().max(1.0),
+                "residual {i}: {x} vs {y}"
+            );
+        }
+        for j in 0..n {
+            let norm = (0..a.r.len()).fold(0.0f64, |m, i| m.max(a.jac[i * n + j].abs()));
+            let err = (0..a.r.len()).fold(0.0f64, |m, i| {
+                m.max((a.jac[pa[i] * n + j] - b.jac[pb[i] * n + j]).abs())
+            });
+            assert!(
+                norm > 0.0 && err <= 3e-7 * norm,
+                "column {j}: {err} vs {norm}"
+            );
+        }
     }
 
     /// The streamed Jacobian (forward sensitivities, weights, ties) equals central differences
