@@ -1176,6 +1176,63 @@ fn rig_test_of_tire_parameters_warns_and_gives_zero_sensitivity() {
     }
 }
 
+/// A rig test of a vehicle with non-linear corners (it was refused: "model sensitivities
+/// need a linear vehicle"), its gradient by central differences of the non-linear
+/// simulation. Driven by the spindle inputs of the scipy DOP853 record of that vehicle
+/// (`tests/reference/vehicle_rk.py`), the nominal index equals the ISO 2631 a_w of that
+/// record's own seat acceleration (measured 1.1e-4 relative: the integrator's error), and the
+/// elasticities agree with the check differences at the study's other step (measured 4e-5).
+#[test]
+fn rig_test_of_nonlinear_corners_uses_the_nonlinear_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let veh = support::data_path("vehicle_rk_nonlinear.toml");
+    let rec = support::data_path("vehicle_rk_nonlinear.csv");
+    let out = dir.path().join("s");
+    let mut a = vec![
+        "sensitivity",
+        "--vehicle",
+        veh.to_str().unwrap(),
+        "--excitation",
+        rec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    a.extend_from_slice(LOCAL_ONLY);
+    let o = roadsim(&a);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("sensitivity.json")).unwrap()).unwrap();
+    let c = dir.path().join("c.json");
+    let o = roadsim(&[
+        "comfort",
+        "--data",
+        rec.to_str().unwrap(),
+        "--column",
+        "seat_az",
+        "--weighting",
+        "wk",
+        "--out",
+        c.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let c: serde_json::Value = serde_json::from_slice(&std::fs::read(&c).unwrap()).unwrap();
+    let (j, aw) = (v["nominal"].as_f64().unwrap(), c["a_w"].as_f64().unwrap());
+    assert!((j / aw - 1.0).abs() < 3e-4, "{j} vs {aw}");
+    let params = v["parameters"].as_array().unwrap();
+    assert!(params.len() >= 11);
+    for p in params {
+        let (e, efd) = (
+            p["elasticity"].as_f64().unwrap(),
+            p["elasticity_fd"].as_f64().unwrap(),
+        );
+        assert!(
+            e != 0.0 && (e - efd).abs() < 2e-4,
+            "{}: {e} vs {efd}",
+            p["name"]
+        );
+    }
+}
+
 /// A comfort limit that no value of any parameter meets is a result, not an error: the study
 /// writes everything, `acceptable` is null in the JSON, and the `acceptable` table has its
 /// header and no rows; with a limit met everywhere every parameter has its whole range.

@@ -153,12 +153,7 @@ impl VehicleFitProblem {
         if free.is_empty() {
             return Err(IdentError::Invalid("no free parameters".into()));
         }
-        let nonlinear = vehicle.corners().iter().any(|c| {
-            c.spring_cubic.is_some()
-                || c.bumpstop_clearance.is_some()
-                || c.bumpstop_rate.is_some()
-                || c.damper_rebound.is_some()
-        });
+        let nonlinear = vehicle.has_nonlinear_keys();
         let groups = free.groups();
         let mut work = Vec::with_capacity(experiments.len());
         let mut inv_sigma = Vec::with_capacity(experiments.len());

@@ -134,7 +134,7 @@ impl ComfortIndex {
                 ))
             })?;
         let w = Weighting::Wk.discretize(excitation.dt)?;
-        let (drive, post) = if vehicle.is_linear() {
+        let (drive, post) = if !vehicle.has_nonlinear_keys() {
             let mut drive = Vec::with_capacity(excitation.u.len());
             for rec in &excitation.u {
                 let u0 = rec[0];
@@ -307,14 +307,14 @@ impl Index for ComfortIndex {
 
 impl IndexWithGradient for ComfortIndex {
     fn evaluate_with_gradient(&self, p: &[f64]) -> Result<(f64, Vec<f64>), SensitivityError> {
+        if self.post.is_some() {
+            // Non-linear corners have no sensitivity equations: central differences of J.
+            let j = self.evaluate(p)?;
+            let g = super::local::central_differences(self, p, NONLINEAR_GRADIENT_STEP)?;
+            return Ok((j, g));
+        }
         let v = self.vehicle_at(p)?;
         let at = || describe(&self.names, p);
-        if self.post.is_some() {
-            return Err(SensitivityError::Evaluation {
-                at: at(),
-                msg: "model sensitivities need a linear vehicle (no non-linear corner keys)".into(),
-            });
-        }
         let len = self.drive.first().map_or(0, Vec::len);
         let groups: Vec<Vec<ParamId>> = self.params.iter().map(|&id| vec![id]).collect();
         let mut sim = Simulator::new(&v, self.dt, len, &[self.sensor], &groups).map_err(|e| {
@@ -345,7 +345,22 @@ impl IndexWithGradient for ComfortIndex {
             .collect();
         Ok((j, grad))
     }
+    fn gradient_evaluations(&self) -> usize {
+        if self.post.is_some() {
+            2 * self.params.len()
+        } else {
+            0
+        }
+    }
 }
+
+/// Relative step of the central differences that give the rig-test gradient of a vehicle
+/// with non-linear corner keys ([`Vehicle::has_nonlinear_keys`]), for which there are no
+/// sensitivity equations. The rig-mode simulation is smooth in its parameters to rounding
+/// (the fixed-step integrator has no step control to make it rough), apart from the kinks of
+/// bump-stop contact and the asymmetric damper, so a small step is accurate: truncation about
+/// `h²`, rounding about `1e-16 / h`, both near 1e-10 relative.
+pub const NONLINEAR_GRADIENT_STEP: f64 = 1e-6;
 
 /// Rig-mode design evaluation: the comfort index at the sensor and the suspension deflection
 /// at every corner (body point over the corner minus spindle displacement) of the rig-mode

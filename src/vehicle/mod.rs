@@ -217,6 +217,20 @@ impl Vehicle {
         self.file.corners.iter().all(nonlinear::corner_is_linear)
     }
 
+    /// True when any corner carries a non-linear key (`spring_cubic`, `bumpstop_clearance`,
+    /// `bumpstop_rate`, `damper_rebound`), whatever its value. Such a vehicle may be linear
+    /// at its own values ([`Vehicle::is_linear`]) yet not at its neighbours': a free `damper`
+    /// is then the bump rate alone (`damper_rebound` stays), and a zero cubic term has a
+    /// non-zero derivative. Derivatives must then come from the non-linear model.
+    pub fn has_nonlinear_keys(&self) -> bool {
+        self.file.corners.iter().any(|c| {
+            c.spring_cubic.is_some()
+                || c.bumpstop_clearance.is_some()
+                || c.bumpstop_rate.is_some()
+                || c.damper_rebound.is_some()
+        })
+    }
+
     /// Checks that every corner has the keys the terrain path needs (`unsprung_mass`,
     /// `tire_stiffness`, `tire_damping`, optional in the file because a rig-only vehicle does
     /// not use them); the error is one line naming the file and the missing key.
