@@ -1233,6 +1233,61 @@ fn rig_test_of_nonlinear_corners_uses_the_nonlinear_model() {
     }
 }
 
+/// `active` means at (within 0.1 %) or past the limit. An infeasible 3-corner design leaves
+/// the front travel 8 % under its limit with the solver's residual multiplier 3e-5; that
+/// constraint was reported active (and listed in `active_constraints`) because its multiplier
+/// exceeded an absolute 1e-6.
+#[test]
+fn a_slack_constraint_is_never_active() {
+    let dir = tempfile::tempdir().unwrap();
+    let veh = support::write(
+        dir.path(),
+        "v3.toml",
+        "name = \"three corners\"\n[body]\nmass = 600.0\nixx = 150.0\niyy = 500.0\n\
+         cg_x = -1.2\ncg_y = 0.02\n[[corner]]\nname = \"fl\"\nx = 0.0\ny = 0.0\n\
+         spring = 18000.0\ndamper = 1200.0\n[[corner]]\nname = \"rl\"\nx = -1.9\ny = 0.6\n\
+         spring = 22000.0\ndamper = 1500.0\n[[corner]]\nname = \"rr\"\nx = -1.9\n\
+         y = -0.6\nspring = 21000.0\ndamper = 1400.0\n[[sensor]]\nname = \"seat\"\n\
+         x = -1.0\ny = 0.25\n",
+    );
+    let exc = dir.path().join("exc.csv");
+    excitation(&exc, 200.0, 10.0);
+    let out = dir.path().join("o");
+    let o = roadsim(&[
+        "optimize",
+        "--vehicle",
+        veh.to_str().unwrap(),
+        "--excitation",
+        exc.to_str().unwrap(),
+        "--params",
+        "corner.fl.spring,corner.rl.damper",
+        "--travel-measure",
+        "rms",
+        "--travel-limit",
+        "0.01",
+        "--pareto-points",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("optimize.json")).unwrap()).unwrap();
+    let mut slack_with_multiplier = 0;
+    for c in v["result"]["constraints"].as_array().unwrap() {
+        let (value, limit) = (c["value"].as_f64().unwrap(), c["limit"].as_f64().unwrap());
+        let at_limit = value >= limit * (1.0 - 1e-3);
+        assert_eq!(c["active"].as_bool().unwrap(), at_limit, "{c}");
+        if !at_limit && c["multiplier"].as_f64().unwrap() > 1e-6 {
+            slack_with_multiplier += 1;
+        }
+    }
+    assert!(
+        slack_with_multiplier > 0,
+        "the case no longer exercises the rule"
+    );
+}
+
 /// A comfort limit that no value of any parameter meets is a result, not an error: the study
 /// writes everything, `acceptable` is null in the JSON, and the `acceptable` table has its
 /// header and no rows; with a limit met everywhere every parameter has its whole range.

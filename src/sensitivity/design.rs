@@ -244,7 +244,7 @@ pub struct ConstraintValue {
     pub value: f64,
     /// Limit.
     pub limit: f64,
-    /// Active: within 0.1 % of the limit or with a positive multiplier.
+    /// Active: within 0.1 % of the limit, or violated.
     pub active: bool,
     /// Lagrange multiplier of the normalised constraint value/limit − 1 ≤ 0 (for a peak:
     /// the sum over its samples).
@@ -1185,7 +1185,10 @@ fn assemble<M: DesignModel + ?Sized>(
                 name,
                 value,
                 limit,
-                active: *gj > -1e-3 || multiplier > 1e-6,
+                // Within 0.1 % of the limit (or past it). A multiplier alone does not make a
+                // constraint active: a slack one's multiplier is the solver's residue (6e-6 on
+                // a constraint 13 % under its limit was reported active).
+                active: *gj > -1e-3,
                 multiplier,
                 samples,
             }

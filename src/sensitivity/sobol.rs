@@ -139,6 +139,14 @@ pub fn saltelli_points(
 
 /// Estimates (S_i, ST_i) for all i from the evaluations over the sample rows `rows`
 /// (`fab[i]` holds f(AB_i)). Zero variance gives zero indices.
+///
+/// First order: Saltelli et al. (2010), `S_i = mean(f_B (f_ABi − f_A)) / V`, with `f_B`
+/// centred on the rows' mean. Both forms estimate the same thing (`f_ABi − f_A` has mean
+/// zero), but uncentred the estimate's variance grows with `mean² / V`: an index whose mean is
+/// four times its spread (a comfort index of 0.71 ± 0.16 m/s²) had bootstrap intervals five
+/// times too wide, reaching above 1. Centred, the indices and their intervals do not change
+/// when a constant is added to f, as indices of variance must not. Total: Jansen's
+/// `ST_i = mean((f_A − f_ABi)²) / 2V`, which is translation-invariant already.
 pub fn estimate(fa: &[f64], fb: &[f64], fab: &[Vec<f64>], rows: &[usize]) -> (Vec<f64>, Vec<f64>) {
     let m = rows.len() as f64;
     let mean = rows.iter().map(|&r| fa[r] + fb[r]).sum::<f64>() / (2.0 * m);
@@ -152,7 +160,13 @@ pub fn estimate(fa: &[f64], fb: &[f64], fab: &[Vec<f64>], rows: &[usize]) -> (Ve
     }
     let s1 = fab
         .iter()
-        .map(|f| rows.iter().map(|&r| fb[r] * (f[r] - fa[r])).sum::<f64>() / m / var)
+        .map(|f| {
+            rows.iter()
+                .map(|&r| (fb[r] - mean) * (f[r] - fa[r]))
+                .sum::<f64>()
+                / m
+                / var
+        })
         .collect();
     let st = fab
         .iter()
@@ -313,6 +327,51 @@ mod tests {
             assert!(got.s1_ci95[1] - got.s1_ci95[0] < 0.1);
         }
         assert_eq!(r.evaluations, 8192 * 5);
+    }
+
+    /// Ishigami plus a constant. Sobol indices are ratios of variances, so the offset must
+    /// change nothing: not the indices, and not their bootstrap intervals (to rounding). The
+    /// uncentred first-order estimator fails this: an offset of 100 (about 27 standard
+    /// deviations of f) moves its S1 and widens its intervals.
+    #[test]
+    fn a_constant_offset_changes_neither_indices_nor_intervals() {
+        struct Offset(Ishigami, f64);
+        impl Index for Offset {
+            fn names(&self) -> &[String] {
+                self.0.names()
+            }
+            fn evaluate(&self, p: &[f64]) -> Result<f64, SensitivityError> {
+                Ok(self.0.evaluate(p)? + self.1)
+            }
+        }
+        let settings = SobolSettings {
+            samples: 2048,
+            bootstrap: 200,
+            seed: 11,
+        };
+        let f = Ishigami::new(7.0, 0.1);
+        let bounds = f.bounds();
+        let plain =
+            sobol_indices(&Offset(f.clone(), 0.0), &bounds, &settings, &NoProgress).unwrap();
+        let shifted = sobol_indices(&Offset(f, 100.0), &bounds, &settings, &NoProgress).unwrap();
+        for (a, b) in plain.indices.iter().zip(&shifted.indices) {
+            for (x, y) in [
+                (a.s1, b.s1),
+                (a.st, b.st),
+                (a.s1_ci95[0], b.s1_ci95[0]),
+                (a.s1_ci95[1], b.s1_ci95[1]),
+                (a.st_ci95[0], b.st_ci95[0]),
+                (a.st_ci95[1], b.st_ci95[1]),
+            ] {
+                assert!((x - y).abs() < 1e-9, "{}: {x} vs {y}", a.name);
+            }
+            assert!(
+                b.s1_ci95[1] - b.s1_ci95[0] < 0.2,
+                "{}: {:?}",
+                b.name,
+                b.s1_ci95
+            );
+        }
     }
 
     #[test]
