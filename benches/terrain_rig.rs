@@ -31,7 +31,7 @@ fn drive_iteration_step(c: &mut Criterion) {
     let settings = IterationSettings::default();
     let frf = identify(&plant, &settings).unwrap();
     let inv = frf.regularised_inverse(settings.regularisation, settings.band_at(500.0));
-    let mut it = DriveIterator::new(&plant, inv, target.acceleration.clone(), 0.9).unwrap();
+    let mut it = DriveIterator::new(&plant, inv, target.acceleration.clone(), 0.9, 250).unwrap();
     let mut g = c.benchmark_group("rig");
     g.sample_size(10);
     g.bench_function("drive_iteration_step_m151_20s_500hz", |b| {

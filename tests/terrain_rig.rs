@@ -460,6 +460,64 @@ fn cli_rig_band_limits_targets_with_content_beyond_the_rig() {
     assert!(!never.exists());
 }
 
+/// A target that does not fade in and out (a raw field recording, 10 ms taper) cannot be
+/// followed where the rig starts and ends at rest: `rig.json` reports the share of the
+/// remaining error inside the drive's fades (`fade_error_share`, with `fade_s`), and the
+/// warning names that cause instead of none. The same road with the usual 1 s taper converges,
+/// with little of its error there; `--fade` must be positive.
+#[test]
+fn cli_rig_names_the_fades_when_the_target_does_not_start_at_rest() {
+    let dir = tempfile::tempdir().unwrap();
+    let v = vehicle("m151.toml");
+    let mut results = Vec::new();
+    for (name, taper) in [("raw", 0.01), ("faded", 1.0)] {
+        let target = field_target(
+            &v,
+            &FieldTargetSettings {
+                duration: 10.0,
+                taper,
+                ..FieldTargetSettings::default()
+            },
+        )
+        .unwrap();
+        let t: Vec<f64> = (0..target.acceleration[0].len())
+            .map(|k| k as f64 / 500.0)
+            .collect();
+        let names: Vec<String> = target.names.iter().map(|n| format!("a_{n}")).collect();
+        let mut cols: Vec<(&str, &[f64])> = vec![("t", &t)];
+        for (n, a) in names.iter().zip(&target.acceleration) {
+            cols.push((n.as_str(), a));
+        }
+        let path = dir.path().join(format!("{name}.csv"));
+        roadsim::io::write_table(&path, &cols).unwrap();
+        let out = dir.path().join(name);
+        let (code, _, err) = rig(&path, &out, &["--tolerance", "0.02", "--band-limit-target"]);
+        assert_eq!(code, 0, "{err}");
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("rig.json")).unwrap()).unwrap();
+        assert_eq!(json["fade_s"].as_f64(), Some(0.5));
+        results.push((json, err));
+    }
+    let (raw, raw_err) = &results[0];
+    assert_eq!(raw["converged"], serde_json::Value::Bool(false));
+    assert!(raw["fade_error_share"].as_f64().unwrap() > 0.5, "{raw}");
+    assert!(raw_err.contains("fades at the start and end"), "{raw_err}");
+    let (faded, faded_err) = &results[1];
+    assert_eq!(
+        faded["converged"],
+        serde_json::Value::Bool(true),
+        "{faded_err}"
+    );
+    assert!(faded_err.is_empty(), "{faded_err}");
+    let (code, _, err) = rig(
+        &dir.path().join("faded.csv"),
+        &dir.path().join("bad"),
+        &["--fade", "0"],
+    );
+    assert_eq!(code, 1);
+    assert!(err.contains("fade") && err.contains("positive"), "{err}");
+}
+
 #[test]
 fn cli_rig_runs_and_rejects_bad_targets() {
     let dir = tempfile::tempdir().unwrap();

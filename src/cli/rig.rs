@@ -45,6 +45,12 @@ pub struct Args {
     /// which is written as target_band_limited.csv.
     #[arg(long)]
     pub band_limit_target: bool,
+    /// Length of the fades at the start and end of the drive, s: the rig starts and ends at
+    /// rest, so the drive cannot follow a target that does not fade in and out itself there
+    /// (shorter fades leave the drive too little time to get there: 0.5 s does best on an
+    /// unfaded 0.5-20 Hz target).
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
+    pub fade: f64,
 }
 
 /// Runs `roadsim rig`.
@@ -55,6 +61,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         gain: args.gain,
         regularisation: args.regularisation,
         seed: args.seed,
+        fade_s: args.fade,
         band: args
             .band
             .as_deref()
@@ -129,9 +136,20 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         );
         if !s.target_band_limited && s.target_band_energy < 1.0 - s.tolerance * s.tolerance {
             msg.push_str(&format!(
-                "; only {:.1} % of the target's energy lies in the correction band {lo}-{hi} Hz \
-                 (band-limit it with --band-limit-target, or widen --band)",
-                100.0 * s.target_band_energy
+                "; {:.2} % of the target's energy lies outside the correction band {lo}-{hi} Hz, \
+                 so the error stays above about {:.3} (band-limit it with --band-limit-target, \
+                 or widen --band)",
+                100.0 * (1.0 - s.target_band_energy),
+                (1.0 - s.target_band_energy).max(0.0).sqrt()
+            ));
+        }
+        if s.fade_error_share > 0.5 {
+            msg.push_str(&format!(
+                "; {:.0} % of the remaining squared error lies in the {} s fades at the start and \
+                 end, where the rig starts and ends at rest and the target does not (fade the \
+                 target in and out over a few seconds, as field targets are prepared)",
+                100.0 * s.fade_error_share,
+                s.fade_s
             ));
         }
         if !s.limits_hit.is_empty() {

@@ -179,6 +179,11 @@ pub struct RigSummary {
     /// True when the target was band-limited to the correction band before iterating (the
     /// error and correlation are then against the band-limited target).
     pub target_band_limited: bool,
+    /// Length of the drive's fades at the start and end, s.
+    pub fade_s: f64,
+    /// Fraction of the returned drive's squared error (all corners) that lies inside those
+    /// fades, where the drive is tapered to start and end at rest.
+    pub fade_error_share: f64,
 }
 
 /// The rig drive-iteration study: data, `rig.json` summary and figures.
@@ -225,6 +230,27 @@ impl RigStudy {
             c.push((n.clone(), v));
         }
         c
+    }
+}
+
+/// The share of `Σ (target − achieved)²` over all corners that falls in the first and last
+/// `fade` samples (0 for no error).
+fn fade_error_share(target: &[Vec<f64>], achieved: &[Vec<f64>], fade: usize) -> f64 {
+    let (mut inside, mut total) = (0.0, 0.0);
+    for (t, a) in target.iter().zip(achieved) {
+        let len = t.len();
+        for (k, (x, y)) in t.iter().zip(a).enumerate() {
+            let e = (x - y) * (x - y);
+            total += e;
+            if k < fade || k + fade >= len {
+                inside += e;
+            }
+        }
+    }
+    if total > 0.0 {
+        inside / total
+    } else {
+        0.0
     }
 }
 
@@ -297,6 +323,12 @@ pub fn rig_study_with(
         band_hz: band,
         target_band_energy,
         target_band_limited: band_limit_target,
+        fade_s: settings.fade_s,
+        fade_error_share: fade_error_share(
+            &target,
+            &result.response.acceleration,
+            ((settings.fade_s * rate).round() as usize).max(1),
+        ),
     };
     let convergence_svg = convergence_svg(&result.history, settings.tolerance)?;
     let target_svg = target_vs_achieved_svg(&t, &names, &target, &result.response.acceleration)?;

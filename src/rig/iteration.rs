@@ -12,7 +12,7 @@
 //! 2. Form the regularised inverse K ≈ H⁻¹ ([`super::frf::Frf::regularised_inverse`]).
 //! 3. Start from `d₀ = w · K target`, then iterate `d_{k+1} = d_k + β w · K (target −
 //!    response_k)`, playing each drive on the rig from rest. `w` ([`drive_window`]) fades the
-//!    drive in and out over 0.5 s: the inverse of an acceleration FRF is a non-causal double
+//!    drive in and out over [`IterationSettings::fade_s`] (0.5 s by default): the inverse of an acceleration FRF is a non-causal double
 //!    integrator whose output need not be zero at the start, and the rig must start from
 //!    rest (a drive starting away from zero would be a step).
 //!
@@ -51,6 +51,11 @@ pub struct IterationSettings {
     pub frf_drive_rms: f64,
     /// Seed of the random identification drive.
     pub seed: u64,
+    /// Length of the half-cosine fades at the start and end of the drive corrections, s
+    /// (> 0; [`drive_window`]): the rig starts and ends at rest. Inside the fades the drive
+    /// cannot follow the target, so a target that does not fade in and out itself keeps an
+    /// error there.
+    pub fade_s: f64,
 }
 
 impl Default for IterationSettings {
@@ -65,6 +70,7 @@ impl Default for IterationSettings {
             frf_averages: 40,
             frf_drive_rms: 0.005,
             seed: 1971,
+            fade_s: 0.5,
         }
     }
 }
@@ -101,6 +107,9 @@ impl IterationSettings {
                 "frf_averages",
                 format!("must be at least 4, got {}", self.frf_averages),
             );
+        }
+        if !(self.fade_s.is_finite() && self.fade_s > 0.0) {
+            return bad("fade", format!("must be positive (s), got {}", self.fade_s));
         }
         if !(self.frf_drive_rms.is_finite() && self.frf_drive_rms > 0.0) {
             return bad(
@@ -253,15 +262,17 @@ pub struct DriveIterator<'a> {
 }
 
 impl<'a> DriveIterator<'a> {
-    /// Plays the initial drive `d₀ = w · K target`.
+    /// Plays the initial drive `d₀ = w · K target`, `w` fading over `fade` samples at each
+    /// end.
     pub fn new(
         plant: &'a RigPlant,
         inverse: InverseFrf,
         target: Vec<Vec<f64>>,
         gain: f64,
+        fade: usize,
     ) -> Result<Self, RigError> {
         let len = target.first().map_or(0, Vec::len);
-        let window = drive_window(len, (0.5 * plant.rate()).round() as usize);
+        let window = drive_window(len, fade);
         let mut drive = inverse.apply(&target);
         for d in &mut drive {
             for (d, w) in d.iter_mut().zip(&window) {
@@ -398,7 +409,8 @@ pub fn iterate(
     }
     let frf = identify(plant, settings)?;
     let inverse = frf.regularised_inverse(settings.regularisation, settings.band_at(plant.rate()));
-    let mut it = DriveIterator::new(plant, inverse, target.to_vec(), settings.gain)?;
+    let fade = ((settings.fade_s * plant.rate()).round() as usize).max(1);
+    let mut it = DriveIterator::new(plant, inverse, target.to_vec(), settings.gain, fade)?;
     let mut history = vec![it.record.clone()];
     let mut best = (0, it.drive.clone(), it.response.clone());
     let mut worse = 0;
