@@ -1539,15 +1539,7 @@ fn cli_rig_only_vehicle_simulates_and_fits_but_terrain_needs_the_tires() {
     assert!(back.corners().iter().all(|c| c.tire_stiffness.is_none()));
     let veh = dir.path().join("fit.toml");
     let sim = dir.path().join("sim.csv");
-    let o = roadsim(&[
-        "simulate",
-        "--vehicle",
-        veh.to_str().unwrap(),
-        "--data",
-        data.to_str().unwrap(),
-        "--out",
-        sim.to_str().unwrap(),
-    ]);
+    let o = support::simulate(&veh, &data, &sim);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let profile = support::write(
         dir.path(),

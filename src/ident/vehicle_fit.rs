@@ -543,6 +543,35 @@ mod tests {
             .collect()
     }
 
+    /// A problem whose measured channels are 0.9 times the model's own response at `v`.
+    fn scaled_truth_problem(
+        v: &Vehicle,
+        free: FreeSet,
+        dt: f64,
+        u: &[Vec<f64>],
+        channels: &[Channel],
+    ) -> VehicleFitProblem {
+        let truth = crate::vehicle::model::simulate(
+            v,
+            dt,
+            &u.iter().map(Vec::as_slice).collect::<Vec<_>>(),
+            channels,
+        )
+        .unwrap();
+        let exp = Experiment {
+            label: "synthetic".into(),
+            dt,
+            u: u.to_vec(),
+            channels: channels.to_vec(),
+            measured: truth
+                .iter()
+                .map(|c| c.iter().map(|v| v * 0.9).collect())
+                .collect(),
+        };
+        let sigma = vec![exp.channel_rms()];
+        VehicleFitProblem::new(v, free, vec![exp], &sigma).unwrap()
+    }
+
     /// The difference Jacobian of the non-linear path against the exact forward
     /// sensitivities: with zero-effect non-linear keys (`spring_cubic = 0`, each
     /// `damper_rebound` tied to its `damper`) the model is the linear one, so every column —
@@ -576,25 +605,7 @@ mod tests {
         let channels = vec![Channel::Bounce, Channel::RollAcc, Channel::SensorAz(0)];
         let problem = |v: &Vehicle| {
             let free = FreeSet::resolve(v, Some(&names)).unwrap();
-            let truth = crate::vehicle::model::simulate(
-                v,
-                dt,
-                &u.iter().map(Vec::as_slice).collect::<Vec<_>>(),
-                &channels,
-            )
-            .unwrap();
-            let exp = Experiment {
-                label: "synthetic".into(),
-                dt,
-                u: u.clone(),
-                channels: channels.clone(),
-                measured: truth
-                    .iter()
-                    .map(|c| c.iter().map(|v| v * 0.9).collect())
-                    .collect(),
-            };
-            let sigma = vec![exp.channel_rms()];
-            VehicleFitProblem::new(v, free, vec![exp], &sigma).unwrap()
+            scaled_truth_problem(v, free, dt, &u, &channels)
         };
         let (lin, nl) = (problem(&linear), problem(&nonlinear));
         assert!(!lin.is_nonlinear() && nl.is_nonlinear());
@@ -663,25 +674,7 @@ mod tests {
         let len = 800;
         let u = inputs(4, len, dt);
         let channels = vec![Channel::Bounce, Channel::PitchAcc, Channel::SensorAz(0)];
-        let truth = crate::vehicle::model::simulate(
-            &v,
-            dt,
-            &u.iter().map(Vec::as_slice).collect::<Vec<_>>(),
-            &channels,
-        )
-        .unwrap();
-        let exp = Experiment {
-            label: "synthetic".into(),
-            dt,
-            u,
-            channels,
-            measured: truth
-                .iter()
-                .map(|c| c.iter().map(|v| v * 0.9).collect())
-                .collect(),
-        };
-        let sigma = vec![exp.channel_rms()];
-        let prob = VehicleFitProblem::new(&v, free, vec![exp], &sigma).unwrap();
+        let prob = scaled_truth_problem(&v, free, dt, &u, &channels);
         let p: Vec<f64> = prob.free().params.iter().map(|q| q.start * 1.05).collect();
         let n = p.len();
         let mut dense = DenseJacobian::new(n);
