@@ -1319,13 +1319,17 @@ fn limits_met_nowhere_or_everywhere_are_reported() {
                 assert!(p["acceptable"].is_null(), "{p}");
             } else {
                 assert_eq!(p["acceptable"], p["range"], "{p}");
-                let cells: Vec<f64> = lines[1 + i]
-                    .split(',')
-                    .map(|c| c.parse().unwrap())
-                    .collect();
-                assert_eq!(cells[0], i as f64);
-                assert_eq!(cells[1], p["range"][0].as_f64().unwrap());
-                assert_eq!(cells[2], p["range"][1].as_f64().unwrap());
+                // The parameter by name (it was its 0-based index, as a number).
+                let cells: Vec<&str> = lines[1 + i].split(',').collect();
+                assert_eq!(cells[0], p["name"].as_str().unwrap());
+                assert_eq!(
+                    cells[1].parse::<f64>().unwrap(),
+                    p["range"][0].as_f64().unwrap()
+                );
+                assert_eq!(
+                    cells[2].parse::<f64>().unwrap(),
+                    p["range"][1].as_f64().unwrap()
+                );
             }
         }
     }

@@ -266,18 +266,16 @@ pub(crate) fn default_study_params(vehicle: &Vehicle) -> Vec<String> {
     }
 }
 
-/// Adds a numeric table as both CSV and Parquet.
+/// Adds a result table (numbers and the `parameter` names) as both CSV and Parquet.
 pub(crate) fn add_tables(
     out: &mut OutputSet,
     stem: &str,
-    cols: &[(String, Vec<f64>)],
+    cols: &[(String, roadsim::sensitivity::study::TableColumn)],
 ) -> roadsim::Result<()> {
-    let view: Vec<(&str, &[f64])> = cols
-        .iter()
-        .map(|(n, v)| (n.as_str(), v.as_slice()))
-        .collect();
-    out.add_table(format!("{stem}.csv"), &view)?;
-    out.add_table(format!("{stem}.parquet"), &view)?;
+    let view: Vec<(&str, roadsim::io::Cells<'_>)> =
+        cols.iter().map(|(n, v)| (n.as_str(), v.cells())).collect();
+    out.add_cells(format!("{stem}.csv"), &view)?;
+    out.add_cells(format!("{stem}.parquet"), &view)?;
     Ok(())
 }
 

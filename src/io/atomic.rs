@@ -143,6 +143,17 @@ impl OutputSet {
         self.add(relative, bytes);
         Ok(())
     }
+    /// [`OutputSet::add_table`] with text columns too ([`super::encode_cells`]).
+    pub fn add_cells(
+        &mut self,
+        relative: impl Into<PathBuf>,
+        columns: &[(&str, super::Cells<'_>)],
+    ) -> Result<(), IoError> {
+        let relative = relative.into();
+        let bytes = super::encode_cells(&relative, columns)?;
+        self.add(relative, bytes);
+        Ok(())
+    }
     /// Moves every file of `other` into this set under the sub-folder `prefix` (empty: none).
     pub fn merge(&mut self, prefix: impl AsRef<Path>, other: OutputSet) {
         for (p, b) in other.files {

@@ -170,13 +170,20 @@ pub(crate) fn to_f64(col: &Column) -> Numeric {
     }
 }
 
-/// Encodes equal-length named `f64` columns as CSV (shortest round-trip float text, `\n`
-/// line ends, header row) or as Parquet (uncompressed, one row group).
-pub(crate) fn encode(format: Format, columns: &[(&str, &[f64])]) -> Result<Vec<u8>, String> {
+/// Encodes equal-length named columns (numbers or text) as CSV (shortest round-trip float
+/// text, `\n` line ends, header row, text quoted where needed) or as Parquet (uncompressed,
+/// one row group; text as UTF-8 strings).
+pub(crate) fn encode(
+    format: Format,
+    columns: &[(&str, super::Cells<'_>)],
+) -> Result<Vec<u8>, String> {
     let height = columns.first().map_or(0, |(_, c)| c.len());
     let cols: Vec<Column> = columns
         .iter()
-        .map(|(name, data)| Column::new((*name).into(), *data))
+        .map(|(name, data)| match data {
+            super::Cells::Numbers(v) => Column::new((*name).into(), *v),
+            super::Cells::Text(v) => Column::new((*name).into(), *v),
+        })
         .collect();
     let mut df = DataFrame::new(height, cols).map_err(|e| one_line(&e.to_string()))?;
     let mut buf = Vec::new();

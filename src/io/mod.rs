@@ -542,12 +542,44 @@ fn check_time(path: &Path, t: &[f64]) -> Result<f64, IoError> {
     Ok(dt)
 }
 
+/// The values of one column of a table to write: numbers, or text (e.g. parameter names).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Cells<'a> {
+    /// Finite numbers.
+    Numbers(&'a [f64]),
+    /// Text, one string per row.
+    Text(&'a [String]),
+}
+
+impl Cells<'_> {
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        match self {
+            Cells::Numbers(v) => v.len(),
+            Cells::Text(v) => v.len(),
+        }
+    }
+    /// True when the column has no rows.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
 /// Encodes named columns of equal length as CSV or Parquet, chosen by `path`'s extension
 /// (`.csv` or `.parquet`), without writing anything.
 ///
 /// Column names must be unique and non-empty, lengths equal and every value finite (so that
 /// everything written can be read back); each violation is an error naming the column.
 pub fn encode_table(path: &Path, columns: &[(&str, &[f64])]) -> Result<Vec<u8>, IoError> {
+    let cells: Vec<(&str, Cells<'_>)> = columns
+        .iter()
+        .map(|(n, v)| (*n, Cells::Numbers(v)))
+        .collect();
+    encode_cells(path, &cells)
+}
+
+/// [`encode_table`] with text columns too (e.g. a leading column of parameter names).
+pub fn encode_cells(path: &Path, columns: &[(&str, Cells<'_>)]) -> Result<Vec<u8>, IoError> {
     let format = frame::format_of(path).map_err(|m| IoError::write(path, m))?;
     let height = columns.first().map_or(0, |(_, c)| c.len());
     for (i, (name, data)) in columns.iter().enumerate() {
@@ -570,15 +602,17 @@ pub fn encode_table(path: &Path, columns: &[(&str, &[f64])]) -> Result<Vec<u8>, 
                 ),
             ));
         }
-        if let Some(r) = data.iter().position(|x| !x.is_finite()) {
-            return Err(IoError::write(
-                path,
-                format!(
-                    "column '{name}', row {}: value {} is not finite",
-                    r + 1,
-                    data[r]
-                ),
-            ));
+        if let Cells::Numbers(data) = data {
+            if let Some(r) = data.iter().position(|x| !x.is_finite()) {
+                return Err(IoError::write(
+                    path,
+                    format!(
+                        "column '{name}', row {}: value {} is not finite",
+                        r + 1,
+                        data[r]
+                    ),
+                ));
+            }
         }
     }
     frame::encode(format, columns).map_err(|m| IoError::write(path, m))

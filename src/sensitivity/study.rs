@@ -110,24 +110,44 @@ pub struct StudyReport {
     pub index_noise: Option<f64>,
 }
 
-/// A numeric table: named columns of equal length.
-pub type NumericTable = Vec<(String, Vec<f64>)>;
+/// One column of a result table: numbers, or text (parameter names).
+#[derive(Debug, Clone, PartialEq)]
+pub enum TableColumn {
+    /// Numbers.
+    Numbers(Vec<f64>),
+    /// Text, one string per row.
+    Text(Vec<String>),
+}
+
+impl TableColumn {
+    /// The column as [`crate::io::Cells`] for writing.
+    pub fn cells(&self) -> crate::io::Cells<'_> {
+        match self {
+            TableColumn::Numbers(v) => crate::io::Cells::Numbers(v),
+            TableColumn::Text(v) => crate::io::Cells::Text(v),
+        }
+    }
+}
+
+/// A result table: named columns of equal length.
+pub type ResultTable = Vec<(String, TableColumn)>;
 
 impl StudyReport {
-    /// The results as numeric tables `(stem, columns)`: `parameters` (one row per parameter,
-    /// `parameter` = its 0-based position in [`StudyReport::parameters`]), `acceptable`
+    /// The results as tables `(stem, columns)`, each led by the text column `parameter`
+    /// (the parameter's name): `parameters` (one row per parameter), `acceptable`
     /// (`parameter`, `lo`, `hi`: a row for each parameter whose range holds an acceptable
     /// interval, so possibly none), `sweeps` (one column of values and one of J per
-    /// parameter), `sobol` and `morris`.
-    pub fn tables(&self) -> Vec<(String, NumericTable)> {
-        let idx: Vec<f64> = (0..self.parameters.len()).map(|i| i as f64).collect();
-        let col = |f: &dyn Fn(&ParameterResult) -> f64| -> Vec<f64> {
-            self.parameters.iter().map(f).collect()
+    /// parameter, no name column), `sobol` and `morris`.
+    pub fn tables(&self) -> Vec<(String, ResultTable)> {
+        use TableColumn::{Numbers, Text};
+        let names: Vec<String> = self.parameters.iter().map(|p| p.name.clone()).collect();
+        let col = |f: &dyn Fn(&ParameterResult) -> f64| -> TableColumn {
+            Numbers(self.parameters.iter().map(f).collect())
         };
         let mut out = vec![(
             "parameters".to_string(),
             vec![
-                ("parameter".to_string(), idx.clone()),
+                ("parameter".to_string(), Text(names)),
                 ("nominal".into(), col(&|p| p.nominal)),
                 ("range_lo".into(), col(&|p| p.range[0])),
                 ("range_hi".into(), col(&|p| p.range[1])),
@@ -137,36 +157,39 @@ impl StudyReport {
             ],
         )];
         // Only parameters with an acceptable interval have a row (none may).
-        let with: Vec<(usize, [f64; 2])> = self
+        let with: Vec<(&str, [f64; 2])> = self
             .parameters
             .iter()
-            .enumerate()
-            .filter_map(|(i, p)| p.acceptable.map(|a| (i, a)))
+            .filter_map(|p| p.acceptable.map(|a| (p.name.as_str(), a)))
             .collect();
         out.push((
             "acceptable".into(),
             vec![
                 (
                     "parameter".into(),
-                    with.iter().map(|w| w.0 as f64).collect(),
+                    Text(with.iter().map(|w| w.0.to_string()).collect()),
                 ),
-                ("lo".into(), with.iter().map(|w| w.1[0]).collect()),
-                ("hi".into(), with.iter().map(|w| w.1[1]).collect()),
+                ("lo".into(), Numbers(with.iter().map(|w| w.1[0]).collect())),
+                ("hi".into(), Numbers(with.iter().map(|w| w.1[1]).collect())),
             ],
         ));
         let mut sw = Vec::new();
         for p in &self.parameters {
-            sw.push((p.name.clone(), p.sweep.values.clone()));
-            sw.push((format!("{}:a_w", p.name), p.sweep.index.clone()));
+            sw.push((p.name.clone(), Numbers(p.sweep.values.clone())));
+            sw.push((format!("{}:a_w", p.name), Numbers(p.sweep.index.clone())));
         }
         out.push(("sweeps".into(), sw));
         if !self.sobol.is_empty() {
-            let c =
-                |f: &dyn Fn(&SobolIndex) -> f64| -> Vec<f64> { self.sobol.iter().map(f).collect() };
+            let c = |f: &dyn Fn(&SobolIndex) -> f64| -> TableColumn {
+                Numbers(self.sobol.iter().map(f).collect())
+            };
             out.push((
                 "sobol".into(),
                 vec![
-                    ("parameter".into(), idx.clone()),
+                    (
+                        "parameter".into(),
+                        Text(self.sobol.iter().map(|s| s.name.clone()).collect()),
+                    ),
                     ("s1".into(), c(&|s| s.s1)),
                     ("s1_lo".into(), c(&|s| s.s1_ci95[0])),
                     ("s1_hi".into(), c(&|s| s.s1_ci95[1])),
@@ -177,13 +200,16 @@ impl StudyReport {
             ));
         }
         if !self.morris.is_empty() {
-            let c = |f: &dyn Fn(&MorrisIndex) -> f64| -> Vec<f64> {
-                self.morris.iter().map(f).collect()
+            let c = |f: &dyn Fn(&MorrisIndex) -> f64| -> TableColumn {
+                Numbers(self.morris.iter().map(f).collect())
             };
             out.push((
                 "morris".into(),
                 vec![
-                    ("parameter".into(), idx),
+                    (
+                        "parameter".into(),
+                        Text(self.morris.iter().map(|m| m.name.clone()).collect()),
+                    ),
                     ("mu".into(), c(&|m| m.mu)),
                     ("mu_star".into(), c(&|m| m.mu_star)),
                     ("sigma".into(), c(&|m| m.sigma)),
