@@ -644,6 +644,32 @@ fn cli_fit_recovers_nonlinear_corners_from_solve_ivp_data() {
     let fitted = Vehicle::from_toml(&fitted, &fitted_path).unwrap();
     assert!(!fitted.is_linear());
     assert_eq!(fitted.corners()[3].bumpstop_clearance, Some(0.015));
+
+    // A cubic term started at its lower bound 0 (one-sided differences there) and a bump-stop
+    // clearance started 17 % short: recovered to 4.0e-4 and 3.9e-5 relative (measured).
+    let start = text.replacen(
+        "spring_cubic = 4.0e7\nbumpstop_clearance = 0.012",
+        "spring_cubic = 0.0\nbumpstop_clearance = 0.010",
+        1,
+    )
+        + "\n[fit]\nfree = [\"corner.fl.spring_cubic\", \"corner.fl.bumpstop_clearance\", \
+         \"corner.*.damper\"]\n[fit.bounds]\n\"corner.*.spring_cubic\" = [0.0, 1e9]\n\
+         \"corner.*.bumpstop_clearance\" = [0.0, 0.05]\n\"corner.*.damper\" = [100.0, 20000.0]\n";
+    let veh = support::write(dir.path(), "start2.toml", &start);
+    let out = dir.path().join("fit2");
+    let o = fit(&veh, &[&data_path("vehicle_rk_nonlinear.csv")], &out, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    assert_eq!(json["status"], "converged");
+    assert_eq!(json["parameters"][1]["name"], "corner.fl.spring_cubic");
+    assert_eq!(json["parameters"][1]["initial"].as_f64(), Some(0.0));
+    for p in json["parameters"].as_array().unwrap() {
+        let name = p["name"].as_str().unwrap();
+        let t = truth.get(truth.param(name).unwrap());
+        let rel = (p["value"].as_f64().unwrap() - t).abs() / t;
+        assert!(rel < 2e-3, "{name}: {} vs {t} ({rel:e})", p["value"]);
+    }
 }
 
 /// `roadsim fit --weighting noise` on the committed M151 record: every channel's `sigma` in
