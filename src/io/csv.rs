@@ -111,9 +111,10 @@ fn header_names(line: &str) -> Vec<String> {
     names
 }
 
-/// Checks the structure of a CSV file's text (already made UTF-8 by the caller). Errors are one line (without the file name, which the
-/// caller adds): empty file, binary content, missing or duplicate header names, blank rows
-/// between data rows, and rows whose field count differs from the header's.
+/// Checks the structure of a CSV file's text (already made UTF-8 by the caller). Errors are
+/// one line (without the file name, which the caller adds): empty file, binary content,
+/// missing or duplicate header names, an unclosed quote, blank rows between data rows, and
+/// rows whose field count differs from the header's.
 pub(crate) fn scan(file: &str) -> Result<CsvLayout, String> {
     let start = if file.starts_with('\u{FEFF}') { 3 } else { 0 };
     let text = &file[start..];

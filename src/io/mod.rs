@@ -9,9 +9,11 @@
 //! so that a failed run leaves no half-written output behind.
 //!
 //! # What is accepted
-//! - `.csv` (a header row, comma separated, optional UTF-8 byte-order mark, `\n` or `\r\n`
-//!   line ends, double-quoted fields allowed) or `.parquet` / `.pq`; any other extension is an
-//!   error naming the file.
+//! - `.csv` (a header row, comma separated, optional UTF-8 byte-order mark, `\n`, `\r\n` or
+//!   `\r` line ends, double-quoted fields allowed; an unclosed quote is an error naming its
+//!   line) or `.parquet` / `.pq`; any other extension is an error naming the file. Bytes that
+//!   are not UTF-8 (a Latin-1 comment column) are replaced by U+FFFD: harmless in a column the
+//!   command ignores, an error naming column and row in one it needs.
 //! - A column is numeric when polars reads it as integers or floats, or when every cell of a
 //!   text column parses as a number (surrounding white space allowed). Integers become `f64`.
 //! - Numeric columns must be complete and finite (a missing cell, `NaN` or `inf` is an error
