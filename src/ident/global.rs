@@ -66,6 +66,10 @@ pub struct NelderMead {
     scale: Vec<f64>,
     lo: Vec<f64>,
     hi: Vec<f64>,
+    /// The bounds in physical units: scaled points are clamped again after un-scaling, whose
+    /// rounding could otherwise leave a bound by an ulp (31000.000000000004 > 31000).
+    lo_phys: Vec<f64>,
+    hi_phys: Vec<f64>,
     buf: Vec<f64>,
     /// Cost evaluations.
     pub evaluations: u64,
@@ -78,17 +82,25 @@ impl NelderMead {
         for ((v, lo), hi) in x.iter_mut().zip(&self.lo).zip(&self.hi) {
             *v = v.clamp(*lo, *hi);
         }
-        let phys: Vec<f64> = x.iter().zip(&self.scale).map(|(a, s)| a * s).collect();
+        let phys = self.physical(x);
         self.evaluations += 1;
         cost_at(p, &phys, &mut self.buf)
     }
     fn sort(&mut self) {
         self.simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
     }
+    /// A scaled point in physical units, within the physical bounds.
+    fn physical(&self, x: &[f64]) -> Vec<f64> {
+        x.iter()
+            .zip(&self.scale)
+            .zip(self.lo_phys.iter().zip(&self.hi_phys))
+            .map(|((a, s), (lo, hi))| (a * s).clamp(*lo, *hi))
+            .collect()
+    }
     fn best_physical(&self) -> Vec<f64> {
         self.simplex
             .first()
-            .map(|(x, _)| x.iter().zip(&self.scale).map(|(a, s)| a * s).collect())
+            .map(|(x, _)| self.physical(x))
             .unwrap_or_default()
     }
 }
@@ -225,6 +237,8 @@ pub fn global_start<P: LeastSquaresProblem>(
         scale: scale.to_vec(),
         lo: lo.iter().zip(scale).map(|(a, s)| a / s).collect(),
         hi: hi.iter().zip(scale).map(|(a, s)| a / s).collect(),
+        lo_phys: lo.to_vec(),
+        hi_phys: hi.to_vec(),
         buf: Vec::new(),
         evaluations: 0,
     };
@@ -275,5 +289,28 @@ mod tests {
         let c0 = cost_at(&prob, &p0, &mut buf).unwrap();
         assert!(out.cost < 1e-6 * c0, "{} vs {c0}", out.cost);
         assert!((out.best[1] - 0.7).abs() < 1e-2, "{:?}", out.best);
+    }
+
+    /// The best point never leaves the bounds, not even by the ulp that un-scaling can add:
+    /// with the optimum (2.0) beyond the upper bound 1.9 and the scale 0.9, 1.9 / 0.9 · 0.9 is
+    /// 1.9000000000000001, which the start used to return.
+    #[test]
+    fn the_global_start_stays_inside_the_bounds_after_unscaling() {
+        let inf = f64::INFINITY;
+        assert!(1.9 / 0.9 * 0.9 > 1.9);
+        let mut prob = ExpDecay::new([2.0, 0.7, 0.5], [-inf, 0.01, -inf], [1.9, inf, inf]);
+        prob.scale = vec![0.9, 1.0, 1.0];
+        let out = global_start(
+            &prob,
+            &[1.0, 1.0, 0.0],
+            &GlobalSettings {
+                starts: 8,
+                iterations: 600,
+                ..GlobalSettings::default()
+            },
+        )
+        .unwrap();
+        assert!(out.best[0] <= 1.9, "{:?}", out.best);
+        assert!(out.best[0] > 1.89, "{:?}", out.best);
     }
 }
