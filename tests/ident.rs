@@ -670,6 +670,27 @@ fn cli_fit_recovers_nonlinear_corners_from_solve_ivp_data() {
         let rel = (p["value"].as_f64().unwrap() - t).abs() / t;
         assert!(rel < 2e-3, "{name}: {} vs {t} ({rel:e})", p["value"]);
     }
+
+    // Bounds that pin a parameter (the fit reports it at its bound, as the linear fit does;
+    // its difference column used to be zero, "no effect on any measured channel"), and a
+    // clearance started at 0 with bounds that allow negative values (its lower difference
+    // point used to abort the fit: "must be non-negative").
+    let start = text.replacen("bumpstop_clearance = 0.012", "bumpstop_clearance = 0.0", 1)
+        + "\n[fit]\nfree = [\"corner.fl.spring\", \"corner.fl.bumpstop_clearance\", \
+         \"corner.fr.damper\"]\n[fit.bounds]\n\"corner.fl.spring\" = [30000.0, 30000.0]\n\
+         \"corner.fl.bumpstop_clearance\" = [-1.0, 1.0]\n\"corner.fr.damper\" = [100.0, 20000.0]\n";
+    let veh = support::write(dir.path(), "start3.toml", &start);
+    let out = dir.path().join("fit3");
+    let o = fit(&veh, &[&data_path("vehicle_rk_nonlinear.csv")], &out, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    assert_eq!(json["status"], "converged");
+    let params = json["parameters"].as_array().unwrap();
+    assert_eq!(params[0]["name"], "corner.fl.spring");
+    assert_eq!(params[0]["at_bound"], true);
+    let clearance = params[1]["value"].as_f64().unwrap();
+    assert!((clearance / 0.012 - 1.0).abs() < 2e-3, "{clearance}");
 }
 
 /// `roadsim fit --weighting noise` on the committed M151 record: every channel's `sigma` in

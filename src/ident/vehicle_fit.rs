@@ -458,7 +458,8 @@ impl LeastSquaresProblem for VehicleFitProblem {
 
 impl VehicleFitProblem {
     /// The Jacobian of the non-linear model by central differences (module docs): column j
-    /// is `(ŷ(p + h e_j) − ŷ(p − h e_j)) / 2h`, the two points cut to the bounds.
+    /// is `(ŷ(p + h e_j) − ŷ(p − h e_j)) / 2h`, the two points cut to the bounds (unless the
+    /// bounds pin the parameter), a side where the model is invalid replaced by `p` itself.
     fn linearize_by_differences(
         &self,
         p: &[f64],
@@ -469,18 +470,38 @@ impl VehicleFitProblem {
             .into_par_iter()
             .map(|j| {
                 let h = NONLINEAR_FD_STEP * p[j].abs().max(self.scale[j]);
-                let (mut a, mut b) = (p.to_vec(), p.to_vec());
-                a[j] = (p[j] - h).max(self.lower[j]);
-                b[j] = (p[j] + h).min(self.upper[j]);
-                let width = b[j] - a[j];
-                if width <= 0.0 || width.is_nan() {
-                    // Bounds that pin the parameter: it cannot move, the column is zero.
-                    return Ok(nominal
-                        .iter()
-                        .map(|e| e.iter().map(|c| vec![0.0; c.len()]).collect())
-                        .collect());
+                // Within the bounds; bounds that pin the parameter do not pin its derivative
+                // (the linear fit reports it at its bound too), so then both sides are used.
+                let (mut lo, mut hi) =
+                    ((p[j] - h).max(self.lower[j]), (p[j] + h).min(self.upper[j]));
+                if hi <= lo {
+                    (lo, hi) = (p[j] - h, p[j] + h);
                 }
-                let (ya, yb) = (self.predict(&a)?, self.predict(&b)?);
+                let at = |v: f64| {
+                    let mut q = p.to_vec();
+                    q[j] = v;
+                    self.predict(&q)
+                };
+                // A side where the model is not valid (a clearance or cubic rate below 0 that
+                // the bounds allow) falls back to the point itself: a one-sided difference.
+                let (ya, lo) = match at(lo) {
+                    Ok(y) => (y, lo),
+                    Err(_) if lo != p[j] => (nominal.clone(), p[j]),
+                    Err(e) => return Err(e),
+                };
+                let (yb, hi) = match at(hi) {
+                    Ok(y) => (y, hi),
+                    Err(_) if hi != p[j] => (nominal.clone(), p[j]),
+                    Err(e) => return Err(e),
+                };
+                let width = hi - lo;
+                if width <= 0.0 || width.is_nan() {
+                    return Err(IdentError::ModelFailure(format!(
+                        "{}: the model cannot be evaluated on either side of {}",
+                        self.free.names()[j],
+                        p[j]
+                    )));
+                }
                 Ok(ya
                     .iter()
                     .zip(&yb)
