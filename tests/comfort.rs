@@ -1233,6 +1233,49 @@ fn rig_test_of_nonlinear_corners_uses_the_nonlinear_model() {
     }
 }
 
+/// A design iteration that stops short of its KKT tolerance at a feasible point (here on
+/// the non-linear vehicle, whose J is kinked where its bump stops engage) says so in one
+/// warning line; the files are written and the exit status is 0. It used to end
+/// `max_iterations` without a word.
+#[test]
+fn optimize_that_stops_short_warns() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    let o = roadsim(&[
+        "optimize",
+        "--vehicle",
+        support::data_path("vehicle_rk_nonlinear.toml")
+            .to_str()
+            .unwrap(),
+        "--excitation",
+        support::data_path("vehicle_rk_nonlinear.csv")
+            .to_str()
+            .unwrap(),
+        "--pareto-points",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("optimize.json")).unwrap()).unwrap();
+    let status = v["result"]["status"].as_str().unwrap();
+    let err = stderr(&o);
+    if status == "converged" || status == "noise_limited" {
+        assert!(err.is_empty(), "{err}");
+    } else {
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        assert!(
+            err.starts_with(&format!("warning: the design iteration stopped ({status})")),
+            "{err}"
+        );
+    }
+    assert_eq!(
+        status, "max_iterations",
+        "the case no longer exercises the warning"
+    );
+}
+
 /// `active` means at (within 0.1 %) or past the limit. An infeasible 3-corner design leaves
 /// the front travel 8 % under its limit with the solver's residual multiplier 3e-5; that
 /// constraint was reported active (and listed in `active_constraints`) because its multiplier

@@ -521,7 +521,7 @@ fn cli_commands_run_and_reject_bad_input() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     assert!(
-        err.starts_with("warning: --band 0.5,500 reaches beyond")
+        err.starts_with("warning: the fit band 0.5-500 Hz (--band) reaches beyond")
             && err.contains("fitted over 0.5-100 Hz")
             && err.trim_end().lines().count() == 1,
         "{err}"

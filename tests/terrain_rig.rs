@@ -516,6 +516,21 @@ fn cli_rig_names_the_fades_when_the_target_does_not_start_at_rest() {
     );
     assert_eq!(code, 1);
     assert!(err.contains("fade") && err.contains("positive"), "{err}");
+    // Longer than half the 10 s record, or shorter than a sample: was accepted and reported
+    // as given although the window was cut to the record.
+    for f in ["6", "1e-9"] {
+        let (code, _, err) = rig(
+            &dir.path().join("faded.csv"),
+            &dir.path().join("bad"),
+            &["--fade", f],
+        );
+        assert_eq!(code, 1, "{err}");
+        assert!(
+            err.contains("rig fade: must be between one sample and half the record"),
+            "{err}"
+        );
+        assert!(!dir.path().join("bad").exists());
+    }
 }
 
 #[test]

@@ -100,7 +100,9 @@ pub fn run(args: Args) -> roadsim::Result<()> {
                 match outcome {
                     Outcome::Done(r) | Outcome::Skipped(r) => r,
                     Outcome::Failed(r) => {
-                        bar.suspend(|| eprintln!("job {} failed: {}", r.job, r.error));
+                        bar.suspend(|| {
+                            eprintln!("job {} failed: {}", r.job, super::one_line(&r.error))
+                        });
                         if let Ok(mut f) = failures.lock() {
                             f.push(r.job.clone());
                         }
@@ -166,12 +168,12 @@ pub fn merge(args: MergeArgs) -> roadsim::Result<()> {
     write_summary(&roadsim::ident::batch::summary_prefix(&args.out), &rows)?;
     if let Some((count, missing)) = roadsim::ident::batch::missing_shards(&args.summaries) {
         let list: Vec<String> = missing.iter().map(usize::to_string).collect();
-        eprintln!(
-            "warning: merged {} of {count} shards; missing shard {} (the summary lacks their \
+        super::warn(&format!(
+            "merged {} of {count} shards; missing shard {} (the summary lacks their \
              jobs)",
             count - missing.len(),
             list.join(", ")
-        );
+        ));
     }
     Ok(())
 }

@@ -125,15 +125,28 @@ fn one_line(s: &str) -> String {
     compact_numbers(&s.split_whitespace().collect::<Vec<_>>().join(" "))
 }
 
-/// Longest plain decimal number left as it is (`f64`'s `Display` stays below this length for
-/// magnitudes between about 1e-16 and 1e21; integer counts never reach it).
-const LONGEST_PLAIN_NUMBER: usize = 24;
+/// Prints `warning: msg` as one line on stderr, numbers compacted like errors' (`one_line`).
+pub(crate) fn warn(msg: &str) {
+    eprintln!("warning: {}", one_line(msg));
+}
+
+/// Longest plain decimal number always left as it is: 17 significant digits and a point,
+/// e.g. `0.30000000000000004`. Longer ones are rewritten when their magnitude is at least
+/// [`PLAIN_ABOVE`] or below [`PLAIN_BELOW`] (where `Display` pads with zeros); integer counts
+/// below 1e16 are never touched.
+const LONGEST_PLAIN_NUMBER: usize = 18;
+/// Magnitudes from which long numbers are written in scientific notation.
+const PLAIN_ABOVE: f64 = 1e16;
+/// Magnitudes below which long numbers are written in scientific notation.
+const PLAIN_BELOW: f64 = 1e-5;
 
 /// Rewrites each stand-alone decimal number longer than [`LONGEST_PLAIN_NUMBER`] characters
-/// in scientific notation: the same `f64` (the shortest round-trip digits, so nothing is
-/// lost), e.g. `1e300` instead of `1000…0`. A number is stand-alone when it neither
-/// continues a word, path or file name (letter, digit, `_`, `.`, `/` or `\` before it) nor
-/// runs on into one (letter or `_` after it); a sentence's final `.` is not part of it.
+/// whose magnitude is at least [`PLAIN_ABOVE`] or below [`PLAIN_BELOW`] in scientific
+/// notation: the same `f64` (the shortest round-trip digits, so nothing is lost), e.g.
+/// `1e300` instead of `1000…0`, `-1.25e-20` instead of `-0.0000000000000000000125`. A number
+/// is stand-alone when it neither continues a word, path or file name (letter, digit, `_`,
+/// `.`, `/` or `\` before it) nor runs on into one (letter or `_` after it); a sentence's
+/// final `.` is not part of it.
 fn compact_numbers(s: &str) -> String {
     let b = s.as_bytes();
     let mut out = String::with_capacity(s.len());
@@ -157,7 +170,11 @@ fn compact_numbers(s: &str) -> String {
         }
         let runs_on = end < b.len() && (b[end].is_ascii_alphabetic() || b[end] == b'_');
         if end - i > LONGEST_PLAIN_NUMBER && !runs_on {
-            if let Ok(x) = s[i..end].parse::<f64>() {
+            if let Some(x) = s[i..end]
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.abs() >= PLAIN_ABOVE || (*x != 0.0 && x.abs() < PLAIN_BELOW))
+            {
                 out.push_str(&s[copied..i]);
                 out.push_str(&format!("{x:e}"));
                 copied = end;
@@ -205,6 +222,8 @@ mod tests {
             compact_numbers(&odd),
             "(1.23456789e28, 8.470329472543003e-22)"
         );
+        let edge = format!("{} {} {}", -1.25e-20, -1.25e23, -1e-19);
+        assert_eq!(compact_numbers(&edge), "-1.25e-20 -1.25e23 -1e-19");
         // Round trip: the rewritten number is the same f64.
         let x = 6.02214076e123;
         assert_eq!(compact_numbers(&x.to_string()).parse::<f64>().unwrap(), x);
@@ -213,7 +232,8 @@ mod tests {
     #[test]
     fn short_numbers_paths_and_names_are_left_alone() {
         for s in [
-            "got 30000 at row 12345678901234567890",
+            "got 30000 at row 1234567890123456",
+            "0.30000000000000004 and 0.000012345678901234567 and 1234567.8901234567",
             "/data/run_000000000000000000000000000001.csv: bad",
             "corner.a1000000000000000000000000000.spring",
             "file 0000000000000000000000000000001x.csv",

@@ -138,9 +138,28 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     }
     out.commit(&args.out)?;
     let r = &study.result;
+    let stopped_short = matches!(
+        r.status,
+        roadsim::sensitivity::design::DesignStatus::MaxIterations
+            | roadsim::sensitivity::design::DesignStatus::Stalled
+    );
+    if stopped_short && r.max_violation <= settings.feasibility {
+        super::warn(&format!(
+            "the design iteration stopped ({}) at KKT residual {:.1e} > tolerance {:.0e}: the \
+             design is feasible and the best found, but not shown optimal (more \
+             --max-iterations may help; non-linear corners make J kinked where bump stops \
+             engage or dampers change rate)",
+            serde_json::to_value(r.status)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default(),
+            r.kkt_residual,
+            settings.tolerance
+        ));
+    }
     if r.max_violation > settings.feasibility {
-        eprintln!(
-            "warning: the design found (status {}) violates its limits by {:.3e} relative: \
+        super::warn(&format!(
+            "the design found (status {}) violates its limits by {:.3e} relative: \
              they cannot be met within the parameter ranges (relax --travel-limit or \
              --tire-load-fraction, or widen the ranges); optimize.json reports the best \
              compromise",
@@ -149,7 +168,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
                 .and_then(|v| v.as_str().map(str::to_string))
                 .unwrap_or_default(),
             r.max_violation
-        );
+        ));
     }
     Ok(())
 }

@@ -129,7 +129,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     if !s.converged {
         let (lo, hi) = s.band_hz;
         let mut msg = format!(
-            "warning: drive iteration stopped ({}) at error {:.3} > tolerance {}",
+            "drive iteration stopped ({}) at error {:.3} > tolerance {}",
             s.status.as_str(),
             s.rms_error,
             s.tolerance
@@ -158,7 +158,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
                 s.limits_hit.len()
             ));
         }
-        eprintln!("{msg}");
+        super::warn(&msg);
     }
     Ok(())
 }

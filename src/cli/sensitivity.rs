@@ -332,12 +332,12 @@ pub fn run(args: Args) -> roadsim::Result<()> {
                 .map(|&p| vehicle.param_name(p))
                 .collect();
             if !tire.is_empty() {
-                eprintln!(
-                    "warning: tire and unsprung parameters do not enter a rig test (the spindles \
+                super::warn(&format!(
+                    "tire and unsprung parameters do not enter a rig test (the spindles \
                      are driven), so these have zero sensitivity: {}; give --profile or \
                      --road-class for a road test",
                     tire.join(", ")
-                );
+                ));
             }
             let index = ComfortIndex::new(&vehicle, &params, &args.sensor, excitation)?;
             run_study(

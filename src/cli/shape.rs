@@ -60,8 +60,8 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     let fit = fit_shape(&desired.f, &desired.magnitude, &settings)
         .map_err(|e| roadsim::Error::Invalid(format!("{}: {e}", args.psd.display())))?;
     if fit.band_hz != band {
-        eprintln!(
-            "warning: --band {},{} reaches beyond the frequencies of {}; H(s) is fitted \
+        super::warn(&format!(
+            "the fit band {}-{} Hz (--band) reaches beyond the frequencies of {}; H(s) is fitted \
              over {}-{} Hz, where the PSD has data (band_hz in {})",
             band.0,
             band.1,
@@ -69,7 +69,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
             fit.band_hz.0,
             fit.band_hz.1,
             args.out.display()
-        );
+        ));
     }
     let svg = roadsim::report::signal::figure4(&fit, None)?;
     let (dir, name, svg_name) = output_beside(&args.out)?;
@@ -78,8 +78,8 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     set.add_text(svg_name, svg);
     set.commit(&dir)?;
     if fit.max_error_db > POOR_FIT_DB {
-        eprintln!(
-            "warning: H(s) misses the desired response by up to {:.1} dB ({:.1} dB r.m.s.) \
+        super::warn(&format!(
+            "H(s) misses the desired response by up to {:.1} dB ({:.1} dB r.m.s.) \
              in {}-{} Hz; a higher --order or a narrower --band may fit better \
              (the filter is written; max_error_db in {})",
             fit.max_error_db,
@@ -87,7 +87,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
             fit.band_hz.0,
             fit.band_hz.1,
             args.out.display()
-        );
+        ));
     }
     Ok(())
 }

@@ -297,7 +297,8 @@ mod tests {
     #[test]
     fn the_global_start_stays_inside_the_bounds_after_unscaling() {
         let inf = f64::INFINITY;
-        assert!(1.9 / 0.9 * 0.9 > 1.9);
+        let (hi, s) = (std::hint::black_box(1.9f64), std::hint::black_box(0.9f64));
+        assert!(hi / s * s > hi);
         let mut prob = ExpDecay::new([2.0, 0.7, 0.5], [-inf, 0.01, -inf], [1.9, inf, inf]);
         prob.scale = vec![0.9, 1.0, 1.0];
         let out = global_start(

@@ -36,6 +36,9 @@ fn records(text: &str) -> Result<Vec<Record>, String> {
     let mut line = 1usize;
     let mut start_line = 1usize;
     let mut quote_line = 0usize;
+    // The first quoted field that runs past its line: when the file ends inside quotes, the
+    // culprit is most likely there (a later `"ok"` would otherwise take the blame).
+    let mut first_spanning = None;
     let mut i = 0usize;
     while i < bytes.len() {
         let b = bytes[i];
@@ -43,7 +46,10 @@ fn records(text: &str) -> Result<Vec<Record>, String> {
             match b {
                 b'"' if bytes.get(i + 1) == Some(&b'"') => i += 1,
                 b'"' => in_quotes = false,
-                b'\n' => line += 1,
+                b'\n' => {
+                    line += 1;
+                    first_spanning.get_or_insert(quote_line);
+                }
                 _ => {}
             }
             i += 1;
@@ -77,7 +83,8 @@ fn records(text: &str) -> Result<Vec<Record>, String> {
     }
     if in_quotes {
         return Err(format!(
-            "line {quote_line}: a '\"' opens a quoted field that is never closed"
+            "line {}: a '\"' opens a quoted field that is never closed",
+            first_spanning.unwrap_or(quote_line)
         ));
     }
     if has_content {
@@ -227,6 +234,9 @@ mod tests {
         // A stray quote in the header used to swallow the file ("header but no data rows").
         let e = scan("t,\"u_fl\n0,1\n1,2\n").unwrap_err();
         assert!(e.starts_with("line 1:"), "{e}");
+        // A later, well-formed quoted field does not take the blame.
+        let e = scan("t,a,n\n0,1,\"abc\n1,2,x\n2,3,\"ok\"\n3,4,y\n").unwrap_err();
+        assert!(e.starts_with("line 2:"), "{e}");
     }
 
     #[test]

@@ -407,9 +407,21 @@ pub fn iterate(
             });
         }
     }
+    let fade = (settings.fade_s * plant.rate()).round();
+    if fade < 1.0 || 2.0 * fade > len as f64 {
+        return Err(RigError::Setting {
+            name: "fade",
+            msg: format!(
+                "must be between one sample and half the record ({} to {} s), got {} s",
+                1.0 / plant.rate(),
+                0.5 * len as f64 / plant.rate(),
+                settings.fade_s
+            ),
+        });
+    }
+    let fade = fade as usize;
     let frf = identify(plant, settings)?;
     let inverse = frf.regularised_inverse(settings.regularisation, settings.band_at(plant.rate()));
-    let fade = ((settings.fade_s * plant.rate()).round() as usize).max(1);
     let mut it = DriveIterator::new(plant, inverse, target.to_vec(), settings.gain, fade)?;
     let mut history = vec![it.record.clone()];
     let mut best = (0, it.drive.clone(), it.response.clone());
