@@ -1261,18 +1261,14 @@ fn optimize_that_stops_short_warns() {
         serde_json::from_slice(&std::fs::read(out.join("optimize.json")).unwrap()).unwrap();
     let status = v["result"]["status"].as_str().unwrap();
     let err = stderr(&o);
-    if status == "converged" || status == "noise_limited" {
-        assert!(err.is_empty(), "{err}");
-    } else {
-        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
-        assert!(
-            err.starts_with(&format!("warning: the design iteration stopped ({status})")),
-            "{err}"
-        );
-    }
     assert_eq!(
         status, "max_iterations",
         "the case no longer exercises the warning"
+    );
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(
+        err.starts_with("warning: the design iteration stopped (max_iterations)"),
+        "{err}"
     );
 }
 
