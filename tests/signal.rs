@@ -399,6 +399,18 @@ fn cli_commands_run_and_reject_bad_input() {
         ]),
         "fmin",
     );
+    // A response that under- or overflows f64 names the frequency and the options (it failed
+    // in the figure code or the table writer, naming neither).
+    for extra in [
+        ["--fmin", "1e-300", "--fmax", "1e300"],
+        ["--k", "1e-320", "--points", "10"],
+    ] {
+        let mut a = vec!["bode", "--filter", "double-integrator"];
+        a.extend_from_slice(&extra);
+        let b = out("b.csv");
+        a.extend_from_slice(&["--out", &b]);
+        assert_one_line_error(&roadsim(&a), "is not representable");
+    }
     assert_eq!(
         roadsim(&["bode", "--filter", "nope", "--out", &out("b.csv")])
             .status
@@ -723,6 +735,12 @@ fn cli_commands_run_and_reject_bad_input() {
         ("--warmup", "-2", "warm-up must be non-negative"),
         // The warm-up counts against the sample limit (it used to abort allocating 8 TB).
         ("--warmup", "1e9", "more than the 5e8 supported"),
+        // The count itself, not usize::MAX (it reported 1.8446744073709552e19 samples).
+        (
+            "--duration",
+            "1e300",
+            "gives 1.000e302 samples, more than the 5e8",
+        ),
         ("--duration", "0.05", "16"),
     ] {
         let o = noise_with(&f, &[opt, val]);

@@ -1021,6 +1021,29 @@ fn implausible_cubic_spring_blames_the_vehicle() {
     assert!(!out.exists());
 }
 
+/// A response that blows up (here a sampling interval of 1e200 s for the non-linear car)
+/// is an error naming the data file and the channel; it used to surface in the figure code
+/// ("report bounce: series 'bounce': point 249 … is not finite"), naming neither.
+#[test]
+fn a_response_that_blows_up_names_the_data() {
+    let d = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(support::data_path("vehicle_rk_nonlinear.csv")).unwrap();
+    let mut lines = text.lines();
+    let mut out = format!("{}\n", lines.next().unwrap());
+    for (k, line) in lines.enumerate() {
+        let rest = line.split_once(',').unwrap().1;
+        out.push_str(&format!("{:e},{rest}\n", k as f64 * 1e200));
+    }
+    let data = support::write(d.path(), "tbig.csv", &out);
+    let o = support::simulate(
+        &support::data_path("vehicle_rk_nonlinear.toml"),
+        &data,
+        &d.path().join("o.csv"),
+    );
+    support::assert_one_line_error(&o, "tbig.csv: the response bounce is not finite");
+    assert!(!d.path().join("o.csv").exists());
+}
+
 #[test]
 fn error_unknown_parameter_in_free() {
     expect(

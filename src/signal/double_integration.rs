@@ -126,8 +126,22 @@ impl DoubleIntegrator {
     }
 
     /// Bode table of G2 at `f` (Hz).
+    ///
+    /// A frequency where the response under- or overflows `f64` (|G2| of 0 or infinity, so
+    /// its dB value is not finite, e.g. at 1e-300 Hz or with K = 1e-320) is an error naming it.
     pub fn bode(&self, f: &[f64]) -> Result<Bode, SignalError> {
-        Ok(bode(&self.transfer_function()?, f))
+        let b = bode(&self.transfer_function()?, f);
+        let bad = (0..b.f.len()).find(|&i| {
+            !(b.magnitude_db[i].is_finite() && b.phase_deg[i].is_finite() && b.magnitude[i] > 0.0)
+        });
+        if let Some(i) = bad {
+            return Err(SignalError::Invalid(format!(
+                "|G2| at {} Hz is not representable (|G2| = {}); narrow --fmin/--fmax or scale \
+                 --k",
+                b.f[i], b.magnitude[i]
+            )));
+        }
+        Ok(b)
     }
 
     /// Plays an acceleration record (m/s², sampled every `dt` s, from rest) through G2, giving

@@ -90,18 +90,19 @@ impl NoiseSettings {
         if self.channels == 0 {
             return Err(SignalError::Invalid("need at least one channel".into()));
         }
-        let len = (self.duration_s * self.rate_hz).round() as usize;
+        let samples = (self.duration_s * self.rate_hz).round();
+        if samples > MAX_SAMPLES as f64 {
+            return Err(SignalError::Invalid(format!(
+                "duration × rate gives {samples:.3e} samples, more than the 5e8 supported"
+            )));
+        }
+        let len = samples as usize;
         if len < 16 {
             return Err(SignalError::TooShort {
                 what: "a noise record (duration × rate)",
                 needed: 16,
                 got: len,
             });
-        }
-        if len > MAX_SAMPLES {
-            return Err(SignalError::Invalid(format!(
-                "duration × rate gives {len} samples, more than the 5e8 supported"
-            )));
         }
         if let Some(w) = self.warmup_s {
             if !(w.is_finite() && w >= 0.0) {

@@ -2114,6 +2114,18 @@ pub fn simulate_series(
         )),
         e => VehicleError::Input(format!("{}: {e}", series.path.display())),
     })?;
+    for (ch, v) in channels.iter().zip(&values) {
+        if let Some(k) = first_non_finite(v) {
+            return Err(VehicleError::Invalid(format!(
+                "{}: the response {} is not finite from t = {} s (is the sampling interval {} s \
+                 too long for the model, or the input too large?)",
+                series.path.display(),
+                ch.name(vehicle),
+                series.t.get(k).copied().unwrap_or(f64::NAN),
+                series.dt
+            )));
+        }
+    }
     Ok(Response {
         t: series.t.clone(),
         inputs: names
