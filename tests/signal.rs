@@ -284,7 +284,8 @@ fn shape_reaches_the_optimum_on_a_welch_psd() {
     assert!(fit.tf.is_stable().unwrap());
 }
 
-/// Filtered noise: output variance = ∫|H|² df and output PSD = |H|² (eq. 2 with S_nn = 1).
+/// Filtered noise: output variance = ∫|H|² df and output PSD = |H|² (eq. 2 with S_nn = 1),
+/// in the shaping band and up to the Nyquist frequency.
 #[test]
 fn noise_output_matches_h_squared() {
     let tf = paper_eq6();
@@ -323,6 +324,19 @@ fn noise_output_matches_h_squared() {
     }
     let ratio = sum / cnt;
     assert!((ratio - 1.0).abs() < 0.03, "{ratio}");
+    // Up to the Nyquist frequency too: before the droop equaliser these bands held 0.86 and
+    // 0.65 of |H|² (measured with the former build; the cubic hold's kernel falls off there).
+    for (lo, hi) in [(100.0, 150.0), (150.0, 240.0)] {
+        let (mut sum, mut cnt) = (0.0, 0.0);
+        for (f, p) in psd.f.iter().zip(&psd.psd) {
+            if (lo..=hi).contains(f) {
+                sum += p / tf.response_at(*f).norm_sqr();
+                cnt += 1.0;
+            }
+        }
+        let ratio = sum / cnt;
+        assert!((ratio - 1.0).abs() < 0.03, "{lo}-{hi} Hz: {ratio}");
+    }
     let r = stats::correlation_coefficient(x, &rec.channels[1]).unwrap();
     assert!(r.abs() < 0.02, "channels correlated: {r}");
 }

@@ -3,9 +3,12 @@
 //! Each channel draws independent Gaussian samples of variance `rate / 2` — a sampled white
 //! noise of one-sided PSD 1 unit²/Hz, the paper's `S_nn = 1` — from its own ChaCha8 stream
 //! (`ChaCha8Rng::seed_from_u64(seed)` with stream = channel index), and plays them through
-//! the discretised `H(s)`, so the output's one-sided PSD is `|H(j2πf)|²` (up to the cubic
-//! hold's droop near Nyquist, see [`super::tf`]). Same seed, same samples, on any machine;
-//! channels are generated in parallel.
+//! the discretised `H(s)`, so the output's one-sided PSD is `|H(j2πf)|²` up to the Nyquist
+//! frequency. The discretisation's cubic hold alone would droop there (to about half the
+//! power at 0.3–0.5 fs: it interpolates the samples with a cubic kernel whose spectrum falls
+//! off, see [`held_response`]); a 65-tap symmetric FIR fitted to the ratio
+//! `|H| / |H_d|` ([`droop_equaliser`]) shapes the white samples first. Same seed, same
+//! samples, on any machine; channels are generated in parallel.
 //!
 //! By default the filter runs over a warm-up of ten slowest-pole time constants before the
 //! first returned sample, so the record is stationary from its start; a warm-up of zero gives
@@ -16,7 +19,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 
-use super::tf::TransferFunction;
+use super::tf::{TransferFunction, C64};
 use super::SignalError;
 
 /// Settings of [`filtered_noise`].
@@ -130,6 +133,135 @@ impl NoiseSettings {
     }
 }
 
+/// Half-length `M` of the symmetric FIR (2M + 1 taps) that equalises the cubic hold's droop.
+const EQUALISER_HALF: usize = 32;
+
+/// Largest gain the equaliser is fitted to (twice the hold's own droop at Nyquist, where
+/// `K(π) ≈ 0.6`). Near the Nyquist frequency a filter's response to sampled input is real
+/// (its images cancel the imaginary part), so for a slowly rolling-off `H` (a first-order
+/// lag) `|H_d|` falls far below `|H|` there; matching that would boost the noise at Nyquist
+/// many times over.
+const EQUALISER_MAX_GAIN: f64 = 2.0;
+
+/// Aliases `m = −MAX_ALIAS ..= MAX_ALIAS` summed in [`held_response`].
+const MAX_ALIAS: i32 = 200;
+
+/// `K(θ) = ∫ φ(x) e^{−jθx} dx` of the 4-point cubic Lagrange interpolation kernel `φ` that
+/// the filter's hold applies to the samples ([`super::lti`]), `θ = ωT` (rad per sample).
+/// `φ` is even, with `φ(x) = (x² − 1)(x − 2)/2` on [0, 1] and `−(x − 1)(x − 2)(x − 3)/6` on
+/// [1, 2], so `K` is real: `2 ∫₀² φ(x) cos(θx) dx`, integrated in closed form. `K(0) = 1`, and
+/// `Σ_m K(θ + 2πm) = 1` (the kernel interpolates).
+pub fn hold_kernel(theta: f64) -> f64 {
+    // Cubic pieces as (offset, coefficients of p(x) = c0 + c1 x + c2 x² + c3 x³).
+    const PIECES: [(f64, f64, [f64; 4]); 2] = [
+        // (x² − 1)(x − 2)/2 = (x³ − 2x² − x + 2)/2
+        (0.0, 1.0, [1.0, -0.5, -1.0, 0.5]),
+        // −(x − 1)(x − 2)(x − 3)/6 = −(x³ − 6x² + 11x − 6)/6
+        (1.0, 2.0, [1.0, -11.0 / 6.0, 1.0, -1.0 / 6.0]),
+    ];
+    let mut total = 0.0;
+    for (a, b, c) in PIECES {
+        let p = |x: f64| c[0] + x * (c[1] + x * (c[2] + x * c[3]));
+        if theta.abs() < 1e-3 {
+            // Gauss–Legendre, 4 nodes (exact for degree 7; cos is within 1e-13 of its
+            // degree-4 Taylor polynomial here).
+            const X: [f64; 4] = [
+                -0.861_136_311_594_052_6,
+                -0.339_981_043_584_856_3,
+                0.339_981_043_584_856_3,
+                0.861_136_311_594_052_6,
+            ];
+            const W: [f64; 4] = [
+                0.347_854_845_137_453_9,
+                0.652_145_154_862_546_1,
+                0.652_145_154_862_546_1,
+                0.347_854_845_137_453_9,
+            ];
+            let (mid, half) = (0.5 * (a + b), 0.5 * (b - a));
+            for (x, w) in X.iter().zip(W) {
+                let t = mid + half * x;
+                total += half * w * p(t) * (theta * t).cos();
+            }
+        } else {
+            // ∫ p cos(θx) = p S/θ + p′ C/θ² − p″ S/θ³ − p‴ C/θ⁴, S = sin θx, C = cos θx.
+            let d1 = |x: f64| c[1] + x * (2.0 * c[2] + x * 3.0 * c[3]);
+            let d2 = |x: f64| 2.0 * c[2] + 6.0 * c[3] * x;
+            let d3 = 6.0 * c[3];
+            let anti = |x: f64| {
+                let (sn, cs) = (theta * x).sin_cos();
+                p(x) * sn / theta + d1(x) * cs / theta.powi(2)
+                    - d2(x) * sn / theta.powi(3)
+                    - d3 * cs / theta.powi(4)
+            };
+            total += anti(b) - anti(a);
+        }
+    }
+    2.0 * total
+}
+
+/// The response of the filter's discretisation to sampled input at `theta = ωT` (rad per
+/// sample, 0 ≤ θ ≤ π): the hold reconstructs the samples with the kernel `φ`, and the state
+/// is propagated exactly, so `H_d(θ) = Σ_m H(j(θ + 2πm)/T) K(θ + 2πm)`. The feed-through
+/// `D` of a proper `H` contributes exactly `D` (`Σ_m K = 1`); the strictly proper rest
+/// decays, and `|m| ≤` [`MAX_ALIAS`] is summed.
+pub fn held_response(tf: &TransferFunction, dt: f64, theta: f64) -> C64 {
+    let d = if tf.num.len() == tf.den.len() {
+        tf.num[0] / tf.den[0]
+    } else {
+        0.0
+    };
+    let mut sum = C64::new(d, 0.0);
+    for m in -MAX_ALIAS..=MAX_ALIAS {
+        let th = theta + 2.0 * std::f64::consts::PI * f64::from(m);
+        let k = hold_kernel(th);
+        let h = tf.eval(C64::new(0.0, th / dt)) - d;
+        sum += h * k;
+    }
+    sum
+}
+
+/// The symmetric FIR `e[−M..=M]` (`M` = [`EQUALISER_HALF`]) whose response
+/// `E(θ) = e₀ + 2 Σ e_m cos mθ` fits `|H(jθ/T)| / |H_d(θ)|` by least squares on 0 ≤ θ ≤ π:
+/// white noise through `e` and then the discretised filter has the one-sided PSD
+/// `|E|² |H_d|² ≈ |H|²` up to the Nyquist frequency, where the hold alone droops (to about
+/// half the power at 0.3–0.5 fs). Returns the taps `e[−M], …, e[M]`.
+pub fn droop_equaliser(tf: &TransferFunction, dt: f64) -> Result<Vec<f64>, SignalError> {
+    const GRID: usize = 1024;
+    let m = EQUALISER_HALF;
+    let mut a = nalgebra::DMatrix::zeros(GRID, m + 1);
+    let mut r = nalgebra::DVector::zeros(GRID);
+    for i in 0..GRID {
+        let theta = std::f64::consts::PI * (i as f64 + 0.5) / GRID as f64;
+        let hd = held_response(tf, dt, theta).norm();
+        let h = tf.eval(C64::new(0.0, theta / dt)).norm();
+        // Where the response under- or overflows leave the hold alone (ratio 1).
+        let ratio = if hd > 0.0 && h.is_finite() && hd.is_finite() {
+            h / hd
+        } else {
+            1.0
+        };
+        r[i] = if ratio.is_finite() {
+            ratio.min(EQUALISER_MAX_GAIN)
+        } else {
+            1.0
+        };
+        a[(i, 0)] = 1.0;
+        for j in 1..=m {
+            a[(i, j)] = 2.0 * (j as f64 * theta).cos();
+        }
+    }
+    let c = a
+        .svd(true, true)
+        .solve(&r, 1e-12)
+        .map_err(|e| SignalError::Invalid(format!("droop equaliser: {e}")))?;
+    let mut taps = vec![0.0; 2 * m + 1];
+    for j in 0..=m {
+        taps[m + j] = c[j];
+        taps[m - j] = c[j];
+    }
+    Ok(taps)
+}
+
 /// Most samples a channel may have, warm-up included (4 GB of f64 per buffer).
 const MAX_SAMPLES: usize = 500_000_000;
 
@@ -149,10 +281,15 @@ pub fn filtered_noise(
     let skip = s.warmup_samples(len, warmup_s)?;
     let dt = 1.0 / s.rate_hz;
     let filter = tf.discretize(dt)?;
+    let eq = droop_equaliser(tf, dt)?;
     let channels = (0..s.channels)
         .into_par_iter()
         .map(|c| {
-            let u = white_noise(s.seed, c as u64, len + skip, s.rate_hz)?;
+            let w = white_noise(s.seed, c as u64, len + skip + eq.len() - 1, s.rate_hz)?;
+            let u: Vec<f64> = w
+                .windows(eq.len())
+                .map(|win| win.iter().zip(&eq).map(|(a, b)| a * b).sum())
+                .collect();
             let mut y = vec![0.0; u.len()];
             filter.filter(&u, &mut y)?;
             y.drain(..skip);
@@ -182,6 +319,73 @@ mod tests {
         assert_eq!(x[..100], white_noise(7, 0, 100, rate).unwrap()[..]);
         let y = white_noise(7, 1, 400_000, rate).unwrap();
         assert!(correlation_coefficient(&x, &y).unwrap().abs() < 4.5 / (4e5f64).sqrt());
+    }
+
+    /// The response of a sample sequence through the discretised filter, by its impulse
+    /// response: `Σ_k y[k] e^{−jθk}` for the output `y` of `input` placed from sample 8 of a
+    /// record long enough for the response to decay.
+    fn measured_response(tf: &TransferFunction, dt: f64, input: &[f64], theta: f64) -> C64 {
+        let n = 8192;
+        let mut u = vec![0.0; n];
+        u[8..8 + input.len()].copy_from_slice(input);
+        let y = tf.discretize(dt).unwrap().filter_vec(&u).unwrap();
+        y.iter()
+            .enumerate()
+            .fold(C64::new(0.0, 0.0), |acc, (k, v)| {
+                acc + C64::from_polar(*v, -theta * (k as f64 - 8.0))
+            })
+    }
+
+    fn eq6_at(fs: f64) -> (TransferFunction, f64) {
+        (crate::signal::shape::paper_eq6(), 1.0 / fs)
+    }
+
+    /// The hold's response to sampled input, `Σ_m H(j(θ + 2πm)/T) K(θ + 2πm)`, against the
+    /// discretised filter's own impulse response (an independent route: the filter's matrices
+    /// against the kernel's closed-form transform): agreement to 1.6e-9 of |H_d| (measured)
+    /// from 0.01 π to 0.99 π at 200 Hz, and `K(0) = 1`, `Σ_m K(θ + 2πm) = 1`.
+    #[test]
+    fn held_response_matches_the_filters_impulse_response() {
+        assert!((hold_kernel(0.0) - 1.0).abs() < 1e-15);
+        for theta in [0.3, 1.7, 3.0] {
+            // The terms fall like 1/m², so 2000 a side leave about 1e-4.
+            let total: f64 = (-2000..=2000)
+                .map(|m| hold_kernel(theta + 2.0 * std::f64::consts::PI * f64::from(m)))
+                .sum();
+            assert!((total - 1.0).abs() < 1e-4, "{theta}: {total}");
+        }
+        let (tf, dt) = eq6_at(200.0);
+        let mut worst = 0.0f64;
+        for i in 1..100 {
+            let theta = std::f64::consts::PI * i as f64 / 100.0;
+            let a = held_response(&tf, dt, theta);
+            let b = measured_response(&tf, dt, &[1.0], theta);
+            worst = worst.max((a - b).norm() / b.norm());
+        }
+        assert!(worst < 2e-9, "{worst}");
+    }
+
+    /// Equaliser and filter together: |E H_d| equals |H| to 0.2 % (measured, 200 Hz and 1 kHz)
+    /// up to 0.95 of the Nyquist frequency, measured through the filter's impulse response;
+    /// the hold alone is down to 0.76 of |H| there (0.58 in power).
+    #[test]
+    fn equalised_response_is_flat_to_nyquist() {
+        for fs in [200.0, 1000.0] {
+            let (tf, dt) = eq6_at(fs);
+            let eq = droop_equaliser(&tf, dt).unwrap();
+            let (mut worst, mut droop) = (0.0f64, 1.0f64);
+            for i in 1..=95 {
+                let theta = std::f64::consts::PI * i as f64 / 100.0;
+                let h = tf.eval(C64::new(0.0, theta / dt)).norm();
+                // The taps sit at samples −M..M around sample 8 + M.
+                let m = EQUALISER_HALF as f64;
+                let y = measured_response(&tf, dt, &eq, theta) * C64::from_polar(1.0, theta * -m);
+                worst = worst.max((y.norm() / h - 1.0).abs());
+                droop = droop.min(measured_response(&tf, dt, &[1.0], theta).norm() / h);
+            }
+            assert!(worst < 5e-3, "{fs} Hz: {worst}");
+            assert!(droop < 0.8, "{fs} Hz: {droop}");
+        }
     }
 
     /// Output variance of a first-order lag k/(s + p) driven by one-sided PSD 1:
