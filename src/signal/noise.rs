@@ -134,17 +134,17 @@ impl NoiseSettings {
 }
 
 /// Half-length `M` of the symmetric FIR (2M + 1 taps) that equalises the cubic hold's droop.
-const EQUALISER_HALF: usize = 32;
+pub const EQUALISER_HALF: usize = 32;
 
 /// Largest gain the equaliser is fitted to (twice the hold's own droop at Nyquist, where
 /// `K(π) ≈ 0.6`). Near the Nyquist frequency a filter's response to sampled input is real
 /// (its images cancel the imaginary part), so for a slowly rolling-off `H` (a first-order
 /// lag) `|H_d|` falls far below `|H|` there; matching that would boost the noise at Nyquist
 /// many times over.
-const EQUALISER_MAX_GAIN: f64 = 2.0;
+pub const EQUALISER_MAX_GAIN: f64 = 2.0;
 
 /// Aliases `m = −MAX_ALIAS ..= MAX_ALIAS` summed in [`held_response`].
-const MAX_ALIAS: i32 = 200;
+pub const MAX_ALIAS: i32 = 200;
 
 /// `K(θ) = ∫ φ(x) e^{−jθx} dx` of the 4-point cubic Lagrange interpolation kernel `φ` that
 /// the filter's hold applies to the samples ([`super::lti`]), `θ = ωT` (rad per sample).
