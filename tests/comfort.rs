@@ -20,8 +20,12 @@ const LOCAL_ONLY: &[&str] = &["--sweep-points", "3", "--no-sobol", "--no-morris"
 /// `roadsim <command>` on the M151 fixture: `source` (e.g. `["--excitation", path]`), the
 /// output folder, then `extra` options.
 fn study(command: &str, source: &[&str], out: &Path, extra: &[&str]) -> Output {
-    let v = fixture();
-    let mut a = vec![command, "--vehicle", v.to_str().unwrap()];
+    study_of(command, &fixture(), source, out, extra)
+}
+
+/// [`study`] of the vehicle file `vehicle`.
+fn study_of(command: &str, vehicle: &Path, source: &[&str], out: &Path, extra: &[&str]) -> Output {
+    let mut a = vec![command, "--vehicle", vehicle.to_str().unwrap()];
     a.extend_from_slice(source);
     a.extend_from_slice(&["--out", out.to_str().unwrap()]);
     a.extend_from_slice(extra);
@@ -1188,17 +1192,13 @@ fn rig_test_of_nonlinear_corners_uses_the_nonlinear_model() {
     let veh = support::data_path("vehicle_rk_nonlinear.toml");
     let rec = support::data_path("vehicle_rk_nonlinear.csv");
     let out = dir.path().join("s");
-    let mut a = vec![
+    let o = study_of(
         "sensitivity",
-        "--vehicle",
-        veh.to_str().unwrap(),
-        "--excitation",
-        rec.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ];
-    a.extend_from_slice(LOCAL_ONLY);
-    let o = roadsim(&a);
+        &veh,
+        &["--excitation", rec.to_str().unwrap()],
+        &out,
+        LOCAL_ONLY,
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("sensitivity.json")).unwrap()).unwrap();
@@ -1241,21 +1241,14 @@ fn rig_test_of_nonlinear_corners_uses_the_nonlinear_model() {
 fn optimize_that_stops_short_warns() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("o");
-    let o = roadsim(&[
+    let rec = support::data_path("vehicle_rk_nonlinear.csv");
+    let o = study_of(
         "optimize",
-        "--vehicle",
-        support::data_path("vehicle_rk_nonlinear.toml")
-            .to_str()
-            .unwrap(),
-        "--excitation",
-        support::data_path("vehicle_rk_nonlinear.csv")
-            .to_str()
-            .unwrap(),
-        "--pareto-points",
-        "0",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+        &support::data_path("vehicle_rk_nonlinear.toml"),
+        &["--excitation", rec.to_str().unwrap()],
+        &out,
+        &["--pareto-points", "0"],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("optimize.json")).unwrap()).unwrap();
@@ -1292,23 +1285,22 @@ fn a_slack_constraint_is_never_active() {
     let exc = dir.path().join("exc.csv");
     excitation(&exc, 200.0, 10.0);
     let out = dir.path().join("o");
-    let o = roadsim(&[
+    let o = study_of(
         "optimize",
-        "--vehicle",
-        veh.to_str().unwrap(),
-        "--excitation",
-        exc.to_str().unwrap(),
-        "--params",
-        "corner.fl.spring,corner.rl.damper",
-        "--travel-measure",
-        "rms",
-        "--travel-limit",
-        "0.01",
-        "--pareto-points",
-        "0",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+        &veh,
+        &["--excitation", exc.to_str().unwrap()],
+        &out,
+        &[
+            "--params",
+            "corner.fl.spring,corner.rl.damper",
+            "--travel-measure",
+            "rms",
+            "--travel-limit",
+            "0.01",
+            "--pareto-points",
+            "0",
+        ],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("optimize.json")).unwrap()).unwrap();
