@@ -114,7 +114,7 @@ fn comfort_prints_and_writes_the_contract_json() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let printed: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let written: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    let written: serde_json::Value = support::read_json(&out);
     assert_eq!(printed, written);
     assert_eq!(printed["weighting"], "wk");
     // Wk(6.3 Hz) = 1.054 (ISO 2631-1 Table 3): a_w = 0.9 / √2 · 1.054 = 0.671.
@@ -219,8 +219,7 @@ fn sensitivity_writes_contract_json_tables_and_figures() {
     };
     let o = run(&out);
     assert!(o.status.success(), "{}", stderr(&o));
-    let v: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("sensitivity.json")).unwrap()).unwrap();
+    let v: serde_json::Value = support::read_json(out.join("sensitivity.json"));
     assert_eq!(v["index"], "a_w_wk");
     let j0 = v["nominal"].as_f64().unwrap();
     assert!(j0 > 0.0);
@@ -362,8 +361,7 @@ fn optimize_reports_optimum_active_constraints_and_pareto_front() {
         ],
     );
     assert!(o.status.success(), "{}", stderr(&o));
-    let v: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("optimize.json")).unwrap()).unwrap();
+    let v: serde_json::Value = support::read_json(out.join("optimize.json"));
     let r = &v["result"];
     let (j0, j) = (
         r["index_initial"].as_f64().unwrap(),
@@ -467,8 +465,7 @@ fn terrain_path_sources_drive_sensitivity_and_road_holding_design() {
         ],
     );
     assert!(o.status.success(), "{}", stderr(&o));
-    let v: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("sensitivity.json")).unwrap()).unwrap();
+    let v: serde_json::Value = support::read_json(out.join("sensitivity.json"));
     assert!(v["nominal"].as_f64().unwrap() > 0.0);
 
     let out = dir.path().join("opt");
@@ -491,8 +488,7 @@ fn terrain_path_sources_drive_sensitivity_and_road_holding_design() {
         .concat(),
     );
     assert!(o.status.success(), "{}", stderr(&o));
-    let v: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("optimize.json")).unwrap()).unwrap();
+    let v: serde_json::Value = support::read_json(out.join("optimize.json"));
     assert_eq!(v["road_holding_constrained"], true);
     let names: Vec<String> = v["result"]["constraints"]
         .as_array()
@@ -701,7 +697,7 @@ fn sqp_matches_the_quarter_car_reference_optimum() {
     };
     use roadsim::sensitivity::{Bounds, NoProgress};
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/design_quarter_car.json");
-    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
+    let r: serde_json::Value = support::read_json(path);
     let qc = QuarterCar::from_reference(&r);
     // The model itself against scipy's Lyapunov solution.
     for c in r["checks"].as_array().unwrap() {
@@ -1048,9 +1044,7 @@ fn m151_terrain_design_is_feasible_and_first_order_to_the_noise_floor() {
 /// relative steps).
 #[test]
 fn terrain_path_index_and_elasticities_match_the_scipy_reference() {
-    let r: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(support::data_path("terrain_comfort.json")).unwrap())
-            .unwrap();
+    let r = support::read_json(support::data_path("terrain_comfort.json"));
     let dir = tempfile::tempdir().unwrap();
     let names: Vec<&str> = r["parameters"]
         .as_array()
@@ -1076,7 +1070,7 @@ fn terrain_path_index_and_elasticities_match_the_scipy_reference() {
         );
         assert!(o.status.success(), "{}", stderr(&o));
         assert!(!stderr(&o).contains("warning"), "{}", stderr(&o));
-        serde_json::from_slice(&std::fs::read(out.join("sensitivity.json")).unwrap()).unwrap()
+        support::read_json(out.join("sensitivity.json"))
     };
     let elasticity = |v: &serde_json::Value, name: &str, key: &str| -> f64 {
         v["parameters"]
@@ -1168,8 +1162,7 @@ fn rig_test_of_tire_parameters_warns_and_gives_zero_sensitivity() {
         err.contains("corner.fl.tire_stiffness, corner.rl.unsprung_mass;"),
         "{err}"
     );
-    let v: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("sensitivity.json")).unwrap()).unwrap();
+    let v: serde_json::Value = support::read_json(out.join("sensitivity.json"));
     for p in v["parameters"].as_array().unwrap() {
         let e = p["elasticity"].as_f64().unwrap();
         if p["name"] == "body.mass" {
@@ -1200,8 +1193,7 @@ fn rig_test_of_nonlinear_corners_uses_the_nonlinear_model() {
         LOCAL_ONLY,
     );
     assert!(o.status.success(), "{}", stderr(&o));
-    let v: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("sensitivity.json")).unwrap()).unwrap();
+    let v: serde_json::Value = support::read_json(out.join("sensitivity.json"));
     let c = dir.path().join("c.json");
     let o = roadsim(&[
         "comfort",
@@ -1215,7 +1207,7 @@ fn rig_test_of_nonlinear_corners_uses_the_nonlinear_model() {
         c.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let c: serde_json::Value = serde_json::from_slice(&std::fs::read(&c).unwrap()).unwrap();
+    let c: serde_json::Value = support::read_json(&c);
     let (j, aw) = (v["nominal"].as_f64().unwrap(), c["a_w"].as_f64().unwrap());
     assert!((j / aw - 1.0).abs() < 3e-4, "{j} vs {aw}");
     let params = v["parameters"].as_array().unwrap();
@@ -1250,8 +1242,7 @@ fn optimize_that_stops_short_warns() {
         &["--pareto-points", "0"],
     );
     assert!(o.status.success(), "{}", stderr(&o));
-    let v: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("optimize.json")).unwrap()).unwrap();
+    let v: serde_json::Value = support::read_json(out.join("optimize.json"));
     let status = v["result"]["status"].as_str().unwrap();
     let err = stderr(&o);
     assert_eq!(
@@ -1302,8 +1293,7 @@ fn a_slack_constraint_is_never_active() {
         ],
     );
     assert!(o.status.success(), "{}", stderr(&o));
-    let v: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("optimize.json")).unwrap()).unwrap();
+    let v: serde_json::Value = support::read_json(out.join("optimize.json"));
     let mut slack_with_multiplier = 0;
     for c in v["result"]["constraints"].as_array().unwrap() {
         let (value, limit) = (c["value"].as_f64().unwrap(), c["limit"].as_f64().unwrap());
@@ -1339,8 +1329,7 @@ fn limits_met_nowhere_or_everywhere_are_reported() {
             .concat(),
         );
         assert!(o.status.success(), "{}", stderr(&o));
-        let v: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(out.join("sensitivity.json")).unwrap()).unwrap();
+        let v: serde_json::Value = support::read_json(out.join("sensitivity.json"));
         let table = std::fs::read_to_string(out.join("acceptable.csv")).unwrap();
         let lines: Vec<&str> = table.lines().collect();
         assert_eq!(lines[0], "parameter,lo,hi");

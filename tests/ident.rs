@@ -535,8 +535,7 @@ fn cli_fit_writes_the_contract_outputs() {
     let d = data_path("ident_m151_acc.csv");
     let o = fit(&veh, &[&d], &out, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    let json: serde_json::Value = support::read_json(out.join("fit.json"));
     for key in [
         "status",
         "cost",
@@ -627,8 +626,7 @@ fn cli_fit_recovers_nonlinear_corners_from_solve_ivp_data() {
     let out = dir.path().join("fit");
     let o = fit(&veh, &[&data_path("vehicle_rk_nonlinear.csv")], &out, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    let json: serde_json::Value = support::read_json(out.join("fit.json"));
     assert_eq!(json["status"], "converged");
     assert_eq!(json["jacobian"], "differences");
     let params = json["parameters"].as_array().unwrap();
@@ -659,8 +657,7 @@ fn cli_fit_recovers_nonlinear_corners_from_solve_ivp_data() {
     let out = dir.path().join("fit2");
     let o = fit(&veh, &[&data_path("vehicle_rk_nonlinear.csv")], &out, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    let json: serde_json::Value = support::read_json(out.join("fit.json"));
     assert_eq!(json["status"], "converged");
     assert_eq!(json["parameters"][1]["name"], "corner.fl.spring_cubic");
     assert_eq!(json["parameters"][1]["initial"].as_f64(), Some(0.0));
@@ -683,8 +680,7 @@ fn cli_fit_recovers_nonlinear_corners_from_solve_ivp_data() {
     let out = dir.path().join("fit3");
     let o = fit(&veh, &[&data_path("vehicle_rk_nonlinear.csv")], &out, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    let json: serde_json::Value = support::read_json(out.join("fit.json"));
     assert_eq!(json["status"], "converged");
     let params = json["parameters"].as_array().unwrap();
     assert_eq!(params[0]["name"], "corner.fl.spring");
@@ -707,8 +703,7 @@ fn cli_fit_weighting_noise_reports_each_channels_noise_level() {
         let out = dir.path().join(weighting);
         let o = fit(&veh, &[&d], &out, &["--weighting", weighting]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let json: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+        let json: serde_json::Value = support::read_json(out.join("fit.json"));
         assert_eq!(json["status"], "converged");
         json["channels"]
             .as_array()
@@ -757,8 +752,7 @@ fn cli_fit_profile_intervals_match_student_t_on_a_near_linear_fit() {
         &["--profile", "body.iyy,corner.fl.spring,body.cg_x"],
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    let json: serde_json::Value = support::read_json(out.join("fit.json"));
     let mut profiled = 0;
     for p in json["parameters"].as_array().unwrap() {
         let name = p["name"].as_str().unwrap();
@@ -818,8 +812,7 @@ fn cli_fit_free_override_and_two_experiments_share_one_cost() {
         &["--free", "corner.*.spring,body.iyy"],
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    let json: serde_json::Value = support::read_json(out.join("fit.json"));
     let names: Vec<&str> = json["parameters"]
         .as_array()
         .unwrap()

@@ -519,8 +519,7 @@ fn cli_commands_run_and_reject_bad_input() {
     let o = roadsim(&["shape", "--psd", p, "--out", &out("filter.json")]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(dir.join("filter.svg").exists());
-    let filt: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("filter.json")).unwrap()).unwrap();
+    let filt: Value = support::read_json(dir.join("filter.json"));
     assert_eq!(filt["den"][0].as_f64(), Some(1.0));
     assert!(filt["max_error_db"].as_f64().unwrap() < 1.0);
     assert_eq!(vec_of(&filt["band_hz"]), vec![0.5, 50.0]);
@@ -532,9 +531,6 @@ fn cli_commands_run_and_reject_bad_input() {
     // A band reaching beyond the PSD's 0.1–100 Hz is fitted, and reported, where there is
     // data, with one warning line (it used to be echoed as the fit band): the same filter as
     // the band cut by hand.
-    let json = |name: &str| -> Value {
-        serde_json::from_str(&std::fs::read_to_string(dir.join(name)).unwrap()).unwrap()
-    };
     let o = roadsim(&[
         "shape",
         "--psd",
@@ -562,7 +558,10 @@ fn cli_commands_run_and_reject_bad_input() {
         &out("cut.json"),
     ]);
     assert!(o.status.success() && o.stderr.is_empty());
-    let (wide, cut) = (json("wide.json"), json("cut.json"));
+    let (wide, cut) = (
+        support::read_json(dir.join("wide.json")),
+        support::read_json(dir.join("cut.json")),
+    );
     assert_eq!(vec_of(&wide["band_hz"]), vec![0.5, 100.0]);
     assert_eq!(wide["num"], cut["num"]);
     assert_eq!(wide["den"], cut["den"]);
@@ -591,7 +590,7 @@ fn cli_commands_run_and_reject_bad_input() {
         assert!(o.status.success(), "{err}");
         assert!(err.starts_with("warning:") && err.contains("dB"), "{err}");
         assert_eq!(err.trim_end().lines().count(), 1, "{err}");
-        serde_json::from_str(&std::fs::read_to_string(dir.join(json)).unwrap()).unwrap()
+        support::read_json(dir.join(json))
     };
     // A spiky (multisine-like) PSD that no low-order H(s) follows.
     let spiky_fit = poor_fit("spiky", &|k| if k % 50 == 0 { 1e3 } else { 1e-3 }, "2");

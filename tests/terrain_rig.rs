@@ -418,8 +418,7 @@ fn cli_rig_band_limits_targets_with_content_beyond_the_rig() {
         let out = dir.path().join(name);
         let (code, _, err) = rig(target, &out, &[&["--tolerance", "0.05"], extra].concat());
         assert_eq!(code, 0, "{err}");
-        let json: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("rig.json")).unwrap()).unwrap();
+        let json: serde_json::Value = support::read_json(out.join("rig.json"));
         (out, json, err)
     };
     let (_, clean, _) = run("clean", &fixture_path("rig_target.csv"), &[]);
@@ -493,8 +492,7 @@ fn cli_rig_names_the_fades_when_the_target_does_not_start_at_rest() {
         let out = dir.path().join(name);
         let (code, _, err) = rig(&path, &out, &["--tolerance", "0.02", "--band-limit-target"]);
         assert_eq!(code, 0, "{err}");
-        let json: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("rig.json")).unwrap()).unwrap();
+        let json: serde_json::Value = support::read_json(out.join("rig.json"));
         assert_eq!(json["fade_s"].as_f64(), Some(0.5));
         results.push((json, err));
     }
@@ -539,8 +537,7 @@ fn cli_rig_runs_and_rejects_bad_targets() {
     let out = dir.path().join("rig");
     let (code, _, err) = rig(&fixture_path("rig_target.csv"), &out, &[]);
     assert_eq!(code, 0, "{err}");
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("rig.json")).unwrap()).unwrap();
+    let json: serde_json::Value = support::read_json(out.join("rig.json"));
     assert_eq!(json["converged"], serde_json::Value::Bool(true));
     assert!(json["correlation"].as_f64().unwrap() >= 0.99);
     let its = json["iterations"].as_array().unwrap();

@@ -1463,9 +1463,7 @@ fn cli_fit_of_a_tied_group_respects_every_members_bounds_and_reloads() {
     let fr = back.get(back.param("corner.fr.spring").unwrap());
     assert_eq!(fl, fr);
     assert!((29000.0..=31000.0).contains(&fr), "{fr}");
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("fit/fit.json")).unwrap())
-            .unwrap();
+    let json = support::read_json(dir.path().join("fit/fit.json"));
     let names: Vec<&str> = json["parameters"]
         .as_array()
         .unwrap()

@@ -477,23 +477,23 @@ impl VehicleFitProblem {
                 if hi <= lo {
                     (lo, hi) = (p[j] - h, p[j] + h);
                 }
-                let at = |v: f64| {
+                // A side where the model is not valid (a clearance or cubic rate below 0 that
+                // the bounds allow) falls back to the point itself (`None`: the nominal
+                // response), a one-sided difference.
+                let side = |v: f64| {
                     let mut q = p.to_vec();
                     q[j] = v;
-                    self.predict(&q)
+                    match self.predict(&q) {
+                        Ok(y) => Ok((Some(y), v)),
+                        Err(_) if v != p[j] => Ok((None, p[j])),
+                        Err(e) => Err(e),
+                    }
                 };
-                // A side where the model is not valid (a clearance or cubic rate below 0 that
-                // the bounds allow) falls back to the point itself: a one-sided difference.
-                let (ya, lo) = match at(lo) {
-                    Ok(y) => (y, lo),
-                    Err(_) if lo != p[j] => (nominal.clone(), p[j]),
-                    Err(e) => return Err(e),
-                };
-                let (yb, hi) = match at(hi) {
-                    Ok(y) => (y, hi),
-                    Err(_) if hi != p[j] => (nominal.clone(), p[j]),
-                    Err(e) => return Err(e),
-                };
+                let ((ya, lo), (yb, hi)) = (side(lo)?, side(hi)?);
+                let (ya, yb) = (
+                    ya.as_ref().unwrap_or(&nominal),
+                    yb.as_ref().unwrap_or(&nominal),
+                );
                 let width = hi - lo;
                 if width <= 0.0 || width.is_nan() {
                     return Err(IdentError::ModelFailure(format!(
@@ -504,7 +504,7 @@ impl VehicleFitProblem {
                 }
                 Ok(ya
                     .iter()
-                    .zip(&yb)
+                    .zip(yb)
                     .map(|(ea, eb)| {
                         ea.iter()
                             .zip(eb)

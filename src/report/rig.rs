@@ -327,7 +327,7 @@ pub fn rig_study_with(
         fade_error_share: fade_error_share(
             &target,
             &result.response.acceleration,
-            ((settings.fade_s * rate).round() as usize).max(1),
+            settings.fade_samples(rate, len)?,
         ),
     };
     let convergence_svg = convergence_svg(&result.history, settings.tolerance)?;

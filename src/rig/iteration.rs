@@ -120,6 +120,24 @@ impl IterationSettings {
         Ok(())
     }
 
+    /// The fade ([`IterationSettings::fade_s`]) in samples at `rate` (Hz) for a record of
+    /// `len` samples: from one sample to half the record, else an error naming `fade`.
+    pub fn fade_samples(&self, rate: f64, len: usize) -> Result<usize, RigError> {
+        let fade = (self.fade_s * rate).round();
+        if fade < 1.0 || 2.0 * fade > len as f64 {
+            return Err(RigError::Setting {
+                name: "fade",
+                msg: format!(
+                    "must be between one sample and half the record ({} to {} s), got {} s",
+                    1.0 / rate,
+                    0.5 * len as f64 / rate,
+                    self.fade_s
+                ),
+            });
+        }
+        Ok(fade as usize)
+    }
+
     /// Checks the correction band against the sample rate `rate` (Hz): its top must lie
     /// below the Nyquist frequency, where the record holds nothing to correct.
     pub fn validate_at(&self, rate: f64) -> Result<(), RigError> {
@@ -407,19 +425,7 @@ pub fn iterate(
             });
         }
     }
-    let fade = (settings.fade_s * plant.rate()).round();
-    if fade < 1.0 || 2.0 * fade > len as f64 {
-        return Err(RigError::Setting {
-            name: "fade",
-            msg: format!(
-                "must be between one sample and half the record ({} to {} s), got {} s",
-                1.0 / plant.rate(),
-                0.5 * len as f64 / plant.rate(),
-                settings.fade_s
-            ),
-        });
-    }
-    let fade = fade as usize;
+    let fade = settings.fade_samples(plant.rate(), len)?;
     let frf = identify(plant, settings)?;
     let inverse = frf.regularised_inverse(settings.regularisation, settings.band_at(plant.rate()));
     let mut it = DriveIterator::new(plant, inverse, target.to_vec(), settings.gain, fade)?;

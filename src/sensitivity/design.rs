@@ -185,8 +185,7 @@ impl SqpSettings {
 }
 
 /// How the optimisation ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum DesignStatus {
     /// The KKT residual is under the tolerance and every constraint holds to the
     /// feasibility tolerance (exactly evaluated).
@@ -206,6 +205,26 @@ pub enum DesignStatus {
     /// cannot be met within the bounds, or progress stopped at an infeasible point (the
     /// best compromise is reported).
     Infeasible,
+}
+
+impl DesignStatus {
+    /// The status's name in `optimize.json`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Converged => "converged",
+            Self::NoiseLimited => "noise_limited",
+            Self::MaxIterations => "max_iterations",
+            Self::Stalled => "stalled",
+            Self::Infeasible => "infeasible",
+        }
+    }
+}
+
+/// Serialised as [`DesignStatus::as_str`], the one place the names are spelled.
+impl Serialize for DesignStatus {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.as_str())
+    }
 }
 
 /// One optimised parameter.

@@ -91,3 +91,10 @@ pub fn simulate(veh: &Path, data: &Path, out: &Path) -> Output {
         out.to_str().unwrap(),
     ])
 }
+
+/// The JSON file at `path`, parsed.
+pub fn read_json(path: impl AsRef<Path>) -> serde_json::Value {
+    let text = std::fs::read_to_string(path.as_ref())
+        .unwrap_or_else(|e| panic!("{}: {e}", path.as_ref().display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.as_ref().display()))
+}
