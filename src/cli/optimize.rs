@@ -144,15 +144,17 @@ pub fn run(args: Args) -> roadsim::Result<()> {
             | roadsim::sensitivity::design::DesignStatus::Stalled
     );
     if stopped_short && r.max_violation <= settings.feasibility {
+        let kinks = if vehicle.has_nonlinear_keys() {
+            "; this vehicle's non-linear corners make J kinked where bump stops engage or \
+             dampers change rate"
+        } else {
+            ""
+        };
         super::warn(&format!(
             "the design iteration stopped ({}) at KKT residual {:.1e} > tolerance {:.0e}: the \
              design is feasible and the best found, but not shown optimal (more \
-             --max-iterations may help; non-linear corners make J kinked where bump stops \
-             engage or dampers change rate)",
-            serde_json::to_value(r.status)
-                .ok()
-                .and_then(|v| v.as_str().map(str::to_string))
-                .unwrap_or_default(),
+             --max-iterations may help{kinks})",
+            r.status.as_str(),
             r.kkt_residual,
             settings.tolerance
         ));
@@ -163,10 +165,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
              they cannot be met within the parameter ranges (relax --travel-limit or \
              --tire-load-fraction, or widen the ranges); optimize.json reports the best \
              compromise",
-            serde_json::to_value(r.status)
-                .ok()
-                .and_then(|v| v.as_str().map(str::to_string))
-                .unwrap_or_default(),
+            r.status.as_str(),
             r.max_violation
         ));
     }
