@@ -622,21 +622,29 @@ fn cli_fit_recovers_nonlinear_corners_from_solve_ivp_data() {
          \"corner.*.damper\" = [100.0, 20000.0]\n\"corner.*.damper_rebound\" = [100.0, 20000.0]\n\
          \"corner.*.spring_cubic\" = [0.0, 1e9]\n",
     );
-    let veh = support::write(dir.path(), "start.toml", &start);
-    let out = dir.path().join("fit");
-    let o = fit(&veh, &[&data_path("vehicle_rk_nonlinear.csv")], &out, &[]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let json: serde_json::Value = support::read_json(out.join("fit.json"));
-    assert_eq!(json["status"], "converged");
+    // Fits `start` (a vehicle text) to the scipy record into `name`: fit.json, converged.
+    let run = |name: &str, start: &str| -> (std::path::PathBuf, serde_json::Value) {
+        let veh = support::write(dir.path(), &format!("{name}.toml"), start);
+        let out = dir.path().join(name);
+        let o = fit(&veh, &[&data_path("vehicle_rk_nonlinear.csv")], &out, &[]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let json = support::read_json(out.join("fit.json"));
+        assert_eq!(json["status"], "converged");
+        (out, json)
+    };
+    // Every fitted parameter within 2e-3 of the truth.
+    let near_truth = |json: &serde_json::Value| {
+        for p in json["parameters"].as_array().unwrap() {
+            let name = p["name"].as_str().unwrap();
+            let t = truth.get(truth.param(name).unwrap());
+            let rel = (p["value"].as_f64().unwrap() - t).abs() / t;
+            assert!(rel < 2e-3, "{name}: {} vs {t} ({rel:e})", p["value"]);
+        }
+    };
+    let (out, json) = run("fit", &start);
     assert_eq!(json["jacobian"], "differences");
-    let params = json["parameters"].as_array().unwrap();
-    assert_eq!(params.len(), 13);
-    for p in params {
-        let name = p["name"].as_str().unwrap();
-        let t = truth.get(truth.param(name).unwrap());
-        let rel = (p["value"].as_f64().unwrap() - t).abs() / t;
-        assert!(rel < 2e-3, "{name}: {} vs {t} ({rel:e})", p["value"]);
-    }
+    assert_eq!(json["parameters"].as_array().unwrap().len(), 13);
+    near_truth(&json);
     let fitted_path = out.join("fitted_vehicle.toml");
     let fitted = std::fs::read_to_string(&fitted_path).unwrap();
     let fitted = Vehicle::from_toml(&fitted, &fitted_path).unwrap();
@@ -653,20 +661,10 @@ fn cli_fit_recovers_nonlinear_corners_from_solve_ivp_data() {
         + "\n[fit]\nfree = [\"corner.fl.spring_cubic\", \"corner.fl.bumpstop_clearance\", \
          \"corner.*.damper\"]\n[fit.bounds]\n\"corner.*.spring_cubic\" = [0.0, 1e9]\n\
          \"corner.*.bumpstop_clearance\" = [0.0, 0.05]\n\"corner.*.damper\" = [100.0, 20000.0]\n";
-    let veh = support::write(dir.path(), "start2.toml", &start);
-    let out = dir.path().join("fit2");
-    let o = fit(&veh, &[&data_path("vehicle_rk_nonlinear.csv")], &out, &[]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let json: serde_json::Value = support::read_json(out.join("fit.json"));
-    assert_eq!(json["status"], "converged");
+    let (_, json) = run("fit2", &start);
     assert_eq!(json["parameters"][1]["name"], "corner.fl.spring_cubic");
     assert_eq!(json["parameters"][1]["initial"].as_f64(), Some(0.0));
-    for p in json["parameters"].as_array().unwrap() {
-        let name = p["name"].as_str().unwrap();
-        let t = truth.get(truth.param(name).unwrap());
-        let rel = (p["value"].as_f64().unwrap() - t).abs() / t;
-        assert!(rel < 2e-3, "{name}: {} vs {t} ({rel:e})", p["value"]);
-    }
+    near_truth(&json);
 
     // Bounds that pin a parameter (the fit reports it at its bound, as the linear fit does;
     // its difference column used to be zero, "no effect on any measured channel"), and a
@@ -676,12 +674,7 @@ fn cli_fit_recovers_nonlinear_corners_from_solve_ivp_data() {
         + "\n[fit]\nfree = [\"corner.fl.spring\", \"corner.fl.bumpstop_clearance\", \
          \"corner.fr.damper\"]\n[fit.bounds]\n\"corner.fl.spring\" = [30000.0, 30000.0]\n\
          \"corner.fl.bumpstop_clearance\" = [-1.0, 1.0]\n\"corner.fr.damper\" = [100.0, 20000.0]\n";
-    let veh = support::write(dir.path(), "start3.toml", &start);
-    let out = dir.path().join("fit3");
-    let o = fit(&veh, &[&data_path("vehicle_rk_nonlinear.csv")], &out, &[]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let json: serde_json::Value = support::read_json(out.join("fit.json"));
-    assert_eq!(json["status"], "converged");
+    let (_, json) = run("fit3", &start);
     let params = json["parameters"].as_array().unwrap();
     assert_eq!(params[0]["name"], "corner.fl.spring");
     assert_eq!(params[0]["at_bound"], true);
