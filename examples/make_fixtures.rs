@@ -42,6 +42,12 @@ fn main() -> roadsim::Result<()> {
     let dir = std::env::args()
         .nth(1)
         .map_or_else(|| PathBuf::from("fixtures"), PathBuf::from);
+    make(&dir)
+}
+
+/// Writes the three data fixtures into `dir` from the `m151.toml` there (the test
+/// `tests/fixtures.rs` runs this and compares with the committed files).
+pub fn make(dir: &Path) -> roadsim::Result<()> {
     let nominal: VehicleFile = toml::from_str(&read_text(&dir.join("m151.toml"))?)
         .map_err(|e| roadsim::Error::Invalid(format!("m151.toml: {e}")))?;
 
