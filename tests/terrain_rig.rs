@@ -531,6 +531,61 @@ fn cli_rig_names_the_fades_when_the_target_does_not_start_at_rest() {
     }
 }
 
+/// The tolerance applies to every corner, and a drive beyond the actuators' limits is not
+/// "converged". With the fixture target's front-left corner 20 times larger, the overall
+/// error of the first drive (0.011) was under a 0.02 tolerance while the rear-left corner
+/// was at 0.048; and the front-left actuator needs 7.6 times its stroke. Both used to end
+/// `converged` without a word.
+#[test]
+fn cli_rig_tolerance_is_per_corner_and_limits_prevent_convergence() {
+    let dir = tempfile::tempdir().unwrap();
+    let (names, mut cols) = support::read_csv(fixture_path("rig_target.csv"));
+    let fl = names.iter().position(|n| n == "a_fl").unwrap();
+    for v in &mut cols[fl] {
+        *v *= 20.0;
+    }
+    let mut text = names.join(",") + "\n";
+    for k in 0..cols[0].len() {
+        let row: Vec<String> = cols.iter().map(|c| format!("{:?}", c[k])).collect();
+        text += &(row.join(",") + "\n");
+    }
+    let target = write(dir.path(), "big_fl.csv", &text);
+    let out = dir.path().join("rig");
+    let (code, _, err) = rig(&target, &out, &["--tolerance", "0.02"]);
+    assert_eq!(code, 0, "{err}");
+    let json: serde_json::Value = support::read_json(out.join("rig.json"));
+    assert_eq!(json["converged"], serde_json::Value::Bool(false));
+    assert_eq!(json["status"], "limits_exceeded");
+    let its = json["iterations"].as_array().unwrap();
+    assert!(its.len() >= 2, "stopped on the overall error: {its:?}");
+    // Every corner's error, recomputed from the files, is within the tolerance.
+    let (rn, rc) = support::read_csv(out.join("response.csv"));
+    let mut worst: f64 = 0.0;
+    for c in ["fl", "fr", "rl", "rr"] {
+        let a = &rc[rn.iter().position(|n| *n == format!("a_{c}")).unwrap()];
+        let t = &cols[names.iter().position(|n| *n == format!("a_{c}")).unwrap()];
+        let e2: f64 = a.iter().zip(t).map(|(a, t)| (a - t) * (a - t)).sum();
+        let t2: f64 = t.iter().map(|t| t * t).sum();
+        worst = worst.max((e2 / t2).sqrt());
+    }
+    assert!(worst <= 0.02, "worst corner {worst}");
+    assert!(
+        (json["worst_corner_error"].as_f64().unwrap() / worst - 1.0).abs() < 1e-9,
+        "{} vs {worst}",
+        json["worst_corner_error"]
+    );
+    let hits = json["limits_hit"].as_array().unwrap();
+    assert!(hits
+        .iter()
+        .any(|h| h["corner"] == "fl" && h["limit"] == "stroke"));
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(
+        err.starts_with("warning: drive iteration reached the tolerance, but the drive exceeds")
+            && err.contains("fl stroke"),
+        "{err}"
+    );
+}
+
 #[test]
 fn cli_rig_runs_and_rejects_bad_targets() {
     let dir = tempfile::tempdir().unwrap();

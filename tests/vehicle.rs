@@ -29,21 +29,7 @@ fn m151() -> Vehicle {
 
 /// A committed CSV (header + numeric rows) as named columns.
 fn read_csv(name: &str) -> (Vec<String>, Vec<Vec<f64>>) {
-    let text = std::fs::read_to_string(data_path(name)).unwrap();
-    let mut lines = text.lines();
-    let names: Vec<String> = lines
-        .next()
-        .unwrap()
-        .split(',')
-        .map(str::to_string)
-        .collect();
-    let mut cols = vec![Vec::new(); names.len()];
-    for line in lines.filter(|l| !l.trim().is_empty()) {
-        for (c, v) in line.split(',').enumerate() {
-            cols[c].push(v.trim().parse::<f64>().unwrap());
-        }
-    }
-    (names, cols)
+    support::read_csv(data_path(name))
 }
 
 fn col<'a>(names: &[String], cols: &'a [Vec<f64>], name: &str) -> &'a [f64] {

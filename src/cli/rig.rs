@@ -25,7 +25,7 @@ pub struct Args {
     /// Largest number of iterations after the initial drive.
     #[arg(long, default_value_t = 10)]
     pub iterations: usize,
-    /// Stop when ||achieved - target|| / ||target|| is at most this.
+    /// Stop when every corner's ||achieved - target|| / ||target|| is at most this.
     #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
     pub tolerance: f64,
     /// Iteration gain beta in d_{k+1} = d_k + beta H^-1 (target - response_k).
@@ -126,12 +126,27 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     }
     set.commit(&args.out)?;
     let s = &study.summary;
-    if !s.converged {
+    if s.status == roadsim::rig::IterationStatus::LimitsExceeded {
+        let names: Vec<String> = s
+            .limits_hit
+            .iter()
+            .map(|l| format!("{} {}", l.corner, l.limit.as_str()))
+            .collect();
+        super::warn(&format!(
+            "drive iteration reached the tolerance, but the drive exceeds {} actuator limit(s) \
+             ({}; rig.json limits_hit): a real rig could not play it (reduce the target or \
+             use a rig with more stroke, velocity or force)",
+            s.limits_hit.len(),
+            names.join(", ")
+        ));
+    } else if !s.converged {
         let (lo, hi) = s.band_hz;
         let mut msg = format!(
-            "drive iteration stopped ({}) at error {:.3} > tolerance {}",
+            "drive iteration stopped ({}) at error {:.3} (corner {}: {:.3}) > tolerance {}",
             s.status.as_str(),
             s.rms_error,
+            s.worst_corner,
+            s.worst_corner_error,
             s.tolerance
         );
         if !s.target_band_limited && s.target_band_energy < 1.0 - s.tolerance * s.tolerance {

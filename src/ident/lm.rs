@@ -560,6 +560,10 @@ pub(crate) mod tests {
             (crate::rig::IterationStatus::Converged, "converged"),
             (crate::rig::IterationStatus::MaxIterations, "max_iterations"),
             (crate::rig::IterationStatus::Stalled, "stalled"),
+            (
+                crate::rig::IterationStatus::LimitsExceeded,
+                "limits_exceeded",
+            ),
         ] {
             assert_eq!(serde_json::to_value(st).unwrap(), name);
             assert_eq!(st.as_str(), name);

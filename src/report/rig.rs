@@ -145,14 +145,17 @@ pub struct IterationSummary {
     pub correlation: f64,
     /// Correlation per corner.
     pub corner_correlation: BTreeMap<String, f64>,
+    /// Relative r.m.s. error per corner (the tolerance applies to each).
+    pub corner_rms_error: BTreeMap<String, f64>,
 }
 
 /// The content of `rig.json` (`CONTRACT.md`, `roadsim rig`) plus diagnostics.
 #[derive(Debug, Clone, Serialize)]
 pub struct RigSummary {
-    /// True when the error reached the tolerance.
+    /// True when every corner's error reached the tolerance with the actuators inside their
+    /// limits.
     pub converged: bool,
-    /// `converged`, `max_iterations` or `stalled`.
+    /// `converged`, `max_iterations`, `stalled` or `limits_exceeded`.
     pub status: crate::rig::IterationStatus,
     /// One entry per played drive (the initial drive first).
     pub iterations: Vec<IterationSummary>,
@@ -160,6 +163,11 @@ pub struct RigSummary {
     pub correlation: f64,
     /// Relative r.m.s. error of the returned drive.
     pub rms_error: f64,
+    /// The largest relative r.m.s. error of any corner for the returned drive (what the
+    /// tolerance applies to), and that corner.
+    pub worst_corner_error: f64,
+    /// The corner with that error.
+    pub worst_corner: String,
     /// Index of the returned (best) drive in `iterations`.
     pub best_iteration: usize,
     /// Actuator limits exceeded by the returned drive.
@@ -305,10 +313,22 @@ pub fn rig_study_with(
                     .cloned()
                     .zip(h.corner_correlation.iter().copied())
                     .collect(),
+                corner_rms_error: names
+                    .iter()
+                    .cloned()
+                    .zip(h.corner_rms_error.iter().copied())
+                    .collect(),
             })
             .collect(),
         correlation: last.correlation,
         rms_error: last.rms_error,
+        worst_corner_error: last.worst_error(),
+        worst_corner: names
+            .iter()
+            .zip(&last.corner_rms_error)
+            .find(|(_, e)| e.to_bits() == last.worst_error().to_bits())
+            .map(|(n, _)| n.clone())
+            .unwrap_or_default(),
         best_iteration: result.best,
         limits_hit: result.response.limits.clone(),
         tolerance: settings.tolerance,

@@ -18,11 +18,16 @@
 //!
 //! Each iteration reports the r.m.s. error `‖achieved − target‖ / ‖target‖` over all corners
 //! and the paper's figure of merit, the (Pearson) correlation coefficient between field and
-//! laboratory spindle acceleration at each corner (the worst corner is reported). The loop —
-//! owned by [`iterate`], the problem ([`DriveIterator`]) being separate — stops with
-//! [`IterationStatus::Converged`] when the error is at most the tolerance, with
-//! [`IterationStatus::Stalled`] when the error failed to decrease twice in a row, or with
-//! [`IterationStatus::MaxIterations`]. The best drive seen is returned.
+//! laboratory spindle acceleration at each corner (the worst corner is reported). The
+//! tolerance applies to every corner: the iteration is judged by the worst corner's own
+//! relative error (the overall error is never larger), so that one corner with a large
+//! target cannot hide the others. The loop — owned by [`iterate`], the problem
+//! ([`DriveIterator`]) being separate — stops with [`IterationStatus::Converged`] when the
+//! worst corner's error is at most the tolerance, with [`IterationStatus::Stalled`] when it
+//! failed to decrease twice in a row, or with [`IterationStatus::MaxIterations`]. The best
+//! drive seen (lowest worst-corner error) is returned; when it reaches the tolerance but
+//! exceeds an actuator limit (which the simulated rig flags but does not enforce, as a real
+//! rig's interlocks would) the status is [`IterationStatus::LimitsExceeded`].
 
 use serde::Serialize;
 
@@ -35,7 +40,7 @@ use super::RigError;
 pub struct IterationSettings {
     /// Largest number of drives played after the initial one (≥ 1).
     pub max_iterations: usize,
-    /// Stop when the relative r.m.s. error is at most this (0 < tol < 1).
+    /// Stop when every corner's relative r.m.s. error is at most this (0 < tol < 1).
     pub tolerance: f64,
     /// Iteration gain β (0 < β ≤ 1).
     pub gain: f64,
@@ -177,15 +182,20 @@ pub enum IterationStatus {
     MaxIterations,
     /// The error failed to decrease twice in a row.
     Stalled,
+    /// The error reached the tolerance, but the drive exceeds an actuator limit (stroke,
+    /// velocity or force), so a real rig could not play it.
+    LimitsExceeded,
 }
 
 impl IterationStatus {
-    /// The name used in `rig.json` (`converged`, `max_iterations`, `stalled`).
+    /// The name used in `rig.json` (`converged`, `max_iterations`, `stalled`,
+    /// `limits_exceeded`).
     pub fn as_str(self) -> &'static str {
         match self {
             Self::Converged => "converged",
             Self::MaxIterations => "max_iterations",
             Self::Stalled => "stalled",
+            Self::LimitsExceeded => "limits_exceeded",
         }
     }
 }
@@ -208,6 +218,16 @@ pub struct IterationRecord {
     pub corner_correlation: Vec<f64>,
     /// Relative r.m.s. error per corner.
     pub corner_rms_error: Vec<f64>,
+}
+
+impl IterationRecord {
+    /// The largest relative r.m.s. error of any corner (what the tolerance applies to).
+    pub fn worst_error(&self) -> f64 {
+        self.corner_rms_error
+            .iter()
+            .copied()
+            .fold(0.0, |a, b| if b.is_nan() || b > a { b } else { a })
+    }
 }
 
 /// Relative r.m.s. error and correlation of `achieved` against `target` (per corner and
@@ -433,30 +453,30 @@ pub fn iterate(
     let mut best = (0, it.drive.clone(), it.response.clone());
     let mut worse = 0;
     let mut status = IterationStatus::MaxIterations;
-    if it.record.rms_error <= settings.tolerance {
+    if it.record.worst_error() <= settings.tolerance {
         status = IterationStatus::Converged;
     } else {
         for _ in 0..settings.max_iterations {
-            let previous = it.record.rms_error;
+            let previous = it.record.worst_error();
             it.step()?;
             history.push(it.record.clone());
-            if it.record.rms_error < history[best.0].rms_error {
+            let now = it.record.worst_error();
+            if now < history[best.0].worst_error() {
                 best = (history.len() - 1, it.drive.clone(), it.response.clone());
             }
-            if it.record.rms_error <= settings.tolerance {
+            if now <= settings.tolerance {
                 status = IterationStatus::Converged;
                 break;
             }
-            worse = if it.record.rms_error >= previous {
-                worse + 1
-            } else {
-                0
-            };
+            worse = if now >= previous { worse + 1 } else { 0 };
             if worse >= 2 {
                 status = IterationStatus::Stalled;
                 break;
             }
         }
+    }
+    if status == IterationStatus::Converged && !best.2.limits.is_empty() {
+        status = IterationStatus::LimitsExceeded;
     }
     Ok(DriveIteration {
         status,

@@ -48,8 +48,7 @@ use crate::vehicle::nonlinear::{corner_is_linear, extra_force};
 use crate::vehicle::tire::{static_sprung_loads, GRAVITY};
 
 /// Which actuator limit was exceeded.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum LimitKind {
     /// Piston displacement beyond ± stroke.
     Stroke,
@@ -57,6 +56,24 @@ pub enum LimitKind {
     Velocity,
     /// Total actuator force (static load + dynamic) beyond the maximum.
     Force,
+}
+
+impl LimitKind {
+    /// The name used in `rig.json` (`stroke`, `velocity`, `force`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Stroke => "stroke",
+            Self::Velocity => "velocity",
+            Self::Force => "force",
+        }
+    }
+}
+
+/// Serialised as [`LimitKind::as_str`], the one place the names are spelled.
+impl Serialize for LimitKind {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.as_str())
+    }
 }
 
 /// An actuator limit exceeded during a run.

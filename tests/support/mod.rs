@@ -98,3 +98,22 @@ pub fn read_json(path: impl AsRef<Path>) -> serde_json::Value {
         .unwrap_or_else(|e| panic!("{}: {e}", path.as_ref().display()));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.as_ref().display()))
 }
+
+/// A CSV file (header + numeric rows) as its column names and columns.
+pub fn read_csv(path: impl AsRef<Path>) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path.as_ref()).expect("read CSV");
+    let mut lines = text.lines();
+    let names: Vec<String> = lines
+        .next()
+        .expect("header")
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let mut cols = vec![Vec::new(); names.len()];
+    for line in lines.filter(|l| !l.trim().is_empty()) {
+        for (c, v) in line.split(',').enumerate() {
+            cols[c].push(v.trim().parse::<f64>().expect("number"));
+        }
+    }
+    (names, cols)
+}
