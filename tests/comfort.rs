@@ -1256,6 +1256,42 @@ fn optimize_that_stops_short_warns() {
     );
 }
 
+/// A run stopped before its iteration found a feasible successor reports the best feasible
+/// design it passed (here the feasible start: the nominal design sets the default travel
+/// limit), not the infeasible last iterate. With one iteration the M151 run used to end 16 %
+/// past its travel limit, with a warning that the limits "cannot be met".
+#[test]
+fn optimize_stopped_early_reports_the_best_feasible_design() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    let rec = support::fixture_path("m151_rig_run.csv");
+    let o = optimize(
+        &["--excitation", rec.to_str().unwrap()],
+        &out,
+        &["--pareto-points", "0", "--max-iterations", "1"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = support::read_json(out.join("optimize.json"));
+    let r = &v["result"];
+    assert_eq!(r["status"], "max_iterations");
+    assert!(r["max_violation"].as_f64().unwrap() <= 0.0, "{r}");
+    // At most the start's index (to the last bits of the start's round trip through the
+    // optimiser's unit box).
+    let (j, j0) = (
+        r["index"].as_f64().unwrap(),
+        r["index_initial"].as_f64().unwrap(),
+    );
+    assert!(j <= j0 * (1.0 + 1e-12), "{j} vs {j0}");
+    let err = stderr(&o);
+    assert!(!err.contains("cannot be met"), "{err}");
+    for c in r["constraints"].as_array().unwrap() {
+        assert!(
+            c["value"].as_f64().unwrap() <= c["limit"].as_f64().unwrap() * (1.0 + 1e-9),
+            "{c}"
+        );
+    }
+}
+
 /// `active` means at (within 0.1 %) or past the limit. An infeasible 3-corner design leaves
 /// the front travel 8 % under its limit with the solver's residual multiplier 3e-5; that
 /// constraint was reported active (and listed in `active_constraints`) because its multiplier

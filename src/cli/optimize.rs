@@ -159,7 +159,15 @@ pub fn run(args: Args) -> roadsim::Result<()> {
             settings.tolerance
         ));
     }
-    if r.max_violation > settings.feasibility {
+    if r.max_violation > settings.feasibility && stopped_short {
+        super::warn(&format!(
+            "the design iteration stopped ({}) before any design it reached met the limits \
+             (the design reported violates them by {:.3e} relative): more --max-iterations \
+             may help; optimize.json reports the best compromise",
+            r.status.as_str(),
+            r.max_violation
+        ));
+    } else if r.max_violation > settings.feasibility {
         super::warn(&format!(
             "the design found (status {}) violates its limits by {:.3e} relative: \
              they cannot be met within the parameter ranges (relax --travel-limit or \

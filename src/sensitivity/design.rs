@@ -697,6 +697,10 @@ impl<M: DesignModel + ?Sized> Scaled<'_, M> {
 /// What one optimisation run keeps between iterations.
 struct State {
     x: Point,
+    /// The feasible point of lowest index seen so far (the start, when feasible): the result
+    /// when the run ends on an infeasible point (the penalty iteration may pass through
+    /// infeasible points on its way).
+    best_feasible: Option<Point>,
     d: Derivatives,
     /// Finite-difference step in use (unit-box scale).
     h: f64,
@@ -760,6 +764,7 @@ pub fn optimize<M: DesignModel + ?Sized>(
     let (h, floor) = noise_floor(noise, settings);
     let d = prob.derivatives(&x, h)?;
     let mut st = State {
+        best_feasible: None,
         x,
         d,
         h,
@@ -771,8 +776,24 @@ pub fn optimize<M: DesignModel + ?Sized>(
         evaluations: 2 + 2 * NOISE_POINTS + 2 * n,
     };
     progress.start("design optimisation (SQP)", settings.max_iterations as u64);
-    let (status, iterations, lin, lambda, kkt) = sqp_loop(&prob, &mut st, settings, progress)?;
+    let (mut status, iterations, mut lin, mut lambda, mut kkt) =
+        sqp_loop(&prob, &mut st, settings, progress)?;
     progress.finish();
+    st.remember(settings.feasibility);
+    if st.x.violation() > settings.feasibility {
+        if let Some(best) = st.best_feasible.take() {
+            // Stopped on an infeasible point after passing a feasible one: report that.
+            st.d = prob.derivatives(&best, st.h)?;
+            st.evaluations += 2 * n;
+            lin = prob.linearise(&best, &st.d, prob.pieces(&best, &[]))?;
+            st.x = best;
+            (lambda, kkt) = full_box_multipliers(&st, &lin)
+                .unwrap_or_else(|| (vec![0.0; lin.c.len()], f64::INFINITY));
+            if status == DesignStatus::Infeasible {
+                status = DesignStatus::Stalled;
+            }
+        }
+    }
     let mut result = assemble(&prob, p0, &st, status, iterations, &lin, &lambda, kkt);
     result.noise = noise;
     result.fd_step = st.h;
@@ -795,6 +816,7 @@ fn sqp_loop<M: DesignModel + ?Sized>(
     let mut iterations = 0;
     let mut polishes = 0;
     loop {
+        st.remember(settings.feasibility);
         let lin = prob.linearise(&st.x, &st.d, prob.pieces(&st.x, &st.carry))?;
         let lower: Vec<f64> = st.x.z.iter().map(|z| (-z).max(-st.radius)).collect();
         let upper: Vec<f64> = st.x.z.iter().map(|z| (1.0 - z).min(st.radius)).collect();
@@ -941,6 +963,17 @@ fn sqp_loop<M: DesignModel + ?Sized>(
         st.carry = carried(&lin.pieces, &lambda);
         st.x = xn;
         st.d = dn;
+    }
+}
+
+impl State {
+    /// Keeps `x` as the best feasible point when it is feasible and lowers the index.
+    fn remember(&mut self, feasibility: f64) {
+        if self.x.violation() <= feasibility
+            && self.best_feasible.as_ref().is_none_or(|b| self.x.f < b.f)
+        {
+            self.best_feasible = Some(self.x.clone());
+        }
     }
 }
 
