@@ -953,6 +953,70 @@ fn csv_rows(p: &Path) -> Vec<Vec<String>> {
         .collect()
 }
 
+/// The peak resident memory (VmHWM) of `roadsim args`, read from /proc while it runs.
+#[cfg(target_os = "linux")]
+fn peak_memory_kb(args: &[&str]) -> u64 {
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_roadsim"))
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let status = format!("/proc/{}/status", child.id());
+    let mut peak = 0;
+    loop {
+        if let Ok(text) = std::fs::read_to_string(&status) {
+            for line in text.lines().filter(|l| l.starts_with("VmHWM:")) {
+                let kb = line.split_whitespace().nth(1).and_then(|v| v.parse().ok());
+                peak = peak.max(kb.unwrap_or(0));
+            }
+        }
+        if child.try_wait().unwrap().is_some() {
+            return peak;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
+/// Jobs run one after another on `--jobs 1`, each releasing its data: 40 fits of the fixture
+/// rig run need about the memory of one. Run as items of a rayon iterator, a thread that
+/// waited inside a job (for polars' reader pool) started the next ones, so every job's data
+/// was held at once (121 MB here, against 22 MB for one fit; 2.6 GB for 24 jobs of 10⁶
+/// samples).
+#[cfg(target_os = "linux")]
+#[test]
+fn batch_memory_does_not_grow_with_the_number_of_jobs() {
+    let dir = tempfile::tempdir().unwrap();
+    let vehicle = support::fixture_path("m151.toml");
+    let data = support::fixture_path("m151_rig_run.csv");
+    let mut text = format!("summary = \"{}/summary\"\n", dir.path().display());
+    for i in 0..40 {
+        text += &format!(
+            "\n[[job]]\nname = \"j{i}\"\nvehicle = \"{}\"\ndata = [\"{}\"]\nout = \"{}/j{i}\"\n",
+            vehicle.display(),
+            data.display(),
+            dir.path().display()
+        );
+    }
+    let man = support::write(dir.path(), "many.toml", &text);
+    let one = dir.path().join("one");
+    let single = peak_memory_kb(&[
+        "fit",
+        "--vehicle",
+        vehicle.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        one.to_str().unwrap(),
+    ]);
+    let batch = peak_memory_kb(&["batch", man.to_str().unwrap(), "--jobs", "1"]);
+    assert!(dir.path().join("j39/fit.json").is_file());
+    assert!(
+        batch < single + 30_000,
+        "batch of 40: {batch} kB, one fit: {single} kB"
+    );
+}
+
 #[test]
 fn batch_runs_jobs_reports_failures_skips_finished_and_merges_shards() {
     let dir = tempfile::tempdir().unwrap();

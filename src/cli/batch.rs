@@ -2,10 +2,10 @@
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use rayon::prelude::*;
 
 use roadsim::ident::batch::{
     decode_summary, encode_csv, encode_parquet, merge_rows, parse_manifest, summary_frame, Job,
@@ -22,8 +22,9 @@ pub struct Args {
     /// `--shard $SLURM_ARRAY_TASK_ID/16`.
     #[arg(long)]
     pub shard: Option<String>,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
+    /// Worker threads, at least 1 (default: all cores): at most this many jobs run at once,
+    /// sharing the threads for their own parallel work.
+    #[arg(long, value_parser = super::at_least_one)]
     pub jobs: Option<usize>,
     /// Refit jobs whose output folder already holds fit.json.
     #[arg(long)]
@@ -91,35 +92,58 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     if let Ok(style) = ProgressStyle::with_template("{bar:40} {pos}/{len} jobs {msg} [{elapsed}]") {
         bar.set_style(style);
     }
-    let failures = Mutex::new(Vec::new());
-    let work = || -> Vec<SummaryRow> {
-        jobs.par_iter()
-            .map(|job| {
-                let outcome = run_job(job, args.force);
+    // One worker thread per job in flight, each taking the next job; the jobs' own parallel
+    // work runs on one pool of `threads`. (Jobs as items of a rayon iterator would let a
+    // thread that waits inside one job — e.g. for polars' reader pool — start the next
+    // ones, holding every job's data at once.)
+    let threads = args.jobs.unwrap_or_else(rayon::current_num_threads);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| roadsim::Error::Invalid(format!("--jobs: {e}")))?;
+    let next = AtomicUsize::new(0);
+    let slots: Vec<Mutex<Option<(SummaryRow, bool)>>> =
+        jobs.iter().map(|_| Mutex::new(None)).collect();
+    std::thread::scope(|scope| {
+        for _ in 0..threads.min(jobs.len()) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(job) = jobs.get(i) else { break };
+                let outcome = pool.install(|| run_job(job, args.force));
                 bar.inc(1);
-                match outcome {
-                    Outcome::Done(r) | Outcome::Skipped(r) => r,
+                let done = match outcome {
+                    Outcome::Done(r) | Outcome::Skipped(r) => (r, false),
                     Outcome::Failed(r) => {
                         bar.suspend(|| {
                             eprintln!("job {} failed: {}", r.job, super::one_line(&r.error))
                         });
-                        if let Ok(mut f) = failures.lock() {
-                            f.push(r.job.clone());
-                        }
-                        r
+                        (r, true)
                     }
+                };
+                if let Ok(mut slot) = slots[i].lock() {
+                    *slot = Some(done);
                 }
-            })
-            .collect()
-    };
-    let rows = match args.jobs {
-        Some(n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n.max(1))
-            .build()
-            .map_err(|e| roadsim::Error::Invalid(format!("--jobs: {e}")))?
-            .install(work),
-        None => work(),
-    };
+            });
+        }
+    });
+    let mut rows = Vec::with_capacity(jobs.len());
+    let mut failed = Vec::new();
+    for (slot, job) in slots.into_iter().zip(&jobs) {
+        match slot.into_inner().ok().flatten() {
+            Some((row, bad)) => {
+                if bad {
+                    failed.push(row.job.clone());
+                }
+                rows.push(row);
+            }
+            None => {
+                // A worker panicked on this job (a defect): report it as failed.
+                let row = SummaryRow::failed(job.index, &job.name, "internal error");
+                failed.push(row.job.clone());
+                rows.push(row);
+            }
+        }
+    }
     bar.finish_and_clear();
     let prefix = match shard {
         Some(s) => {
@@ -130,7 +154,6 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         None => manifest.summary.clone(),
     };
     write_summary(&prefix, &rows)?;
-    let failed = failures.into_inner().unwrap_or_default();
     if failed.is_empty() {
         Ok(())
     } else {
