@@ -206,6 +206,15 @@ fn run(command: Command) -> roadsim::Result<()> {
     }
 }
 
+/// Option value parser: a whole number of at least 1 (a bad value is a usage error, exit 2).
+pub(crate) fn at_least_one(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        Ok(_) => Err("must be at least 1".into()),
+        Err(_) => Err(format!("`{s}` is not a whole number")),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::compact_numbers;
@@ -241,14 +250,5 @@ mod tests {
         ] {
             assert_eq!(compact_numbers(s), s);
         }
-    }
-}
-
-/// Option value parser: a whole number of at least 1 (a bad value is a usage error, exit 2).
-pub(crate) fn at_least_one(s: &str) -> Result<usize, String> {
-    match s.trim().parse::<usize>() {
-        Ok(n) if n >= 1 => Ok(n),
-        Ok(_) => Err("must be at least 1".into()),
-        Err(_) => Err(format!("`{s}` is not a whole number")),
     }
 }
