@@ -193,7 +193,8 @@ fn cli_terrain_error_paths() {
     let dir = tempfile::tempdir().unwrap();
     let m151 = fixture_path("m151.toml");
     let good = write(dir.path(), "good.csv", &step_profile());
-    let cases: Vec<(String, Vec<String>, &str)> = vec![
+    let cases: Vec<(String, Vec<String>, &str)> =
+        vec![
         (
             "no z column".into(),
             vec![
@@ -203,6 +204,31 @@ fn cli_terrain_error_paths() {
                     .to_string(),
             ],
             "missing column z",
+        ),
+        (
+            // One form used to be ignored silently (z, or z_left and z_right).
+            "both forms of elevation".into(),
+            vec![
+                "--profile".into(),
+                write(
+                    dir.path(),
+                    "both.csv",
+                    "x,z,z_left,z_right\n0,0.04,0,0\n1,0,0,0\n2,0,0,0\n",
+                )
+                .display()
+                .to_string(),
+            ],
+            "columns z and z_left: a profile holds either z (both tracks) or z_left and z_right",
+        ),
+        (
+            "z beside one track".into(),
+            vec![
+                "--profile".into(),
+                write(dir.path(), "zr.csv", "x,z,z_right\n0,0.04,0\n1,0,0\n2,0,0\n")
+                    .display()
+                    .to_string(),
+            ],
+            "columns z and z_right",
         ),
         (
             "a typo in z".into(),

@@ -238,7 +238,8 @@ impl Profile {
     pub const COLUMNS: &'static [&'static str] = &["z", "z_left", "z_right"];
 
     /// A profile from a table with `x` and either `z` or both `z_left` and `z_right`
-    /// (`CONTRACT.md`, `roadsim terrain`); `z_left`/`z_right` win when both forms are present.
+    /// (`CONTRACT.md`, `roadsim terrain`); a table with both forms is an error (one of them
+    /// would be ignored).
     pub fn from_table(table: &Table) -> Result<Self, TerrainError> {
         let source = table.path.display().to_string();
         let err = |msg: String| TerrainError::Profile {
@@ -254,6 +255,11 @@ impl Profile {
             table.column("z_right"),
             table.column("z"),
         ) {
+            (l, r, Some(_)) if l.is_some() || r.is_some() => Err(err(format!(
+                "columns z and {}: a profile holds either z (both tracks) or z_left and \
+                 z_right, not both",
+                if l.is_some() { "z_left" } else { "z_right" }
+            ))),
             (Some(l), Some(r), _) => Self::new(&source, x, l.to_vec(), r.to_vec()),
             (Some(_), None, None) => Err(err(
                 "missing column z_right (a profile needs z, or z_left and z_right)".into(),
