@@ -766,7 +766,12 @@ fn bounds_most_specific_match_wins_and_ties_resolve() {
         (b("corner.fl.spring").lo, b("corner.fl.spring").hi),
         (29000.0, 31000.0)
     );
-    assert_eq!(b("corner.fl.damper").lo, -1e6); // corner.fl.* beats corner.*.damper
+    // corner.fl.* beats corner.*.damper; its lower end is cut to the valid range of a rate
+    // (a fit that wants a non-positive damper then ends at, and reports, the bound 0).
+    assert_eq!(
+        (b("corner.fl.damper").lo, b("corner.fl.damper").hi),
+        (0.0, 1e6)
+    );
     assert_eq!(b("corner.fr.damper").lo, 100.0);
     assert_eq!(b("body.ixx").lo, 0.0); // default for a positive field
     assert_eq!(b("corner.fl.x").lo, -1e6);

@@ -433,20 +433,26 @@ impl Vehicle {
     }
 
     /// The bounds that apply to a parameter: the most specific matching `[fit.bounds]` entry,
-    /// or the default (module docs).
+    /// or the default (module docs), cut to the parameter's valid range — a declared lower
+    /// bound below 0 for a positive or non-negative field becomes 0, so that a fit that wants
+    /// an invalid value ends at (and reports) that bound instead of creeping towards it.
     pub fn bounds(&self, id: ParamId) -> Bounds {
-        let winner = bound_pattern(self, id);
-        if let (Some(w), Some(fit)) = (winner, self.fit()) {
-            if let Some(&[lo, hi]) = fit.bounds.get(&w) {
-                return Bounds { lo, hi };
-            }
-        }
         let sign = match id {
             ParamId::Body(f) => u8::from(f.positive()) * 2,
             ParamId::Corner { field, .. } => field.sign(),
         };
+        let floor = if sign == 0 { f64::NEG_INFINITY } else { 0.0 };
+        let winner = bound_pattern(self, id);
+        if let (Some(w), Some(fit)) = (winner, self.fit()) {
+            if let Some(&[lo, hi]) = fit.bounds.get(&w) {
+                return Bounds {
+                    lo: lo.max(floor),
+                    hi,
+                };
+            }
+        }
         Bounds {
-            lo: if sign == 0 { f64::NEG_INFINITY } else { 0.0 },
+            lo: floor,
             hi: f64::INFINITY,
         }
     }
