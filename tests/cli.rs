@@ -110,7 +110,10 @@ fn huge_values_print_compactly_in_errors() {
     let v = support::write(d.path(), "neg.toml", &text);
     let rec = support::fixture_path("m151_rig_run.csv");
     let o = support::simulate(&v, &rec, &d.path().join("o.csv"));
-    assert_one_line_error(&o, "key `body.mass`: must be positive, got -1e300");
+    assert_one_line_error(
+        &o,
+        "key `body.mass`: must be positive and finite, got -1e300",
+    );
     assert!(stderr(&o).len() < 200, "{}", stderr(&o));
 }
 

@@ -839,6 +839,16 @@ fn cli_fit_bad_requests_exit_1_and_leave_no_output() {
     let o = base(&["--free", ""]);
     assert_one_line_error(&o, "no free parameters");
     assert!(!out.exists());
+    // no [fit].free and no --free: the message says where the list goes
+    let text = std::fs::read_to_string(&veh).unwrap();
+    let bare = text.split("[fit]").next().unwrap();
+    let bare = support::write(dir.path(), "bare.toml", bare);
+    let o = fit(&bare, &[&d], &out, &[]);
+    assert_one_line_error(
+        &o,
+        "key `fit.free`: no free parameters (list them in [fit].free or give --free)",
+    );
+    assert!(!out.exists());
     // unknown parameter
     let o = base(&["--free", "corner.xx.spring"]);
     assert_eq!(o.status.code(), Some(1));

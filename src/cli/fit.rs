@@ -9,7 +9,7 @@ use roadsim::ident::vehicle_fit::Weighting;
 /// Channel weighting on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum WeightingArg {
-    /// Each channel divided by its measured r.m.s.
+    /// Each channel divided by its measured standard deviation (r.m.s. about its mean).
     Rms,
     /// Each channel divided by its estimated noise level (its r.m.s. residual, re-estimated
     /// and refitted until it settles); use when channels have different noise-to-signal

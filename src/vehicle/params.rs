@@ -639,7 +639,11 @@ impl FreeSet {
         if roots.is_empty() {
             return Err(VehicleError::Parameter {
                 context,
-                msg: "no free parameters".into(),
+                msg: if free.is_some() {
+                    "no free parameters".into()
+                } else {
+                    "no free parameters (list them in [fit].free or give --free)".into()
+                },
             });
         }
         let params = roots

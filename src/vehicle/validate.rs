@@ -275,7 +275,11 @@ fn positive(path: &Path, key: String, v: f64) -> Result<(), VehicleError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(key_err(path, key, format!("must be positive, got {v}")))
+        Err(key_err(
+            path,
+            key,
+            format!("must be positive and finite, got {v}"),
+        ))
     }
 }
 
@@ -283,7 +287,11 @@ fn non_negative(path: &Path, key: String, v: f64) -> Result<(), VehicleError> {
     if v.is_finite() && v >= 0.0 {
         Ok(())
     } else {
-        Err(key_err(path, key, format!("must be non-negative, got {v}")))
+        Err(key_err(
+            path,
+            key,
+            format!("must be non-negative and finite, got {v}"),
+        ))
     }
 }
 
