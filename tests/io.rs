@@ -752,3 +752,114 @@ fn an_owned_family_loses_the_files_a_rerun_did_not_write() {
         "new"
     );
 }
+
+/// A process that has exited: its id (for the temporary files of a "dead" run).
+#[cfg(target_os = "linux")]
+fn dead_pid() -> u32 {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_roadsim"))
+        .arg("--version")
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let pid = c.id();
+    c.wait().unwrap();
+    pid
+}
+
+/// Temporary files of runs killed outright (SIGKILL cannot be caught) are swept from an
+/// output folder by the next run that writes there; a live process's are left alone. They
+/// used to stay for ever.
+#[cfg(target_os = "linux")]
+#[test]
+fn dead_runs_temporary_files_are_swept() {
+    let d = tempfile::tempdir().unwrap();
+    let dead = dead_pid();
+    let alive = std::process::id();
+    let stale = [
+        format!(".roadsim-{dead}-0.tmp"),
+        format!(".fit.json.tmp-{dead}-3"), // the earlier naming
+    ];
+    let keep = [format!(".roadsim-{alive}-0.tmp"), "notes.tmp-1-2".into()];
+    for n in stale.iter().chain(&keep) {
+        write(d.path(), n, "partial");
+    }
+    let out = d.path().join("g2.csv");
+    let o = support::roadsim(&[
+        "bode",
+        "--filter",
+        "double-integrator",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    for n in &stale {
+        assert!(!d.path().join(n).exists(), "{n} left");
+    }
+    for n in &keep {
+        assert!(d.path().join(n).exists(), "{n} removed");
+    }
+}
+
+/// Any valid file name can be written: the temporary name no longer grows with it (a name
+/// of 244-255 bytes failed with "File name too long").
+#[test]
+fn the_longest_file_names_can_be_written() {
+    let d = tempfile::tempdir().unwrap();
+    let name = format!("{}.csv", "g".repeat(251));
+    let out = d.path().join(&name);
+    let o = support::roadsim(&[
+        "bode",
+        "--filter",
+        "double-integrator",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    assert!(out.is_file());
+}
+
+/// SIGTERM (what a scheduler sends at its time limit) and SIGINT end a run with the
+/// contract's one-line error and exit status 1, leaving no file behind — neither a temporary
+/// one nor part of the outputs (a killed run used to leave its half-written temporary file).
+#[cfg(target_os = "linux")]
+#[test]
+fn a_terminated_run_leaves_nothing_behind() {
+    let d = tempfile::tempdir().unwrap();
+    let filter = write(
+        d.path(),
+        "lag.json",
+        r#"{"num": [1.0], "den": [1.0, 10.0]}"#,
+    );
+    for (signal, wait_ms) in [("-TERM", 400), ("-INT", 400), ("-TERM", 2500)] {
+        let out = d.path().join("out");
+        let child = std::process::Command::new(env!("CARGO_BIN_EXE_roadsim"))
+            .args(["noise", "--filter", filter.to_str().unwrap()])
+            .args(["--duration", "5000", "--rate", "1000", "--seed", "1"])
+            .args(["--out", out.join("n.csv").to_str().unwrap()])
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(wait_ms));
+        let k = std::process::Command::new("kill")
+            .args([signal, &child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(k.success());
+        let o = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        if o.status.success() {
+            continue; // finished before the signal (a fast machine): nothing to check
+        }
+        assert_eq!(o.status.code(), Some(1), "{signal}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        assert!(err.starts_with("error: interrupted by a signal"), "{err}");
+        let left: Vec<_> = std::fs::read_dir(d.path())
+            .unwrap()
+            .chain(std::fs::read_dir(&out).into_iter().flatten())
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n != "lag.json" && n != "out")
+            .collect();
+        assert!(left.is_empty(), "{signal} after {wait_ms} ms: {left:?}");
+    }
+}

@@ -84,6 +84,13 @@ pub fn main() -> ExitCode {
         }
     };
     roadsim::io::protect_inputs();
+    // SIGINT, SIGTERM (what a scheduler sends at its time limit) and SIGHUP: remove this
+    // run's unfinished outputs, say so in the contract's one line, and exit 1.
+    let _ = ctrlc::set_handler(|| {
+        roadsim::io::remove_unfinished();
+        eprintln!("error: interrupted by a signal; the outputs being written were removed");
+        std::process::exit(1);
+    });
     let result = std::panic::catch_unwind(|| run(cli.command));
     match result {
         Ok(Ok(())) => ExitCode::SUCCESS,

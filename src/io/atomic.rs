@@ -6,21 +6,136 @@ use std::fs;
 use std::io::Write;
 use std::path::{Component, Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
 
 static COUNTER: AtomicU64 = AtomicU64::new(0);
 
-/// A fresh temporary sibling name for `path`: `.<name>.tmp-<pid>-<n>` in the same folder.
+/// The files this process has on disk but not yet in place: temporary files, and the files
+/// an unfinished [`OutputSet::commit`] has already renamed into place.
+struct Live {
+    temps: Vec<PathBuf>,
+    renamed: Vec<PathBuf>,
+    /// Folders already swept of dead processes' temporary files.
+    swept: Vec<PathBuf>,
+}
+
+static LIVE: Mutex<Live> = Mutex::new(Live {
+    temps: Vec::new(),
+    renamed: Vec::new(),
+    swept: Vec::new(),
+});
+
+fn live() -> std::sync::MutexGuard<'static, Live> {
+    LIVE.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Removes every temporary file of this process and every file an unfinished commit has
+/// renamed into place, then keeps the bookkeeping locked so that no further rename can
+/// happen: for a handler of SIGINT / SIGTERM that exits the process right after (the
+/// `roadsim` command installs one), so that an interrupted run leaves no half-written or
+/// partial output behind. Returns the number of files removed.
+pub fn remove_unfinished() -> usize {
+    let guard = live();
+    let mut removed = 0;
+    for p in guard.temps.iter().chain(&guard.renamed) {
+        if fs::remove_file(p).is_ok() {
+            removed += 1;
+        }
+    }
+    // Held until the process exits: a commit in progress cannot rename another file.
+    std::mem::forget(guard);
+    removed
+}
+
+/// The temporary name of process `pid`: `.roadsim-<pid>-<n>.tmp` (short, so that any
+/// valid file name can be written).
+fn temp_name(pid: u32, n: u64) -> String {
+    format!(".roadsim-{pid}-{n}.tmp")
+}
+
+/// The process id in a temporary file name of [`temp_name`]'s form, or of the earlier form
+/// `.<name>.tmp-<pid>-<n>`.
+fn temp_owner(name: &str) -> Option<u32> {
+    let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    if let Some(rest) = name
+        .strip_prefix(".roadsim-")
+        .and_then(|r| r.strip_suffix(".tmp"))
+    {
+        let (pid, n) = rest.split_once('-')?;
+        return (digits(pid) && digits(n)).then(|| pid.parse().ok())?;
+    }
+    let (head, tail) = name.rsplit_once(".tmp-")?;
+    let (pid, n) = tail.split_once('-')?;
+    (name.starts_with('.') && !head.is_empty() && digits(pid) && digits(n))
+        .then(|| pid.parse().ok())?
+}
+
+/// Removes from `dir`, once per process and folder, the temporary files of processes that
+/// no longer run (a run killed outright, e.g. by SIGKILL, cannot remove its own). Only where
+/// running processes can be told (Linux `/proc`).
+fn sweep(dir: &Path) {
+    let proc_root = Path::new("/proc/self");
+    if !proc_root.exists() {
+        return;
+    }
+    {
+        let mut g = live();
+        if g.swept.iter().any(|d| d == dir) {
+            return;
+        }
+        g.swept.push(dir.to_path_buf());
+    }
+    let Ok(entries) = fs::read_dir(if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    }) else {
+        return;
+    };
+    let me = std::process::id();
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(pid) = name.to_str().and_then(temp_owner) else {
+            continue;
+        };
+        if pid != me && !Path::new("/proc").join(pid.to_string()).exists() {
+            let _ = fs::remove_file(e.path());
+        }
+    }
+}
+
+/// A fresh temporary sibling name for `path` ([`temp_name`], in the same folder).
 fn temp_sibling(path: &Path) -> Result<PathBuf, IoError> {
-    let name = path
-        .file_name()
-        .and_then(|n| n.to_str())
-        .ok_or_else(|| IoError::write(path, "not a file name"))?;
+    if path.file_name().is_none() {
+        return Err(IoError::write(path, "not a file name"));
+    }
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    let tmp = format!(".{name}.tmp-{}-{n}", std::process::id());
+    let tmp = temp_name(std::process::id(), n);
     Ok(match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.join(tmp),
         _ => PathBuf::from(tmp),
     })
+}
+
+/// Renames the temporary `tmp` to `target` and takes it off the live list; with `commit`,
+/// records `target` as renamed by an unfinished commit.
+fn rename_live(tmp: &Path, target: &Path, commit: bool) -> std::io::Result<()> {
+    let mut g = live();
+    let r = fs::rename(tmp, target);
+    g.temps.retain(|p| p != tmp);
+    if r.is_ok() && commit {
+        g.renamed.push(target.to_path_buf());
+    } else if r.is_err() {
+        let _ = fs::remove_file(tmp);
+    }
+    r
+}
+
+/// Removes the temporary `tmp` and takes it off the live list.
+fn drop_temp(tmp: &Path) {
+    let mut g = live();
+    let _ = fs::remove_file(tmp);
+    g.temps.retain(|p| p != tmp);
 }
 
 fn io_msg(e: &std::io::Error) -> String {
@@ -45,7 +160,9 @@ fn write_temp(path: &Path, bytes: &[u8]) -> Result<PathBuf, IoError> {
             ));
         }
     }
+    sweep(path.parent().unwrap_or(Path::new("")));
     let tmp = temp_sibling(path)?;
+    live().temps.push(tmp.clone());
     let result = fs::OpenOptions::new()
         .write(true)
         .create_new(true)
@@ -57,7 +174,7 @@ fn write_temp(path: &Path, bytes: &[u8]) -> Result<PathBuf, IoError> {
     match result {
         Ok(()) => Ok(tmp),
         Err(e) => {
-            let _ = fs::remove_file(&tmp);
+            drop_temp(&tmp);
             Err(IoError::write(path, io_msg(&e)))
         }
     }
@@ -72,10 +189,7 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
         .map_or(Ok(()), |p| create_dirs(p, &mut created))
         .and_then(|()| write_temp(path, bytes))
         .and_then(|tmp| {
-            fs::rename(&tmp, path).map_err(|e| {
-                let _ = fs::remove_file(&tmp);
-                IoError::write(path, io_msg(&e))
-            })
+            rename_live(&tmp, path, false).map_err(|e| IoError::write(path, io_msg(&e)))
         });
     if result.is_err() {
         for d in created.iter().rev() {
@@ -246,7 +360,7 @@ impl OutputSet {
         let mut temps: Vec<(PathBuf, PathBuf)> = Vec::with_capacity(self.files.len());
         let cleanup = |temps: &[(PathBuf, PathBuf)]| {
             for (tmp, _) in temps {
-                let _ = fs::remove_file(tmp);
+                drop_temp(tmp);
             }
         };
         for (rel, bytes) in &self.files {
@@ -263,15 +377,22 @@ impl OutputSet {
                 }
             }
         }
+        let finished = |temps: &[(PathBuf, PathBuf)]| {
+            live()
+                .renamed
+                .retain(|p| !temps.iter().any(|(_, t)| t == p));
+        };
         for (i, (tmp, target)) in temps.iter().enumerate() {
-            if let Err(e) = fs::rename(tmp, target) {
+            if let Err(e) = rename_live(tmp, target, true) {
                 for (_, done) in temps.iter().take(i) {
                     let _ = fs::remove_file(done);
                 }
-                cleanup(temps.get(i..).unwrap_or_default());
+                finished(&temps);
+                cleanup(temps.get(i + 1..).unwrap_or_default());
                 return Err(IoError::write(target, io_msg(&e)));
             }
         }
+        finished(&temps);
         Ok(())
     }
 }

@@ -34,7 +34,7 @@ mod atomic;
 mod csv;
 mod frame;
 
-pub use atomic::OutputSet;
+pub use atomic::{remove_unfinished, OutputSet};
 use frame::{one_line, Format, Numeric};
 
 /// The minimum number of rows of a time series (`CONTRACT.md` §2).
