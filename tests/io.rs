@@ -766,6 +766,17 @@ fn dead_pid() -> u32 {
     pid
 }
 
+/// `roadsim bode` of the double integrator into `out`.
+fn bode_to(out: &Path) -> std::process::Output {
+    support::roadsim(&[
+        "bode",
+        "--filter",
+        "double-integrator",
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
 /// Temporary files of runs killed outright (SIGKILL cannot be caught) are swept from an
 /// output folder by the next run that writes there; a live process's are left alone. They
 /// used to stay for ever.
@@ -784,13 +795,7 @@ fn dead_runs_temporary_files_are_swept() {
         write(d.path(), n, "partial");
     }
     let out = d.path().join("g2.csv");
-    let o = support::roadsim(&[
-        "bode",
-        "--filter",
-        "double-integrator",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = bode_to(&out);
     assert!(o.status.success(), "{}", support::stderr(&o));
     for n in &stale {
         assert!(!d.path().join(n).exists(), "{n} left");
@@ -807,13 +812,7 @@ fn the_longest_file_names_can_be_written() {
     let d = tempfile::tempdir().unwrap();
     let name = format!("{}.csv", "g".repeat(251));
     let out = d.path().join(&name);
-    let o = support::roadsim(&[
-        "bode",
-        "--filter",
-        "double-integrator",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = bode_to(&out);
     assert!(o.status.success(), "{}", support::stderr(&o));
     assert!(out.is_file());
 }
