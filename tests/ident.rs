@@ -1082,8 +1082,23 @@ fn batch_runs_jobs_reports_failures_skips_finished_and_merges_shards() {
     assert_eq!(csv_rows(&named), rows2);
     assert!(dir.path().join("named.parquet").exists());
     assert!(!dir.path().join("named.csv.csv").exists());
-    // merging only some shards works, with one warning naming the missing ones
+    // merging only some shards is an error (a dependent job would go on with part of the
+    // results; it used to exit 0), unless asked for, with one warning naming the missing ones
     let o = merge(&[&s0], &dir.path().join("partial"));
+    assert_one_line_error(
+        &o,
+        "missing shard 1 of 2 (merge the complete set, or pass --allow-missing",
+    );
+    assert!(!dir.path().join("partial.csv").exists());
+    let mut a = vec![
+        "batch-merge",
+        s0.to_str().unwrap(),
+        "--allow-missing",
+        "--out",
+    ];
+    let partial = dir.path().join("partial");
+    a.push(partial.to_str().unwrap());
+    let o = roadsim(&a);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     assert_eq!(
@@ -1094,6 +1109,12 @@ fn batch_runs_jobs_reports_failures_skips_finished_and_merges_shards() {
     // merging a shard twice is an error
     let o = merge(&[&s0, &s0], &merged);
     assert_one_line_error(&o, "more than one shard");
+    // so are shards of different splits (named as such; the error used to blame a job
+    // index appearing twice)
+    let other = dir.path().join("summary.shard-1-of-3.csv");
+    std::fs::copy(&s1, &other).unwrap();
+    let o = merge(&[&s0, &other], &merged);
+    assert_one_line_error(&o, "shard summaries of different splits");
     // the Parquet shards merge to the same table (CSV and Parquet outputs byte-identical to
     // the CSV merge's), and CSV and Parquet shards mix
     let p0 = dir.path().join("summary.shard-0-of-2.parquet");

@@ -177,10 +177,58 @@ pub struct MergeArgs {
     /// dropped, so `--out merged.csv` writes merged.csv and merged.parquet).
     #[arg(long)]
     pub out: PathBuf,
+    /// Merge an incomplete set of shards (with a warning naming the missing ones); without
+    /// it a missing shard is an error, so that a dependent job does not go on with part of
+    /// the results.
+    #[arg(long)]
+    pub allow_missing: bool,
 }
 
 /// Runs `roadsim batch-merge`.
 pub fn merge(args: MergeArgs) -> roadsim::Result<()> {
+    let tags: Vec<(&PathBuf, Option<Shard>)> = args
+        .summaries
+        .iter()
+        .map(|p| (p, roadsim::ident::batch::shard_of_summary(p)))
+        .collect();
+    if let Some((first, Some(a))) = tags.iter().find(|(_, t)| t.is_some()) {
+        if let Some((other, Some(b))) = tags
+            .iter()
+            .find(|(_, t)| t.is_some_and(|t| t.count != a.count))
+        {
+            return Err(roadsim::Error::Invalid(format!(
+                "shard summaries of different splits: {} is shard {} of {}, {} is shard {} of {}",
+                first.display(),
+                a.index,
+                a.count,
+                other.display(),
+                b.index,
+                b.count
+            )));
+        }
+    }
+    for (i, (p, t)) in tags.iter().enumerate() {
+        if let Some(t) = t {
+            if let Some((q, _)) = tags[..i].iter().find(|(_, u)| *u == Some(*t)) {
+                return Err(roadsim::Error::Invalid(format!(
+                    "{} and {}: shard {} of {} given more than one shard summary",
+                    q.display(),
+                    p.display(),
+                    t.index,
+                    t.count
+                )));
+            }
+        }
+    }
+    let missing = roadsim::ident::batch::missing_shards(&args.summaries);
+    if let (Some((count, missing)), false) = (&missing, args.allow_missing) {
+        let list: Vec<String> = missing.iter().map(usize::to_string).collect();
+        return Err(roadsim::Error::Invalid(format!(
+            "missing shard {} of {count} (merge the complete set, or pass --allow-missing to \
+             merge the others)",
+            list.join(", ")
+        )));
+    }
     let mut shards = Vec::with_capacity(args.summaries.len());
     for p in &args.summaries {
         let format = SummaryFormat::of(p)?;
@@ -189,7 +237,7 @@ pub fn merge(args: MergeArgs) -> roadsim::Result<()> {
     }
     let rows = merge_rows(shards)?;
     write_summary(&roadsim::ident::batch::summary_prefix(&args.out), &rows)?;
-    if let Some((count, missing)) = roadsim::ident::batch::missing_shards(&args.summaries) {
+    if let Some((count, missing)) = missing {
         let list: Vec<String> = missing.iter().map(usize::to_string).collect();
         super::warn(&format!(
             "merged {} of {count} shards; missing shard {} (the summary lacks their \
