@@ -127,6 +127,23 @@ fn comfort_prints_and_writes_the_contract_json() {
         assert!(printed[key].as_f64().unwrap() > 0.0, "{key}");
     }
     assert_eq!(printed["comfort"], "fairly uncomfortable");
+    // Annex C's comfort scale is translational: the rotational `we` and the motion-sickness
+    // `wf` report no label (they printed one).
+    for (w, label) in [("wd", true), ("we", false), ("wf", false), ("wc", true)] {
+        let o = roadsim(&[
+            "comfort",
+            "--data",
+            data.to_str().unwrap(),
+            "--column",
+            "seat_az",
+            "--weighting",
+            w,
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(v["comfort"].is_string(), label, "{w}: {v}");
+        assert!(v["a_w"].as_f64().unwrap() > 0.0);
+    }
 
     let o = roadsim(&[
         "comfort",

@@ -856,8 +856,8 @@ fn seat_comfort(ctx: &Context) -> roadsim::Result<StepOutput> {
         ],
         vec![
             "comfort reaction (ISO 2631-1 Annex C)".into(),
-            measured.comfort.clone(),
-            m(&|r| r.comfort.clone()),
+            measured.comfort.clone().unwrap_or_default(),
+            m(&|r| r.comfort.clone().unwrap_or_default()),
         ],
         vec![
             "VDV (m/s^1.75)".into(),
@@ -890,7 +890,7 @@ fn seat_comfort(ctx: &Context) -> roadsim::Result<StepOutput> {
          column.",
         num(duration),
         num(measured.a_w),
-        measured.comfort,
+        measured.comfort.as_deref().unwrap_or_default(),
         num(measured.vdv),
         num(measured.mtvv),
         num(measured.crest_factor),

@@ -95,8 +95,9 @@ pub struct ComfortReport {
     pub mtvv: f64,
     /// Peak over r.m.s. of the weighted signal.
     pub crest_factor: f64,
-    /// Annex C comfort reaction to a_w.
-    pub comfort: String,
+    /// Annex C comfort reaction to a_w; `None` (JSON `null`) for the rotational `we` and the
+    /// motion-sickness `wf`, to which Annex C's translational comfort scale does not apply.
+    pub comfort: Option<String>,
 }
 
 /// Weights `a` (sampled at interval `dt`, s) with `w` and returns the weighted signal.
@@ -131,7 +132,10 @@ pub fn report_weighted(a_w: &[f64], dt: f64, w: Weighting) -> ComfortReport {
         vdv: vdv(a_w, dt),
         mtvv: mtvv(a_w, dt, 1.0),
         crest_factor: crest_factor(a_w),
-        comfort: comfort_label(r).to_string(),
+        comfort: match w {
+            Weighting::We | Weighting::Wf => None,
+            _ => Some(comfort_label(r).to_string()),
+        },
     }
 }
 

@@ -240,7 +240,7 @@ pub fn comfort_study(
         format!(
             "Nominal {sensor}: a_w = {:.3} m/s² (Wk) — \"{}\" (ISO 2631-1 Annex C); VDV = {:.3} m/s^1.75; MTVV = {:.3} m/s²; crest factor {:.2}; absorbed power {:.2} W (limit 6 W).",
             nominal.iso2631.a_w,
-            nominal.iso2631.comfort,
+            nominal.iso2631.comfort.as_deref().unwrap_or_default(),
             nominal.iso2631.vdv,
             nominal.iso2631.mtvv,
             nominal.iso2631.crest_factor,
