@@ -755,6 +755,13 @@ fn cli_commands_run_and_reject_bad_input() {
             "gives 1.000e302 samples, more than the 5e8",
         ),
         ("--duration", "0.05", "16"),
+        // Within the sample limit but beyond memory: 1e8 values need about 15 GB (a run
+        // near the former limit was killed for memory without an error line).
+        (
+            "--duration",
+            "1e5",
+            "gives 1.000e8 output values, more than the 5e7 supported",
+        ),
     ] {
         let o = noise_with(&f, &[opt, val]);
         assert_one_line_error(&o, needle);

@@ -76,7 +76,8 @@ pub fn default_warmup(tf: &TransferFunction) -> Result<f64, SignalError> {
 
 impl NoiseSettings {
     /// Checks the settings that do not depend on the filter (rate, duration, channels,
-    /// warm-up; 16 to 5e8 samples); returns the record length, samples.
+    /// warm-up; 16 to 5e8 samples, warm-up included, and at most 5e7 output values, samples ×
+    /// channels); returns the record length, samples.
     pub fn validate(&self) -> Result<usize, SignalError> {
         if !(self.rate_hz.is_finite() && self.rate_hz > 0.0) {
             return Err(SignalError::Invalid(format!(
@@ -97,6 +98,13 @@ impl NoiseSettings {
         if samples > MAX_SAMPLES as f64 {
             return Err(SignalError::Invalid(format!(
                 "duration × rate gives {samples:.3e} samples, more than the 5e8 supported"
+            )));
+        }
+        let values = samples * self.channels as f64;
+        if values > MAX_VALUES as f64 {
+            return Err(SignalError::Invalid(format!(
+                "duration × rate × channels gives {values:.3e} output values, more than the \
+                 5e7 supported (each takes about 150 bytes of memory until written)"
             )));
         }
         let len = samples as usize;
@@ -264,6 +272,10 @@ pub fn droop_equaliser(tf: &TransferFunction, dt: f64) -> Result<Vec<f64>, Signa
 
 /// Most samples a channel may have, warm-up included (4 GB of f64 per buffer).
 const MAX_SAMPLES: usize = 500_000_000;
+
+/// Largest number of output values (samples × channels): the record is held in memory
+/// until it is written (about 150 bytes per value with the CSV encoding).
+const MAX_VALUES: usize = 50_000_000;
 
 /// Seeded white noise through `tf` (see the module documentation). `tf` must be stable.
 pub fn filtered_noise(
