@@ -759,7 +759,7 @@ fn cli_commands_run_and_reject_bad_input() {
         // near the former limit was killed for memory without an error line).
         (
             "--duration",
-            "1e5",
+            "1e6",
             "gives 1.000e8 output values, more than the 5e7 supported",
         ),
     ] {
