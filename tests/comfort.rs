@@ -255,6 +255,20 @@ fn sensitivity_writes_contract_json_tables_and_figures() {
             p["elasticity_fd"].as_f64().unwrap(),
         );
         assert!((e - fd).abs() < 1e-3 * (1.0 + e.abs()), "{e} vs {fd}");
+        // An end is open exactly when it is the swept range's with J within the limit there.
+        if let Some(iv) = p["acceptable"].as_array() {
+            let limit = v["limit"].as_f64().unwrap();
+            let (vals, js) = (
+                sw["values"].as_array().unwrap(),
+                sw["index"].as_array().unwrap(),
+            );
+            for (k, end) in [(0, 0), (1, vals.len() - 1)] {
+                let open = iv[k] == vals[end] && js[end].as_f64().unwrap() <= limit;
+                assert_eq!(p["acceptable_open"][k], open, "{p}");
+            }
+        } else {
+            assert!(p["acceptable_open"].is_null());
+        }
     }
     let sobol = v["sobol"].as_array().unwrap();
     assert_eq!(sobol.len(), 3);
@@ -1390,8 +1404,12 @@ fn limits_met_nowhere_or_everywhere_are_reported() {
         for (i, p) in v["parameters"].as_array().unwrap().iter().enumerate() {
             if rows == 0 {
                 assert!(p["acceptable"].is_null(), "{p}");
+                assert!(p["acceptable_open"].is_null(), "{p}");
             } else {
                 assert_eq!(p["acceptable"], p["range"], "{p}");
+                // Met everywhere: both ends are the swept range's, flagged open (the interval
+                // used to look like the whole acceptable set).
+                assert_eq!(p["acceptable_open"], serde_json::json!([true, true]), "{p}");
                 // The parameter by name (it was its 0-based index, as a number).
                 let cells: Vec<&str> = lines[1 + i].split(',').collect();
                 assert_eq!(cells[0], p["name"].as_str().unwrap());

@@ -75,6 +75,10 @@ pub struct ParameterResult {
     pub sweep: Sweep,
     /// The interval of p (others nominal) where J ≤ limit, ends to 0.1 %; `null` if none.
     pub acceptable: Option<[f64; 2]>,
+    /// Per end of `acceptable` (low, high): true where it is the swept range's bound with J
+    /// still within the limit there, so the acceptable values reach further (widen the
+    /// range to find that end). `null` with `acceptable`.
+    pub acceptable_open: Option<[bool; 2]>,
 }
 
 /// The study's report (`sensitivity.json`).
@@ -297,6 +301,13 @@ pub fn run_study<I: IndexWithGradient + ?Sized>(
             elasticity_fd: fd[i] * nominal[i] / j0,
             sweep: sw[i].clone(),
             acceptable: intervals[i],
+            acceptable_open: intervals[i].map(|[lo, hi]| {
+                let (v, f) = (&sw[i].values, &sw[i].index);
+                let open = |k: usize, end: f64| {
+                    v.get(k).is_some_and(|&x| x == end) && f.get(k).is_some_and(|&j| j <= limit)
+                };
+                [open(0, lo), open(v.len().wrapping_sub(1), hi)]
+            }),
         })
         .collect();
     let (sobol, sobol_samples) = match &settings.sobol {
