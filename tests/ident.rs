@@ -955,6 +955,26 @@ free = ["corner.*.spring"]
     p
 }
 
+/// A manifest job's bad free list is blamed on the manifest key (it said `--free`, an option
+/// the user never gave).
+#[test]
+fn batch_names_the_manifest_key_of_a_bad_free_list() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = format!(
+        "summary = \"s\"\n[[job]]\nname = \"g\"\nvehicle = \"{}\"\ndata = [\"{}\"]\nfree = [\"corner.*.nope\"]\n",
+        support::fixture_path("m151.toml").display(),
+        support::fixture_path("m151_rig_run.csv").display()
+    );
+    let man = support::write(dir.path(), "m.toml", &m);
+    let o = roadsim(&["batch", man.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("job 1 (`g`): key `free`: ") && !err.contains("--free"),
+        "{err}"
+    );
+}
+
 fn csv_rows(p: &Path) -> Vec<Vec<String>> {
     std::fs::read_to_string(p)
         .unwrap()
@@ -1045,6 +1065,12 @@ fn batch_runs_jobs_reports_failures_skips_finished_and_merges_shards() {
     assert_eq!(rows[1][col("job")], "acc");
     assert_eq!(rows[1][col("status")], "converged");
     assert_eq!(rows[2][col("status")], "failed");
+    // a count, written as a whole number (it was `4.0`)
+    assert!(
+        rows[1][col("iterations")].parse::<u64>().is_ok(),
+        "{:?}",
+        rows[1]
+    );
     assert!(header.contains(&"corner.fl.spring".to_string()));
     assert!(header.contains(&"body.iyy.std_error".to_string()));
     assert!(dir.path().join("summary.parquet").is_file());

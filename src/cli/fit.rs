@@ -56,6 +56,7 @@ impl Args {
     pub fn request(&self) -> FitRequest {
         FitRequest {
             free: self.free.clone(),
+            free_origin: "--free".into(),
             settings: LmSettings {
                 max_iterations: self.max_iterations,
                 ..LmSettings::default()

@@ -214,6 +214,11 @@ pub fn parse_manifest(text: &str, path: &Path) -> Result<Manifest, IdentError> {
             data: j.data.iter().map(|d| resolve(d)).collect(),
             out: resolve(&out),
             request: FitRequest {
+                free_origin: if j.free.is_some() {
+                    format!("{key}: key `free`")
+                } else {
+                    format!("{file}: key `defaults.free`")
+                },
                 free: j.free.clone().or_else(|| m.defaults.free.clone()),
                 settings: LmSettings {
                     max_iterations,
@@ -461,7 +466,10 @@ pub fn summary_frame(rows: &[SummaryRow]) -> Result<DataFrame, IdentError> {
         ),
         Column::new(
             "iterations".into(),
-            rows.iter().map(|r| r.iterations).collect::<Vec<_>>(),
+            // A count: written as an integer column (whole numbers of the f64 field).
+            rows.iter()
+                .map(|r| r.iterations.map(|v| v as u64))
+                .collect::<Vec<_>>(),
         ),
         Column::new(
             "wall_time_s".into(),

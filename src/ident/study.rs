@@ -34,6 +34,8 @@ const NOISE_TOLERANCE: f64 = 1e-3;
 pub struct FitRequest {
     /// Free parameter names/globs overriding `[fit].free` (`None`: the file's list).
     pub free: Option<Vec<String>>,
+    /// Where `free` came from, for error messages (`--free`, or a manifest's key).
+    pub free_origin: String,
     /// Solver settings.
     pub settings: LmSettings,
     /// Channel weighting.
@@ -51,6 +53,7 @@ impl Default for FitRequest {
     fn default() -> Self {
         Self {
             free: None,
+            free_origin: "--free".into(),
             settings: LmSettings::default(),
             weighting: Weighting::Rms,
             starts: 0,
@@ -252,7 +255,7 @@ pub fn fit_vehicle(
             .filter(|s| !s.is_empty())
             .collect()
     });
-    let free = FreeSet::resolve(vehicle, list.as_deref())
+    let free = FreeSet::resolve_from(vehicle, list.as_deref(), &request.free_origin)
         .map_err(|e| IdentError::Invalid(e.to_string()))?;
     let mut profile_index = Vec::with_capacity(request.profile.len());
     for name in request

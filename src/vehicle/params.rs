@@ -617,8 +617,18 @@ impl FreeSet {
     /// Errors: unknown names, globs matching nothing, an empty result, or tied parameters
     /// whose values differ (module docs, "Ties").
     pub fn resolve(vehicle: &Vehicle, free: Option<&[String]>) -> Result<Self, VehicleError> {
+        Self::resolve_from(vehicle, free, "--free")
+    }
+
+    /// [`FreeSet::resolve`] with `origin` naming where `free` came from in errors (`--free`,
+    /// a manifest key).
+    pub fn resolve_from(
+        vehicle: &Vehicle,
+        free: Option<&[String]>,
+        origin: &str,
+    ) -> Result<Self, VehicleError> {
         let (list, context): (Vec<String>, String) = match free {
-            Some(l) => (l.to_vec(), "--free".into()),
+            Some(l) => (l.to_vec(), origin.into()),
             None => (
                 vehicle.fit().map(|f| f.free.clone()).unwrap_or_default(),
                 format!("{}: key `fit.free`", vehicle.path().display()),
