@@ -975,6 +975,31 @@ fn batch_names_the_manifest_key_of_a_bad_free_list() {
     );
 }
 
+/// Where the summary cannot go is an error before any job runs (it came after all of them).
+#[test]
+fn batch_checks_the_summary_destination_first() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("run.csv");
+    std::fs::copy(support::fixture_path("m151_rig_run.csv"), &data).unwrap();
+    for (summary, needle) in [
+        (
+            "run",
+            "run.csv: the batch summary cannot be written here: it is an input of job `g`",
+        ),
+        ("fits/g", "it is job `g`'s output folder"),
+        ("m.toml/s", "m.toml is not a folder"),
+    ] {
+        let m = format!(
+            "summary = \"{summary}\"\n[[job]]\nname = \"g\"\nvehicle = \"{}\"\ndata = [\"run.csv\"]\nout = \"fits/g.csv\"\n",
+            support::fixture_path("m151.toml").display(),
+        );
+        let man = support::write(dir.path(), "m.toml", &m);
+        let o = roadsim(&["batch", man.to_str().unwrap()]);
+        assert_one_line_error(&o, needle);
+        assert!(!dir.path().join("fits").exists(), "{summary}: a job ran");
+    }
+}
+
 fn csv_rows(p: &Path) -> Vec<Vec<String>> {
     std::fs::read_to_string(p)
         .unwrap()

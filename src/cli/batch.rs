@@ -74,6 +74,73 @@ fn write_summary(prefix: &Path, rows: &[SummaryRow]) -> roadsim::Result<(PathBuf
     Ok((pc, pp))
 }
 
+/// Checks, before any job runs, that the summary files `prefix`.csv / .parquet can be
+/// written: not an input (the manifest, a vehicle or data file), not a job's output folder,
+/// and in a folder that exists and takes files (or can be created). A batch used to find out
+/// only after every job had run.
+fn check_summary_destination(prefix: &Path, manifest: &Path, jobs: &[Job]) -> roadsim::Result<()> {
+    let bad = |p: &Path, why: String| {
+        Err(roadsim::Error::Invalid(format!(
+            "{}: the batch summary cannot be written here: {why}",
+            p.display()
+        )))
+    };
+    let same = |a: &Path, b: &Path| {
+        a == b
+            || matches!(
+                (std::fs::canonicalize(a), std::fs::canonicalize(b)),
+                (Ok(x), Ok(y)) if x == y
+            )
+    };
+    for ext in [".csv", ".parquet"] {
+        let mut s = prefix.as_os_str().to_owned();
+        s.push(ext);
+        let target = PathBuf::from(s);
+        if same(&target, manifest) {
+            return bad(&target, "it is the manifest".into());
+        }
+        for job in jobs {
+            if same(&target, &job.vehicle) || job.data.iter().any(|d| same(&target, d)) {
+                return bad(&target, format!("it is an input of job `{}`", job.name));
+            }
+            if same(&target, &job.out) {
+                return bad(&target, format!("it is job `{}`'s output folder", job.name));
+            }
+        }
+        if target.is_dir() {
+            return bad(&target, "it is a folder".into());
+        }
+    }
+    // The nearest existing folder must take a new file.
+    let mut dir = prefix.parent().map(Path::to_path_buf).unwrap_or_default();
+    while !dir.as_os_str().is_empty() && !dir.exists() {
+        dir = dir.parent().map(Path::to_path_buf).unwrap_or_default();
+    }
+    let probe_dir = if dir.as_os_str().is_empty() {
+        PathBuf::from(".")
+    } else {
+        dir
+    };
+    if !probe_dir.is_dir() {
+        return bad(prefix, format!("{} is not a folder", probe_dir.display()));
+    }
+    let probe = probe_dir.join(format!(".roadsim-probe-{}.tmp", std::process::id()));
+    match std::fs::File::create(&probe) {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => bad(
+            prefix,
+            format!(
+                "folder {} does not take new files ({})",
+                probe_dir.display(),
+                super::one_line(&e.to_string())
+            ),
+        ),
+    }
+}
+
 /// Runs `roadsim batch`.
 pub fn run(args: Args) -> roadsim::Result<()> {
     let text = roadsim::io::read_text(&args.manifest)?;
@@ -84,6 +151,15 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         .iter()
         .filter(|j| shard.is_none_or(|s| s.takes(j.index)))
         .collect();
+    let prefix = match shard {
+        Some(s) => {
+            let mut p = manifest.summary.as_os_str().to_owned();
+            p.push(s.suffix());
+            PathBuf::from(p)
+        }
+        None => manifest.summary.clone(),
+    };
+    check_summary_destination(&prefix, &args.manifest, &manifest.jobs)?;
     let bar = if std::io::stderr().is_terminal() {
         ProgressBar::with_draw_target(Some(jobs.len() as u64), ProgressDrawTarget::stderr())
     } else {
@@ -145,14 +221,6 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         }
     }
     bar.finish_and_clear();
-    let prefix = match shard {
-        Some(s) => {
-            let mut p = manifest.summary.as_os_str().to_owned();
-            p.push(s.suffix());
-            PathBuf::from(p)
-        }
-        None => manifest.summary.clone(),
-    };
     write_summary(&prefix, &rows)?;
     if failed.is_empty() {
         Ok(())
