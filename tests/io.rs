@@ -778,8 +778,9 @@ fn bode_to(out: &Path) -> std::process::Output {
 }
 
 /// Temporary files of runs killed outright (SIGKILL cannot be caught) are swept from an
-/// output folder by the next run that writes there; a live process's are left alone. They
-/// used to stay for ever.
+/// output folder by the next run that writes there, once untouched for ten minutes; a live
+/// process's, and recent ones (perhaps of a run on another machine sharing the folder), are
+/// left alone. They used to stay for ever.
 #[cfg(target_os = "linux")]
 #[test]
 fn dead_runs_temporary_files_are_swept() {
@@ -790,9 +791,22 @@ fn dead_runs_temporary_files_are_swept() {
         format!(".roadsim-{dead}-0.tmp"),
         format!(".fit.json.tmp-{dead}-3"), // the earlier naming
     ];
-    let keep = [format!(".roadsim-{alive}-0.tmp"), "notes.tmp-1-2".into()];
+    let keep = [
+        format!(".roadsim-{alive}-0.tmp"),
+        "notes.tmp-1-2".into(),
+        format!(".roadsim-{dead}-7.tmp"), // recent
+    ];
+    let old = std::time::SystemTime::now() - std::time::Duration::from_secs(3600);
     for n in stale.iter().chain(&keep) {
-        write(d.path(), n, "partial");
+        let p = write(d.path(), n, "partial");
+        if !n.ends_with("-7.tmp") {
+            std::fs::File::options()
+                .write(true)
+                .open(&p)
+                .unwrap()
+                .set_modified(old)
+                .unwrap();
+        }
     }
     let out = d.path().join("g2.csv");
     let o = bode_to(&out);

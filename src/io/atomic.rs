@@ -70,9 +70,15 @@ fn temp_owner(name: &str) -> Option<u32> {
         .then(|| pid.parse().ok())?
 }
 
+/// How long a temporary file must have been left unmodified before [`sweep`] removes it:
+/// a live run writes its temporary files in one go, so this also spares those of runs on
+/// other machines that share the folder (whose process ids mean nothing here).
+const ABANDONED: std::time::Duration = std::time::Duration::from_secs(600);
+
 /// Removes from `dir`, once per process and folder, the temporary files of processes that
-/// no longer run (a run killed outright, e.g. by SIGKILL, cannot remove its own). Only where
-/// running processes can be told (Linux `/proc`).
+/// no longer run and that nobody has touched for [`ABANDONED`] (a run killed outright, e.g.
+/// by SIGKILL, cannot remove its own). Only where running processes can be told (Linux
+/// `/proc`).
 fn sweep(dir: &Path) {
     let proc_root = Path::new("/proc/self");
     if !proc_root.exists() {
@@ -98,7 +104,13 @@ fn sweep(dir: &Path) {
         let Some(pid) = name.to_str().and_then(temp_owner) else {
             continue;
         };
-        if pid != me && !Path::new("/proc").join(pid.to_string()).exists() {
+        let idle = e
+            .metadata()
+            .and_then(|m| m.modified())
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age >= ABANDONED);
+        if idle && pid != me && !Path::new("/proc").join(pid.to_string()).exists() {
             let _ = fs::remove_file(e.path());
         }
     }
