@@ -1000,6 +1000,48 @@ fn batch_checks_the_summary_destination_first() {
     }
 }
 
+/// A resumed batch refits a job whose manifest entry or input files changed since its
+/// fit.json (it reported the earlier fit without a word), and still skips an unchanged one.
+#[test]
+fn batch_resume_refits_a_changed_job() {
+    let dir = tempfile::tempdir().unwrap();
+    let manifest = |free: &str| {
+        format!(
+            "summary = \"s\"\n[[job]]\nname = \"g\"\nvehicle = \"{}\"\ndata = [\"{}\"]\nout = \"fits/g\"\nfree = [\"{free}\"]\n",
+            support::fixture_path("m151.toml").display(),
+            support::fixture_path("m151_rig_run.csv").display()
+        )
+    };
+    let fit_json = dir.path().join("fits/g/fit.json");
+    let names = || -> Vec<String> {
+        let v = support::read_json(&fit_json);
+        v["parameters"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["name"].as_str().unwrap().to_string())
+            .collect()
+    };
+    let run = |free: &str| {
+        let man = support::write(dir.path(), "m.toml", &manifest(free));
+        let o = roadsim(&["batch", man.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    run("body.iyy");
+    assert_eq!(names(), vec!["body.iyy"]);
+    let stamp = || std::fs::metadata(&fit_json).unwrap().modified().unwrap();
+    let first = stamp();
+    run("body.iyy");
+    assert_eq!(stamp(), first, "an unchanged job was refitted");
+    run("corner.fl.damper");
+    assert_eq!(names(), vec!["corner.fl.damper"]);
+    let summary = std::fs::read_to_string(dir.path().join("s.csv")).unwrap();
+    assert!(
+        summary.lines().next().unwrap().contains("corner.fl.damper"),
+        "{summary}"
+    );
+}
+
 fn csv_rows(p: &Path) -> Vec<Vec<String>> {
     std::fs::read_to_string(p)
         .unwrap()

@@ -8,8 +8,8 @@ use std::sync::Mutex;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use roadsim::ident::batch::{
-    decode_summary, encode_csv, encode_parquet, merge_rows, parse_manifest, summary_frame, Job,
-    Shard, SummaryFormat, SummaryRow,
+    decode_summary, encode_csv, encode_parquet, job_fingerprint, merge_rows, parse_manifest,
+    summary_frame, Job, Shard, SummaryFormat, SummaryRow,
 };
 use roadsim::ident::study::fit_files;
 
@@ -39,16 +39,27 @@ enum Outcome {
 
 fn run_job(job: &Job, force: bool) -> Outcome {
     let fit_json = job.out.join("fit.json");
+    let fingerprint = job_fingerprint(job);
     if !force && fit_json.is_file() {
         if let Ok(text) = roadsim::io::read_text(&fit_json) {
-            if let Ok(row) = SummaryRow::from_fit_json(job.index, &job.name, &text) {
-                return Outcome::Skipped(row);
+            // A fit.json of this batch job with other inputs or settings (the manifest or a
+            // file edited since) is refitted; one without a fingerprint (a plain `fit`, an
+            // earlier version) is taken as it is.
+            let stale = serde_json::from_str::<serde_json::Value>(&text)
+                .ok()
+                .and_then(|v| v.get("batch_job")?.as_str().map(str::to_string))
+                .is_some_and(|old| old != fingerprint);
+            if !stale {
+                if let Ok(row) = SummaryRow::from_fit_json(job.index, &job.name, &text) {
+                    return Outcome::Skipped(row);
+                }
             }
         }
-        // Unreadable: the job runs again and replaces it.
+        // Unreadable or stale: the job runs again and replaces it.
         roadsim::io::release_input(&fit_json);
     }
-    let result = fit_files(&job.vehicle, &job.data, &job.request).and_then(|out| {
+    let result = fit_files(&job.vehicle, &job.data, &job.request).and_then(|mut out| {
+        out.json.batch_job = Some(fingerprint);
         let set = roadsim::report::ident::fit_outputs(&out)?;
         set.commit(&job.out)?;
         Ok(out)

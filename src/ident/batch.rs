@@ -117,6 +117,33 @@ pub struct Job {
     pub request: FitRequest,
 }
 
+/// The fingerprint of a job's inputs and settings (16 hex digits): the job's vehicle, data
+/// and output paths, its fit request, and the size and modification time of each input
+/// file. `roadsim batch` stores it in the job's `fit.json` (`batch_job`) and refits a job
+/// whose fingerprint changed instead of reporting the earlier fit.
+pub fn job_fingerprint(job: &Job) -> String {
+    // FNV-1a, 64 bit: stable across runs and platforms (unlike std's hasher).
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for &b in bytes.iter().chain(&[0xff]) {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    };
+    let r = &job.request;
+    eat(format!(
+        "{:?}|{:?}|{:?}|{:?}",
+        r.free, r.settings, r.weighting, r.starts
+    )
+    .as_bytes());
+    eat(format!("{:?}|{:?}", r.seed, r.profile).as_bytes());
+    for p in std::iter::once(&job.vehicle).chain(&job.data) {
+        eat(p.to_string_lossy().as_bytes());
+        eat(format!("{:?}", crate::io::file_stamp(p)).as_bytes());
+    }
+    format!("{h:016x}")
+}
+
 /// A parsed manifest.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Manifest {

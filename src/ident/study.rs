@@ -137,6 +137,11 @@ pub struct FitJson {
     pub correlation: Correlation,
     /// Plain-language warnings.
     pub warnings: Vec<String>,
+    /// For a `roadsim batch` job: the fingerprint of its inputs and settings
+    /// ([`super::batch::job_fingerprint`]); a resumed batch refits a job whose fingerprint
+    /// changed. Absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub batch_job: Option<String>,
 }
 
 /// Everything a fit produces: the JSON, the fitted vehicle and the data for reports.
@@ -504,6 +509,7 @@ pub fn fit_vehicle(
             matrix: st.correlation.clone(),
         },
         warnings,
+        batch_job: None,
     };
     Ok(FitOutcome {
         json,

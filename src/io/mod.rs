@@ -276,6 +276,18 @@ fn check_not_input(target: &Path) -> Result<(), IoError> {
     }
 }
 
+/// The size (bytes) and modification time (ns since the Unix epoch) of a file, `None` when
+/// it cannot be read: a cheap stamp of whether a file changed.
+pub fn file_stamp(path: &Path) -> Option<(u64, u128)> {
+    let m = std::fs::metadata(path).ok()?;
+    let t = m
+        .modified()
+        .ok()?
+        .duration_since(std::time::UNIX_EPOCH)
+        .ok()?;
+    Some((m.len(), t.as_nanos()))
+}
+
 /// Reads a whole file, naming the path when it is missing, a directory or unreadable (for
 /// callers that decode a format of their own, e.g. the batch summaries of `ident::batch`).
 pub fn read_bytes(path: &Path) -> Result<Vec<u8>, IoError> {
