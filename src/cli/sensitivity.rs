@@ -40,7 +40,8 @@ pub struct Args {
     /// Points per one-at-a-time sweep.
     #[arg(long, default_value_t = 21, value_name = "N")]
     sweep_points: usize,
-    /// Sobol base sample size N (N (d + 2) model runs; a power of two).
+    /// Sobol base sample size N, 2 to 65535 (N (d + 2) model runs; a power of two keeps the
+    /// Sobol sequence balanced).
     #[arg(long, default_value_t = 256, value_name = "N")]
     sobol_samples: usize,
     /// Bootstrap resamples for the Sobol intervals (10 to 100000).
