@@ -1042,6 +1042,46 @@ fn batch_resume_refits_a_changed_job() {
     );
 }
 
+/// A column one or two edits from a response channel the file lacks is most likely a typo:
+/// still ignored (the contract), but `fit.json` says so (it was dropped without a word).
+#[test]
+fn fit_warns_of_a_misspelt_response_column() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(support::fixture_path("m151_rig_run.csv")).unwrap();
+    let (header, rest) = text.split_once('\n').unwrap();
+    let header = header.replace("seat_az", "seat_acc");
+    let data = support::write(dir.path(), "typo.csv", &format!("{header}\n{rest}"));
+    let out = dir.path().join("fit");
+    let o = fit(
+        &support::fixture_path("m151.toml"),
+        &[&data],
+        &out,
+        &["--free", "body.iyy"],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v = support::read_json(out.join("fit.json"));
+    let warnings: Vec<&str> = v["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w.as_str().unwrap())
+        .collect();
+    assert!(
+        warnings.iter().any(|w| w.ends_with(
+            "column `seat_acc` is not a response channel of this vehicle and was ignored; \
+             did you mean `seat_az`?"
+        )),
+        "{warnings:?}"
+    );
+    let channels: Vec<&str> = v["channels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert!(!channels.contains(&"seat_acc") && !channels.contains(&"seat_az"));
+}
+
 fn csv_rows(p: &Path) -> Vec<Vec<String>> {
     std::fs::read_to_string(p)
         .unwrap()

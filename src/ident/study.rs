@@ -564,9 +564,39 @@ pub fn fit_files(
     let responses: Vec<String> = Channel::all(&v).iter().map(|c| c.name(&v)).collect();
     let rec: Vec<&str> = responses.iter().map(String::as_str).collect();
     let mut experiments = Vec::with_capacity(data.len());
+    let mut notes = Vec::new();
     for path in data {
         let ts = crate::io::read_timeseries_with(path, &req, &rec)?;
+        notes.extend(near_misses(&ts, &required, &responses));
         experiments.push(experiment_from_series(&v, &ts)?);
     }
-    Ok(fit_vehicle(&v, experiments, request)?)
+    let mut out = fit_vehicle(&v, experiments, request)?;
+    out.json.warnings.extend(notes);
+    Ok(out)
+}
+
+/// Warnings for the columns of `ts` that are neither inputs nor response channels but are
+/// within two edits of a response channel the file lacks (e.g. `seat_acc` for `seat_az`):
+/// ignored, as the contract says of other columns, but most likely a typo.
+fn near_misses(ts: &crate::io::TimeSeries, inputs: &[String], responses: &[String]) -> Vec<String> {
+    let mut out = Vec::new();
+    for name in &ts.names {
+        if inputs.contains(name) || responses.contains(name) {
+            continue;
+        }
+        let close = responses
+            .iter()
+            .filter(|r| ts.column(r).is_none())
+            .map(|r| (strsim::levenshtein(name, r), r))
+            .filter(|(d, _)| *d <= 2)
+            .min_by_key(|(d, _)| *d);
+        if let Some((_, r)) = close {
+            out.push(format!(
+                "{}: column `{name}` is not a response channel of this vehicle and was ignored; \
+                 did you mean `{r}`?",
+                ts.path.display()
+            ));
+        }
+    }
+    out
 }
