@@ -843,6 +843,7 @@ fn a_terminated_run_leaves_nothing_behind() {
         "lag.json",
         r#"{"num": [1.0], "den": [1.0, 10.0]}"#,
     );
+    let mut interrupted = 0;
     for (signal, wait_ms) in [("-TERM", 400), ("-INT", 400), ("-TERM", 2500)] {
         let out = d.path().join("out");
         let child = std::process::Command::new(env!("CARGO_BIN_EXE_roadsim"))
@@ -861,8 +862,9 @@ fn a_terminated_run_leaves_nothing_behind() {
         let o = child.wait_with_output().unwrap();
         let err = String::from_utf8_lossy(&o.stderr).into_owned();
         if o.status.success() {
-            continue; // finished before the signal (a fast machine): nothing to check
+            continue; // finished before this signal (a fast machine)
         }
+        interrupted += 1;
         assert_eq!(o.status.code(), Some(1), "{signal}: {err}");
         assert_eq!(err.trim_end().lines().count(), 1, "{err}");
         assert!(err.starts_with("error: interrupted by a signal"), "{err}");
@@ -875,4 +877,9 @@ fn a_terminated_run_leaves_nothing_behind() {
             .collect();
         assert!(left.is_empty(), "{signal} after {wait_ms} ms: {left:?}");
     }
+    // The first signal comes 0.4 s into a run of some seconds: at least it interrupts.
+    assert!(
+        interrupted > 0,
+        "no run was interrupted: the case checks nothing"
+    );
 }

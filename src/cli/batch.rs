@@ -189,8 +189,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         .build()
         .map_err(|e| roadsim::Error::Invalid(format!("--jobs: {e}")))?;
     let next = AtomicUsize::new(0);
-    let slots: Vec<Mutex<Option<(SummaryRow, bool)>>> =
-        jobs.iter().map(|_| Mutex::new(None)).collect();
+    let slots: Vec<Mutex<Option<SummaryRow>>> = jobs.iter().map(|_| Mutex::new(None)).collect();
     std::thread::scope(|scope| {
         for _ in 0..threads.min(jobs.len()) {
             scope.spawn(|| loop {
@@ -199,12 +198,12 @@ pub fn run(args: Args) -> roadsim::Result<()> {
                 let outcome = pool.install(|| run_job(job, args.force));
                 bar.inc(1);
                 let done = match outcome {
-                    Outcome::Done(r) | Outcome::Skipped(r) => (r, false),
+                    Outcome::Done(r) | Outcome::Skipped(r) => r,
                     Outcome::Failed(r) => {
                         bar.suspend(|| {
                             eprintln!("job {} failed: {}", r.job, super::one_line(&r.error))
                         });
-                        (r, true)
+                        r
                     }
                 };
                 if let Ok(mut slot) = slots[i].lock() {
@@ -213,24 +212,17 @@ pub fn run(args: Args) -> roadsim::Result<()> {
             });
         }
     });
-    let mut rows = Vec::with_capacity(jobs.len());
-    let mut failed = Vec::new();
-    for (slot, job) in slots.into_iter().zip(&jobs) {
-        match slot.into_inner().ok().flatten() {
-            Some((row, bad)) => {
-                if bad {
-                    failed.push(row.job.clone());
-                }
-                rows.push(row);
-            }
-            None => {
-                // A worker panicked on this job (a defect): report it as failed.
-                let row = SummaryRow::failed(job.index, &job.name, "internal error");
-                failed.push(row.job.clone());
-                rows.push(row);
-            }
-        }
-    }
+    // Every slot is filled: a worker that panicked would have re-raised the panic when the
+    // scope ended.
+    let rows: Vec<SummaryRow> = slots
+        .into_iter()
+        .filter_map(|s| s.into_inner().ok().flatten())
+        .collect();
+    let failed: Vec<String> = rows
+        .iter()
+        .filter(|r| r.status == "failed")
+        .map(|r| r.job.clone())
+        .collect();
     bar.finish_and_clear();
     write_summary(&prefix, &rows)?;
     if failed.is_empty() {
@@ -299,13 +291,15 @@ pub fn merge(args: MergeArgs) -> roadsim::Result<()> {
             }
         }
     }
-    let missing = roadsim::ident::batch::missing_shards(&args.summaries);
-    if let (Some((count, missing)), false) = (&missing, args.allow_missing) {
-        let list: Vec<String> = missing.iter().map(usize::to_string).collect();
+    // (shard count, the missing shards as a list)
+    let missing = roadsim::ident::batch::missing_shards(&args.summaries).map(|(count, m)| {
+        let list: Vec<String> = m.iter().map(usize::to_string).collect();
+        (count, m.len(), list.join(", "))
+    });
+    if let (Some((count, _, list)), false) = (&missing, args.allow_missing) {
         return Err(roadsim::Error::Invalid(format!(
-            "missing shard {} of {count} (merge the complete set, or pass --allow-missing to \
-             merge the others)",
-            list.join(", ")
+            "missing shard {list} of {count} (merge the complete set, or pass --allow-missing \
+             to merge the others)"
         )));
     }
     let mut shards = Vec::with_capacity(args.summaries.len());
@@ -316,13 +310,10 @@ pub fn merge(args: MergeArgs) -> roadsim::Result<()> {
     }
     let rows = merge_rows(shards)?;
     write_summary(&roadsim::ident::batch::summary_prefix(&args.out), &rows)?;
-    if let Some((count, missing)) = missing {
-        let list: Vec<String> = missing.iter().map(usize::to_string).collect();
+    if let Some((count, n_missing, list)) = missing {
         super::warn(&format!(
-            "merged {} of {count} shards; missing shard {} (the summary lacks their \
-             jobs)",
-            count - missing.len(),
-            list.join(", ")
+            "merged {} of {count} shards; missing shard {list} (the summary lacks their jobs)",
+            count - n_missing
         ));
     }
     Ok(())

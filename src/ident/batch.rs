@@ -132,11 +132,10 @@ pub fn job_fingerprint(job: &Job) -> String {
     };
     let r = &job.request;
     eat(format!(
-        "{:?}|{:?}|{:?}|{:?}",
-        r.free, r.settings, r.weighting, r.starts
+        "{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
+        r.free, r.settings, r.weighting, r.starts, r.seed, r.profile
     )
     .as_bytes());
-    eat(format!("{:?}|{:?}", r.seed, r.profile).as_bytes());
     for p in std::iter::once(&job.vehicle).chain(&job.data) {
         eat(p.to_string_lossy().as_bytes());
         eat(format!("{:?}", crate::io::file_stamp(p)).as_bytes());

@@ -33,18 +33,14 @@ fn live() -> std::sync::MutexGuard<'static, Live> {
 /// renamed into place, then keeps the bookkeeping locked so that no further rename can
 /// happen: for a handler of SIGINT / SIGTERM that exits the process right after (the
 /// `roadsim` command installs one), so that an interrupted run leaves no half-written or
-/// partial output behind. Returns the number of files removed.
-pub fn remove_unfinished() -> usize {
+/// partial output behind.
+pub fn remove_unfinished() {
     let guard = live();
-    let mut removed = 0;
     for p in guard.temps.iter().chain(&guard.renamed) {
-        if fs::remove_file(p).is_ok() {
-            removed += 1;
-        }
+        let _ = fs::remove_file(p);
     }
     // Held until the process exits: a commit in progress cannot rename another file.
     std::mem::forget(guard);
-    removed
 }
 
 /// The temporary name of process `pid`: `.roadsim-<pid>-<n>.tmp` (short, so that any

@@ -322,13 +322,8 @@ pub fn rig_study_with(
             .collect(),
         correlation: last.correlation,
         rms_error: last.rms_error,
-        worst_corner_error: last.worst_error(),
-        worst_corner: names
-            .iter()
-            .zip(&last.corner_rms_error)
-            .find(|(_, e)| e.to_bits() == last.worst_error().to_bits())
-            .map(|(n, _)| n.clone())
-            .unwrap_or_default(),
+        worst_corner_error: last.worst().1,
+        worst_corner: names.get(last.worst().0).cloned().unwrap_or_default(),
         best_iteration: result.best,
         limits_hit: result.response.limits.clone(),
         tolerance: settings.tolerance,

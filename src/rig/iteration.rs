@@ -221,12 +221,22 @@ pub struct IterationRecord {
 }
 
 impl IterationRecord {
-    /// The largest relative r.m.s. error of any corner (what the tolerance applies to).
-    pub fn worst_error(&self) -> f64 {
+    /// The corner (index) with the largest relative r.m.s. error, and that error (what the
+    /// tolerance applies to; NaN counts as largest). `(0, 0.0)` without corners.
+    pub fn worst(&self) -> (usize, f64) {
         self.corner_rms_error
             .iter()
             .copied()
-            .fold(0.0, |a, b| if b.is_nan() || b > a { b } else { a })
+            .enumerate()
+            .fold(
+                (0, 0.0),
+                |a, (i, e)| if e.is_nan() || e > a.1 { (i, e) } else { a },
+            )
+    }
+
+    /// The largest relative r.m.s. error of any corner ([`IterationRecord::worst`]).
+    pub fn worst_error(&self) -> f64 {
+        self.worst().1
     }
 }
 

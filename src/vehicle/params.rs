@@ -191,6 +191,14 @@ impl fmt::Display for Unit {
 }
 
 impl ParamId {
+    /// Value constraint: 0 = any finite, 1 = non-negative, 2 = positive.
+    fn sign(self) -> u8 {
+        match self {
+            Self::Body(f) => u8::from(f.positive()) * 2,
+            Self::Corner { field, .. } => field.sign(),
+        }
+    }
+
     /// The parameter's physical kind.
     pub fn unit(self) -> Unit {
         match self {
@@ -352,10 +360,7 @@ impl Vehicle {
         if !value.is_finite() {
             return Err(bad(format!("must be finite, got {value}")));
         }
-        let sign = match id {
-            ParamId::Body(f) => u8::from(f.positive()) * 2,
-            ParamId::Corner { field, .. } => field.sign(),
-        };
+        let sign = id.sign();
         if sign == 2 && value <= 0.0 {
             return Err(bad(format!("must be positive, got {value}")));
         }
@@ -437,10 +442,7 @@ impl Vehicle {
     /// bound below 0 for a positive or non-negative field becomes 0, so that a fit that wants
     /// an invalid value ends at (and reports) that bound instead of creeping towards it.
     pub fn bounds(&self, id: ParamId) -> Bounds {
-        let sign = match id {
-            ParamId::Body(f) => u8::from(f.positive()) * 2,
-            ParamId::Corner { field, .. } => field.sign(),
-        };
+        let sign = id.sign();
         let floor = if sign == 0 { f64::NEG_INFINITY } else { 0.0 };
         let winner = bound_pattern(self, id);
         if let (Some(w), Some(fit)) = (winner, self.fit()) {
