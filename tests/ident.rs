@@ -668,8 +668,8 @@ fn cli_fit_recovers_nonlinear_corners_from_solve_ivp_data() {
 
     // Bounds that pin a parameter (the fit reports it at its bound, as the linear fit does;
     // its difference column used to be zero, "no effect on any measured channel"), and a
-    // clearance started at 0 with bounds that allow negative values (its lower difference
-    // point used to abort the fit: "must be non-negative").
+    // clearance started at 0 with declared bounds that reach below 0 (cut to 0 now; its
+    // lower difference point used to abort the fit: "must be non-negative").
     let start = text.replacen("bumpstop_clearance = 0.012", "bumpstop_clearance = 0.0", 1)
         + "\n[fit]\nfree = [\"corner.fl.spring\", \"corner.fl.bumpstop_clearance\", \
          \"corner.fr.damper\"]\n[fit.bounds]\n\"corner.fl.spring\" = [30000.0, 30000.0]\n\

@@ -477,9 +477,10 @@ impl VehicleFitProblem {
                 if hi <= lo {
                     (lo, hi) = (p[j] - h, p[j] + h);
                 }
-                // A side where the model is not valid (a clearance or cubic rate below 0 that
-                // the bounds allow) falls back to the point itself (`None`: the nominal
-                // response), a one-sided difference.
+                // A side where the model cannot be evaluated (e.g. a body no longer
+                // supported; bounds below the valid range are cut to it, `Vehicle::bounds`)
+                // falls back to the point itself (`None`: the nominal response), a one-sided
+                // difference.
                 let side = |v: f64| {
                     let mut q = p.to_vec();
                     q[j] = v;
