@@ -38,7 +38,7 @@
 //! [`pareto_front`] repeats the optimisation over a range of travel limits to give the
 //! comfort–travel trade-off curve, monotone by construction (`pareto`).
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 
 use rayon::prelude::*;
 use serde::Serialize;
@@ -358,6 +358,10 @@ struct Point {
     f: f64,
     g: Vec<f64>,
     resp: DesignResponse,
+    /// For a finite-difference point: the deflection samples (corner, sample) the pieces
+    /// read, with `resp.travel_samples` emptied (corners × samples per point would hold
+    /// 2n whole records at once); `None` keeps the whole record.
+    kept: Option<BTreeMap<(usize, usize), f64>>,
 }
 
 impl Point {
@@ -366,6 +370,16 @@ impl Point {
     }
     fn merit(&self, mu: f64) -> f64 {
         self.f + mu * self.g.iter().map(|v| v.max(0.0)).sum::<f64>()
+    }
+    /// The point with only the deflection samples `keep` (corner, sample) of its records.
+    fn keeping(mut self, keep: &BTreeSet<(usize, usize)>) -> Self {
+        let samples = std::mem::take(&mut self.resp.travel_samples);
+        self.kept = Some(
+            keep.iter()
+                .filter_map(|&(j, k)| samples.get(j).and_then(|s| s.get(k)).map(|&v| ((j, k), v)))
+                .collect(),
+        );
+        self
     }
 }
 
@@ -471,18 +485,18 @@ impl<M: DesignModel + ?Sized> Scaled<'_, M> {
             f,
             g,
             resp,
+            kept: None,
         })
     }
     /// The normalised value of a piece at a point.
     fn piece_value(&self, x: &Point, piece: Piece) -> Result<f64, SensitivityError> {
         match piece {
             Piece::Whole(j) => x.g.get(j).copied(),
-            Piece::Sample { j, k, negative } => x
-                .resp
-                .travel_samples
-                .get(j)
-                .and_then(|s| s.get(k))
-                .map(|&d| (if negative { -d } else { d }) / self.limits.travel - 1.0),
+            Piece::Sample { j, k, negative } => match &x.kept {
+                Some(kept) => kept.get(&(j, k)),
+                None => x.resp.travel_samples.get(j).and_then(|s| s.get(k)),
+            }
+            .map(|&d| (if negative { -d } else { d }) / self.limits.travel - 1.0),
         }
         .ok_or_else(|| {
             SensitivityError::Invalid(
@@ -491,9 +505,25 @@ impl<M: DesignModel + ?Sized> Scaled<'_, M> {
         })
     }
     /// Finite-difference responses around `x`, in parallel: central where the step fits in
-    /// the unit box, else second-order one-sided into the box.
-    fn derivatives(&self, x: &Point, h: f64) -> Result<Derivatives, SensitivityError> {
+    /// the unit box, else second-order one-sided into the box. The points keep the
+    /// deflection samples of [`Self::pieces`]`(x, extra)` only: every piece the caller
+    /// linearises or differentiates at `x` is among them when `extra` holds the pieces it
+    /// carries (the previous linearisation's).
+    fn derivatives(
+        &self,
+        x: &Point,
+        h: f64,
+        extra: &[Piece],
+    ) -> Result<Derivatives, SensitivityError> {
         let n = x.z.len();
+        let keep: BTreeSet<(usize, usize)> = self
+            .pieces(x, extra)
+            .into_iter()
+            .filter_map(|p| match p {
+                Piece::Sample { j, k, .. } => Some((j, k)),
+                Piece::Whole(_) => None,
+            })
+            .collect();
         let cols: Vec<FdColumn> = (0..n)
             .into_par_iter()
             .map(|i| {
@@ -501,7 +531,7 @@ impl<M: DesignModel + ?Sized> Scaled<'_, M> {
                 let at = |offset: f64| {
                     let mut z = x.z.clone();
                     z[i] = (zi + offset).clamp(0.0, 1.0);
-                    self.eval(&z)
+                    Ok::<Point, SensitivityError>(self.eval(&z)?.keeping(&keep))
                 };
                 if zi - h >= 0.0 && zi + h <= 1.0 {
                     Ok(FdColumn {
@@ -762,7 +792,7 @@ pub fn optimize<M: DesignModel + ?Sized>(
     prob.m = x.g.len();
     let noise = prob.noise(&x)?;
     let (h, floor) = noise_floor(noise, settings);
-    let d = prob.derivatives(&x, h)?;
+    let d = prob.derivatives(&x, h, &[])?;
     let mut st = State {
         best_feasible: None,
         x,
@@ -783,7 +813,7 @@ pub fn optimize<M: DesignModel + ?Sized>(
     if st.x.violation() > settings.feasibility {
         if let Some(best) = st.best_feasible.take() {
             // Stopped on an infeasible point after passing a feasible one: report that.
-            st.d = prob.derivatives(&best, st.h)?;
+            st.d = prob.derivatives(&best, st.h, &[])?;
             st.evaluations += 2 * n;
             lin = prob.linearise(&best, &st.d, prob.pieces(&best, &[]))?;
             st.x = best;
@@ -918,7 +948,7 @@ fn sqp_loop<M: DesignModel + ?Sized>(
                 }
             }
             if let Some(xp) = polished {
-                st.d = prob.derivatives(&xp, st.h)?;
+                st.d = prob.derivatives(&xp, st.h, &lin.pieces)?;
                 st.evaluations += 2 * n;
                 st.x = xp;
                 st.carry = carried(&lin.pieces, &lambda);
@@ -939,7 +969,7 @@ fn sqp_loop<M: DesignModel + ?Sized>(
         if full && step_norm >= 0.5 * st.radius {
             st.radius = (2.0 * st.radius).min(1.0);
         }
-        let dn = prob.derivatives(&xn, st.h)?;
+        let dn = prob.derivatives(&xn, st.h, &lin.pieces)?;
         st.evaluations += 2 * n;
         // Damped BFGS update of the Lagrangian Hessian, with the pieces (fixed samples) of
         // this QP differentiated at both points.
@@ -992,7 +1022,7 @@ fn final_polish<M: DesignModel + ?Sized>(
         };
         st.evaluations += 1;
         if xp.violation() <= settings.feasibility {
-            let d = prob.derivatives(&xp, st.h)?;
+            let d = prob.derivatives(&xp, st.h, &lin.pieces)?;
             st.evaluations += 2 * xp.z.len();
             let pieces = prob.pieces(&xp, &lin.pieces);
             let new = prob.linearise(&xp, &d, pieces)?;
@@ -1069,7 +1099,8 @@ impl<M: DesignModel + ?Sized> Scaled<'_, M> {
                         .zip(&dir)
                         .map(|(z, d)| (z + d * NOISE_SPACING * k).clamp(0.0, 1.0))
                         .collect();
-                self.eval(&z)
+                // Only f and g are read: the records are dropped at once.
+                Ok::<Point, SensitivityError>(self.eval(&z)?.keeping(&BTreeSet::new()))
             })
             .collect::<Result<_, _>>()?;
         let value = |p: &Point, c: usize| if c == 0 { p.f } else { p.g[c - 1] };
@@ -1605,5 +1636,82 @@ mod tests {
         assert!(r.noise < 1e-12, "{r:?}");
         assert!(r.fd_step < 1e-4, "{r:?}");
         assert_eq!(r.status, DesignStatus::Converged, "{r:?}");
+    }
+
+    /// A long sampled record: d_k = x·sin(0.01 k) + y·cos(0.013 k) over 20 000 samples.
+    struct Record(Vec<String>, Vec<String>);
+    impl DesignModel for Record {
+        fn names(&self) -> &[String] {
+            &self.0
+        }
+        fn corners(&self) -> &[String] {
+            &self.1
+        }
+        fn respond(&self, p: &[f64]) -> Result<DesignResponse, SensitivityError> {
+            let (x, y) = (p[0], p[1]);
+            let rec: Vec<f64> = (0..20_000)
+                .map(|k| x * (0.01 * k as f64).sin() + y * (0.013 * k as f64).cos())
+                .collect();
+            let peak = rec.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+            Ok(DesignResponse {
+                index: 1.0 + x * x + y * y,
+                travel_peak: vec![peak],
+                travel_rms: vec![0.5 * peak],
+                tire_load_ratio: vec![],
+                travel_samples: vec![rec],
+            })
+        }
+    }
+
+    /// The finite-difference points keep only the samples of the pieces (the lobes near the
+    /// peak and the carried pieces), not 2n whole records, and the piece gradients are the
+    /// analytic ones: ∂d_k/∂z = (range)·(sin 0.01k, cos 0.013k).
+    #[test]
+    fn derivative_points_keep_only_the_samples_of_the_pieces() {
+        let m = Record(vec!["x".into(), "y".into()], vec!["c".into()]);
+        let bounds = Bounds::new(&m.0, vec![0.0, 0.0], vec![2.0, 4.0]).unwrap();
+        let prob = Scaled {
+            model: &m,
+            bounds: &bounds,
+            limits: DesignLimits {
+                travel: 1.0,
+                measure: TravelMeasure::Peak,
+                tire_load_fraction: 1.0,
+            },
+            j0: 1.0,
+            m: usize::MAX,
+        };
+        let x = prob.eval(&[0.3, 0.2]).unwrap();
+        // A carried piece far from the peak must be kept too.
+        let far = Piece::Sample {
+            j: 0,
+            k: 7,
+            negative: false,
+        };
+        let d = prob.derivatives(&x, 1e-6, &[far]).unwrap();
+        let pieces = prob.pieces(&x, &[far]);
+        let samples = pieces
+            .iter()
+            .filter(|p| matches!(p, Piece::Sample { .. }))
+            .count();
+        assert!(samples > 3 && samples <= 3 * MAX_LOBES + 1, "{samples}");
+        for c in &d.cols {
+            for pt in [&c.a, &c.b] {
+                assert!(pt.resp.travel_samples.is_empty());
+                assert_eq!(pt.kept.as_ref().map(BTreeMap::len), Some(samples));
+            }
+        }
+        for &p in &pieces {
+            let Piece::Sample { k, negative, .. } = p else {
+                continue;
+            };
+            let g = prob.piece_gradient(&x, &d, p).unwrap();
+            let sign = if negative { -1.0 } else { 1.0 };
+            let kf = k as f64;
+            let exact = [2.0 * (0.01 * kf).sin(), 4.0 * (0.013 * kf).cos()];
+            for (gi, ei) in g.iter().zip(exact) {
+                assert!((gi - sign * ei).abs() < 1e-6, "{p:?}: {g:?} vs {exact:?}");
+            }
+        }
     }
 }
