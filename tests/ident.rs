@@ -3,7 +3,7 @@
 //! `roadsim batch` / `batch-merge`.
 
 mod support;
-use support::{assert_one_line_error, data_path, fit, roadsim};
+use support::{assert_one_line_error, data_path, fit, fixture_path, roadsim, stderr};
 
 use std::path::{Path, PathBuf};
 
@@ -789,6 +789,149 @@ fn cli_fit_profile_intervals_match_student_t_on_a_near_linear_fit() {
     assert!(!never.exists());
 }
 
+/// Rig-mode responses are unchanged when mass, inertias, springs and dampers are scaled
+/// together, so with all of them free only the other parameters' bounds fix the mass: its
+/// profile is flat along p(λ) = λ·p̂ for λ in [max lo/p̂, min hi/p̂] and rises steeply
+/// beyond. The profile ends just outside that range, both `crossed`. Before, the walk ran out
+/// of fits inside the flat part and reported a narrow interval, or a pinned fit's rank-
+/// deficient normal matrix failed the whole fit ("cannot be evaluated at the initial
+/// parameters"); ten pairwise correlation warnings are one group warning.
+#[test]
+fn cli_fit_profile_of_a_scaling_invariant_mass_ends_at_the_others_bounds() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("scale");
+    let o = fit(
+        &fixture_path("m151.toml"),
+        &[&fixture_path("m151_rig_run.csv")],
+        &out,
+        &[
+            "--free",
+            "body.mass,body.ixx,body.iyy,corner.*.spring,corner.*.damper",
+            "--profile",
+            "body.mass",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    // fixtures/m151.toml [fit.bounds]; body.mass and body.ixx are unbounded above.
+    let bounds = |name: &str| -> (f64, f64) {
+        if name.ends_with(".spring") {
+            (5000.0, 200000.0)
+        } else if name.ends_with(".damper") {
+            (100.0, 20000.0)
+        } else if name == "body.iyy" {
+            (200.0, 8000.0)
+        } else {
+            (0.0, f64::INFINITY)
+        }
+    };
+    let (mut lam_lo, mut lam_hi) = (0.0_f64, f64::INFINITY);
+    let mut mass = None;
+    for p in j["parameters"].as_array().unwrap() {
+        let name = p["name"].as_str().unwrap();
+        let v = p["value"].as_f64().unwrap();
+        let (lo, hi) = bounds(name);
+        lam_lo = lam_lo.max(lo / v);
+        lam_hi = lam_hi.min(hi / v);
+        if name == "body.mass" {
+            mass = Some((v, p.clone()));
+        }
+    }
+    let (m, p) = mass.unwrap();
+    assert_eq!(
+        p["profile_ends"],
+        serde_json::json!(["crossed", "crossed"]),
+        "{p}"
+    );
+    let pr = p["profile_ci95"].as_array().unwrap();
+    let (lo, hi) = (pr[0].as_f64().unwrap(), pr[1].as_f64().unwrap());
+    assert!(
+        lo <= lam_lo * m && lo >= 0.98 * lam_lo * m,
+        "{lo} vs flat edge {}",
+        lam_lo * m
+    );
+    assert!(
+        hi >= lam_hi * m && hi <= 1.02 * lam_hi * m,
+        "{hi} vs flat edge {}",
+        lam_hi * m
+    );
+    let warnings: Vec<&str> = j["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w.as_str().unwrap())
+        .collect();
+    let correlated: Vec<&&str> = warnings
+        .iter()
+        .filter(|w| w.contains("correlated"))
+        .collect();
+    assert_eq!(correlated.len(), 1, "{warnings:?}");
+    assert!(correlated[0].starts_with("11 parameters are strongly correlated"));
+    assert!(
+        !warnings.iter().any(|w| w.contains("lower cost")),
+        "{warnings:?}"
+    );
+    // The Wald intervals of the scaled group are millions wide (negative masses): named.
+    let beyond = warnings
+        .iter()
+        .find(|w| w.contains("reach beyond their bounds"))
+        .unwrap_or_else(|| panic!("{warnings:?}"));
+    assert!(beyond.contains("body.mass, body.ixx"), "{beyond}");
+}
+
+/// Unit mistakes that still converge get a warning each: `t` in milliseconds (2 "s"
+/// between samples, far below twice the body modes) and spindle displacements in mm (the
+/// fitted model explains almost nothing of the responses). Both used to end `converged` with
+/// only bound warnings. The correct record gets neither warning.
+#[test]
+fn cli_fit_warns_of_unit_mistakes_that_still_converge() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(fixture_path("m151_rig_run.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let scaled = |pick: &dyn Fn(&str) -> bool, factor: f64| -> String {
+        let mut out = header.join(",") + "\n";
+        for line in text.lines().skip(1) {
+            let cells: Vec<String> = line
+                .split(',')
+                .zip(&header)
+                .map(|(c, h)| {
+                    if pick(h) {
+                        format!("{}", c.parse::<f64>().unwrap() * factor)
+                    } else {
+                        c.to_string()
+                    }
+                })
+                .collect();
+            out += &(cells.join(",") + "\n");
+        }
+        out
+    };
+    let warnings = |name: &str, csv: &str| -> Vec<String> {
+        let data = support::write(dir.path(), name, csv);
+        let out = dir.path().join(format!("{name}.fit"));
+        let o = fit(&fixture_path("m151.toml"), &[&data], &out, &[]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        let j: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+        j["warnings"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|w| w.as_str().unwrap().to_string())
+            .collect()
+    };
+    let rate = |w: &[String]| w.iter().any(|w| w.contains("is t in seconds?"));
+    let poor = |w: &[String]| w.iter().any(|w| w.contains("explains little of"));
+    let ok = warnings("ok.csv", &text);
+    assert!(!rate(&ok) && !poor(&ok), "{ok:?}");
+    let ms = warnings("ms.csv", &scaled(&|h| h == "t", 1000.0));
+    assert!(rate(&ms), "{ms:?}");
+    let mm = warnings("mm.csv", &scaled(&|h| h.starts_with("u_"), 1000.0));
+    assert!(poor(&mm) && !rate(&mm), "{mm:?}");
+}
+
 #[test]
 fn cli_fit_free_override_and_two_experiments_share_one_cost() {
     let dir = tempfile::tempdir().unwrap();
@@ -1274,9 +1417,24 @@ fn batch_runs_jobs_reports_failures_skips_finished_and_merges_shards() {
     let o = merge(&[&json], &dir.path().join("never"));
     assert_one_line_error(&o, "unsupported summary file type");
     assert!(!dir.path().join("never.csv").exists());
-    // a bad shard spec
-    let o = roadsim(&["batch", man.to_str().unwrap(), "--shard", "2/2"]);
-    assert_one_line_error(&o, "--shard");
+    // a bad shard spec is a usage error (exit 2, as every option value clap checks), naming
+    // the option and the value; it exited 1 (except `-1/2`, which clap already caught)
+    for bad in ["2/2", "a/b", "0/0", "-1/2", "3"] {
+        let o = roadsim(&["batch", man.to_str().unwrap(), "--shard", bad]);
+        assert_eq!(o.status.code(), Some(2), "{bad}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("--shard") && err.contains(bad), "{err}");
+    }
+    // likewise an iteration limit of 0 (it named the solver's internal setting)
+    let o = fit(
+        &fixture_path("m151.toml"),
+        &[&fixture_path("m151_rig_run.csv")],
+        &dir.path().join("never"),
+        &["--max-iterations", "0"],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--max-iterations"));
+    assert!(!dir.path().join("never").exists());
 }
 
 /// The fixture rig run (fixtures/m151_rig_run.csv: the rig model with servo-hydraulic

@@ -204,6 +204,11 @@ impl Accumulator {
         self.fill = 0;
     }
 
+    /// True while every value pushed since the last reset was finite.
+    pub fn all_finite(&self) -> bool {
+        self.finite && self.sum_sq.is_finite()
+    }
+
     /// Finishes the reduction. Fails with [`IdentError::ModelFailure`] when a value was not
     /// finite, or (Gram mode) when the normal matrix is not numerically positive definite.
     pub fn finish(&mut self) -> Result<Linearization, IdentError> {

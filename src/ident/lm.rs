@@ -207,7 +207,23 @@ impl TrustRegionLm {
             Ok(r) => r?,
             Err(e) => return Err(IdentError::Solver(e.to_string())),
         }
-        acc.finish()
+        match acc.finish() {
+            Err(IdentError::ModelFailure(_))
+                if self.settings.reduction == Reduction::Gram && acc.all_finite() =>
+            {
+                // A rank-deficient Jacobian (parameters the data cannot tell apart): its
+                // normal matrix has no Cholesky factor, Householder QR still reduces it.
+                self.jacobian_evaluations += 1;
+                let mut qr = Accumulator::new(&self.scale, Reduction::Qr);
+                let res = problem.problem("jacobian_count", |op| Ok(op.0.linearize(p, &mut qr)));
+                match res {
+                    Ok(r) => r?,
+                    Err(e) => return Err(IdentError::Solver(e.to_string())),
+                }
+                qr.finish()
+            }
+            r => r,
+        }
     }
 
     /// Projected scaled gradient norm at the current point.
@@ -288,9 +304,7 @@ impl<P: LeastSquaresProblem> Solver<Borrowed<'_, P>, LmState> for TrustRegionLm 
         let lin = match self.linearize(problem, &p0) {
             Ok(l) => l,
             Err(IdentError::ModelFailure(msg)) => {
-                return Err(to_argmin(IdentError::Invalid(format!(
-                    "the model cannot be evaluated at the initial parameters: {msg}"
-                ))))
+                return Err(to_argmin(IdentError::StartFailure(msg)))
             }
             Err(e) => return Err(to_argmin(e)),
         };

@@ -37,4 +37,7 @@ pub enum IdentError {
     /// A numerical solver failed.
     #[error("solver failure: {0}")]
     Solver(String),
+    /// The model cannot be evaluated (or linearised) at the solver's starting point.
+    #[error("the model cannot be evaluated at the initial parameters: {0}")]
+    StartFailure(String),
 }

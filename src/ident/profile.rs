@@ -11,11 +11,16 @@
 //! without the quadratic approximation behind the standard error.
 //!
 //! Each end is found from the Student-t end by secant steps on `|τ| − t` (exact in one step
-//! for a linear model), bracketing, then Illinois regula falsi; every pinned fit starts from
-//! the nearest solution already found. An end that would pass a parameter bound, or where the
-//! model cannot be evaluated, is reported as such ([`EndKind`]) rather than invented.
+//! for a linear model), bracketing, then Illinois regula falsi. Every pinned fit starts from
+//! the nearest solution already found, moved along the profile trace (the other parameters
+//! as functions of the pinned one: first the fit's covariance slope `Σᵢⱼ / Σⱼⱼ`, then the
+//! secant of the last two solutions) when that start has the lower cost: along a valley
+//! of the cost, such as a scaling of masses, inertias, springs and dampers together, the
+//! trace is a straight line the pinned fit then need not walk. An end that would pass a
+//! parameter bound, where the model cannot be evaluated, or that the fit budget does not
+//! reach, is reported as such ([`EndKind`]) rather than invented.
 
-use super::lm::{minimize, LmSettings};
+use super::lm::{minimize, LmSettings, LmStatus};
 use super::problem::{JacobianSink, LeastSquaresProblem};
 use super::IdentError;
 
@@ -188,9 +193,24 @@ pub enum EndKind {
     Crossed,
     /// `|τ|` stays below `t` up to the parameter's bound: the interval is cut at the bound.
     AtBound,
-    /// No crossing was found within the fit budget, or the model could not be evaluated
-    /// beyond the end: the value is the farthest point reached, a lower limit of the end.
+    /// The model could not be evaluated beyond the end: the value is the farthest point
+    /// reached, a lower limit of the end.
     NotReached,
+    /// No crossing was found within [`ProfileSettings::max_fits`] pinned fits: the value is
+    /// the farthest point reached with `|τ| < t`, a lower limit of the end.
+    OutOfFits,
+}
+
+impl EndKind {
+    /// The spelling in `fit.json` (`crossed`, `at_bound`, `not_reached`, `out_of_fits`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Crossed => "crossed",
+            Self::AtBound => "at_bound",
+            Self::NotReached => "not_reached",
+            Self::OutOfFits => "out_of_fits",
+        }
+    }
 }
 
 /// One end of a profile interval.
@@ -216,6 +236,9 @@ pub struct ProfileInterval {
     /// The smallest cost met by a pinned fit, when below the fit's own: the fit was not at
     /// the minimum (its intervals are then suspect).
     pub lower_cost: Option<f64>,
+    /// Pinned fits that stopped before converging (iteration limit or stall): their cost is
+    /// only an upper bound of the profile's, so an end may come too early.
+    pub unconverged: usize,
 }
 
 /// The point reached on one side: value, |τ| and the refitted free parameters.
@@ -230,7 +253,9 @@ struct Point {
 /// (cost `cost_hat = ½ S(θ̂)`) with `dof = m − k` degrees of freedom and critical value
 /// `t_crit` (e.g. `t₀.₉₇₅(dof)`); `se` is the parameter's standard error, which sets the
 /// first trial ends `θ̂ ± t · se` (any positive guess works; the scale is used when it is
-/// not finite).
+/// not finite). `slope`, when given, holds `dθᵢ/dθ_index` of every parameter along the
+/// profile trace at the fit (`Σᵢ,index / Σindex,index` of the covariance; entry `index` is
+/// ignored): the first pinned fits start there.
 #[allow(clippy::too_many_arguments)]
 pub fn profile_interval<P: LeastSquaresProblem>(
     problem: &P,
@@ -240,6 +265,7 @@ pub fn profile_interval<P: LeastSquaresProblem>(
     dof: usize,
     t_crit: f64,
     se: f64,
+    slope: Option<&[f64]>,
     settings: &ProfileSettings,
 ) -> Result<ProfileInterval, IdentError> {
     settings.validate()?;
@@ -260,9 +286,23 @@ pub fn profile_interval<P: LeastSquaresProblem>(
             "profile interval: critical value must be positive, got {t_crit}"
         )));
     }
+    let slope = match slope {
+        Some(s) if s.len() == n && s.iter().all(|v| v.is_finite()) => without(s, index),
+        Some(s) => {
+            return Err(IdentError::Invalid(format!(
+                "profile of parameter {index}: the trace slope needs {n} finite values, got {}",
+                s.len()
+            )))
+        }
+        None => vec![0.0; n - 1],
+    };
     let s2 = 2.0 * cost_hat / dof as f64;
+    // The first trial ends: θ̂ ± t·se, but within half the parameter's magnitude (or its
+    // scale) of θ̂ — an error bar of many times the value means the data hardly fix it, and
+    // a first trial that far out leaves a bracket of many orders of magnitude to close.
+    let magnitude = p_hat[index].abs().max(problem.scale()[index].abs());
     let first = if se.is_finite() && se > 0.0 {
-        t_crit * se
+        (t_crit * se).min(0.5 * magnitude)
     } else {
         0.1 * problem.scale()[index].abs().max(f64::MIN_POSITIVE)
     };
@@ -278,6 +318,7 @@ pub fn profile_interval<P: LeastSquaresProblem>(
         trace: Vec::new(),
         evaluations: 0,
         lower_cost: None,
+        unconverged: 0,
     };
     for side in [-1.0, 1.0] {
         let end = profile_end(
@@ -288,6 +329,7 @@ pub fn profile_interval<P: LeastSquaresProblem>(
             s2,
             t_crit,
             side * first,
+            &slope,
             settings,
             &mut out,
         )?;
@@ -310,6 +352,7 @@ fn profile_end<P: LeastSquaresProblem>(
     s2: f64,
     t: f64,
     step: f64,
+    slope: &[f64],
     settings: &ProfileSettings,
     out: &mut ProfileInterval,
 ) -> Result<ProfileEnd, IdentError> {
@@ -326,25 +369,38 @@ fn profile_end<P: LeastSquaresProblem>(
         q: q_hat,
     };
     let mut outer: Option<Point> = None;
+    // The trace slope dq/dv, and the last solution found (for the secant that replaces it).
+    let mut slope = slope.to_vec();
+    let mut last = inner.clone();
+    let mut resid = vec![0.0; problem.n_residuals()];
     let mut v = theta + step;
     let mut fits = 0;
-    // Illinois: halve the retained end's weight when the same end is kept twice.
+    // The model could not be evaluated at some trial point on this side.
+    let mut failed = false;
+    // Illinois: the bracket ends' values of |τ| − t, the retained end's halved each time
+    // the same end is kept again.
+    let (mut g_inner, mut g_outer) = (-t, 0.0_f64);
     let mut kept_inner = 0usize;
     let mut kept_outer = 0usize;
+    // Bracket widths after the last two bracketed fits (0: none yet).
+    let mut widths = [0.0_f64; 2];
     let past = |v: f64| if step > 0.0 { v > bound } else { v < bound };
     while fits < settings.max_fits {
         if past(v) {
             v = bound;
         }
         fits += 1;
-        let start = match &outer {
-            Some(o) if (v - o.v).abs() < (v - inner.v).abs() => o.q.clone(),
-            _ => inner.q.clone(),
+        let near = match &outer {
+            Some(o) if (v - o.v).abs() < (v - inner.v).abs() => o,
+            _ => &inner,
         };
         let pinned = Pinned::new(problem, index, v)?;
+        let start = trace_start(&pinned, near, v, &slope, &mut resid);
+        out.evaluations += 2;
         let fit = match minimize(&pinned, &start, &settings.solver) {
             Ok(f) => f,
-            Err(IdentError::ModelFailure(_)) => {
+            Err(IdentError::ModelFailure(_) | IdentError::StartFailure(_)) => {
+                failed = true;
                 // the model cannot be evaluated here: treat as beyond reach, come back
                 match &outer {
                     Some(o) => v = 0.5 * (inner.v + o.v),
@@ -358,7 +414,11 @@ fn profile_end<P: LeastSquaresProblem>(
             Err(e) => return Err(e),
         };
         out.evaluations += fit.evaluations;
-        if fit.cost < cost_hat {
+        if fit.status != LmStatus::Converged {
+            out.unconverged += 1;
+        }
+        // A lower cost that would read as |τ| ≥ 0.01 (not the solvers' rounding).
+        if fit.cost < cost_hat - 0.5e-4 * s2 {
             out.lower_cost = Some(out.lower_cost.map_or(fit.cost, |c: f64| c.min(fit.cost)));
         }
         let tau = (2.0 * (fit.cost - cost_hat)).max(0.0).sqrt() / s2.sqrt();
@@ -368,6 +428,12 @@ fn profile_end<P: LeastSquaresProblem>(
             tau,
             q: fit.params,
         };
+        if here.v != last.v {
+            for ((s, a), b) in slope.iter_mut().zip(&here.q).zip(&last.q) {
+                *s = (a - b) / (here.v - last.v);
+            }
+        }
+        last = here.clone();
         if (tau - t).abs() <= settings.tolerance * t {
             return Ok(ProfileEnd {
                 value: v,
@@ -381,13 +447,21 @@ fn profile_end<P: LeastSquaresProblem>(
                     kind: EndKind::AtBound,
                 });
             }
+            g_inner = here.tau - t;
             inner = here;
             kept_outer += 1;
             kept_inner = 0;
+            if kept_outer >= 2 {
+                g_outer *= 0.5;
+            }
         } else {
+            g_outer = here.tau - t;
             outer = Some(here);
             kept_inner += 1;
             kept_outer = 0;
+            if kept_inner >= 2 {
+                g_inner *= 0.5;
+            }
         }
         v = match &outer {
             None => {
@@ -401,15 +475,19 @@ fn profile_end<P: LeastSquaresProblem>(
                 theta + (inner.v - theta) * grow
             }
             Some(o) => {
-                let (mut ga, mut gb) = (inner.tau - t, o.tau - t);
-                if kept_inner >= 2 {
-                    ga *= 0.5;
-                }
-                if kept_outer >= 2 {
-                    gb *= 0.5;
-                }
-                let x = inner.v - ga * (o.v - inner.v) / (gb - ga);
-                if (o.v - inner.v).abs() <= 1e-13 * theta.abs().max(step.abs()) {
+                let (ga, gb) = (g_inner, g_outer);
+                let width = (o.v - inner.v).abs();
+                let flat = inner.tau < 0.01 * t && kept_outer >= 1;
+                let x = if flat || (widths[0] > 0.0 && width > 0.5 * widths[0]) {
+                    // Regula falsi creeps where the profile is flat and then rises steeply
+                    // (a parameter the data fix only through the other parameters' bounds):
+                    // bisect there, and whenever two fits have not halved the bracket.
+                    0.5 * (inner.v + o.v)
+                } else {
+                    inner.v - ga * (o.v - inner.v) / (gb - ga)
+                };
+                widths = [widths[1], width];
+                if width <= 1e-13 * theta.abs().max(step.abs()) {
                     return Ok(ProfileEnd {
                         value: x,
                         kind: EndKind::Crossed,
@@ -420,9 +498,51 @@ fn profile_end<P: LeastSquaresProblem>(
         };
     }
     Ok(ProfileEnd {
-        value: outer.map_or(inner.v, |o| 0.5 * (o.v + inner.v)),
-        kind: EndKind::NotReached,
+        value: inner.v,
+        kind: if fits >= settings.max_fits && !failed {
+            EndKind::OutOfFits
+        } else {
+            EndKind::NotReached
+        },
     })
+}
+
+/// The start of the pinned fit at `v`: the known solution `near` moved along the trace
+/// slope to `v` (within the bounds) when that has the lower cost, else `near` itself.
+fn trace_start<P: LeastSquaresProblem>(
+    pinned: &Pinned<'_, P>,
+    near: &Point,
+    v: f64,
+    slope: &[f64],
+    resid: &mut [f64],
+) -> Vec<f64> {
+    let dv = v - near.v;
+    let moved: Vec<f64> = near
+        .q
+        .iter()
+        .zip(slope)
+        .zip(pinned.lower().iter().zip(pinned.upper()))
+        .map(|((q, s), (lo, hi))| (q + s * dv).clamp(*lo, *hi))
+        .collect();
+    if moved == near.q {
+        return moved;
+    }
+    let mut cost = |q: &[f64]| match pinned.residuals(q, resid) {
+        Ok(()) => {
+            let c: f64 = resid.iter().map(|r| r * r).sum();
+            if c.is_finite() {
+                c
+            } else {
+                f64::INFINITY
+            }
+        }
+        Err(_) => f64::INFINITY,
+    };
+    if cost(&moved) < cost(&near.q) {
+        moved
+    } else {
+        near.q.clone()
+    }
 }
 
 #[cfg(test)]
@@ -432,6 +552,25 @@ mod tests {
     use crate::ident::linearization::{Accumulator, Reduction};
     use crate::ident::lm::tests::ExpDecay;
     use crate::ident::stats::fit_statistics;
+
+    /// `n_residuals`, `lower`, `upper` and `scale` of a test problem with fields `x`, `lo`,
+    /// `hi` and `scale`.
+    macro_rules! data_accessors {
+        () => {
+            fn n_residuals(&self) -> usize {
+                self.x.len()
+            }
+            fn lower(&self) -> &[f64] {
+                &self.lo
+            }
+            fn upper(&self) -> &[f64] {
+                &self.hi
+            }
+            fn scale(&self) -> &[f64] {
+                &self.scale
+            }
+        };
+    }
 
     /// y = a + b x + c x² with a fixed pseudo-random perturbation: linear in the
     /// parameters.
@@ -447,18 +586,7 @@ mod tests {
         fn n_params(&self) -> usize {
             3
         }
-        fn n_residuals(&self) -> usize {
-            self.x.len()
-        }
-        fn lower(&self) -> &[f64] {
-            &self.lo
-        }
-        fn upper(&self) -> &[f64] {
-            &self.hi
-        }
-        fn scale(&self) -> &[f64] {
-            &self.scale
-        }
+        data_accessors!();
         fn residuals(&self, p: &[f64], r: &mut [f64]) -> Result<(), IdentError> {
             for i in 0..self.x.len() {
                 let x = self.x[i];
@@ -499,6 +627,29 @@ mod tests {
         (out.params, out.cost, st)
     }
 
+    /// The profile interval of parameter `j` at the fit `(p, cost, st)`, default settings.
+    fn profile_of<P: LeastSquaresProblem>(
+        prob: &P,
+        p: &[f64],
+        cost: f64,
+        j: usize,
+        st: &crate::ident::stats::FitStatistics,
+    ) -> ProfileInterval {
+        let se = st.params[j].std_error.unwrap();
+        profile_interval(
+            prob,
+            p,
+            cost,
+            j,
+            st.dof,
+            st.t95,
+            se,
+            None,
+            &ProfileSettings::default(),
+        )
+        .unwrap()
+    }
+
     /// For a model linear in its parameters the profile interval is the Student-t interval
     /// (whose standard errors `stats` checks against the textbook formulas), found with one
     /// pinned fit per end.
@@ -530,6 +681,7 @@ mod tests {
                 st.dof,
                 st.t95,
                 se,
+                None,
                 &ProfileSettings::default(),
             )
             .unwrap();
@@ -593,6 +745,7 @@ mod tests {
                 st.dof,
                 st.t95,
                 se,
+                None,
                 &ProfileSettings::default(),
             )
             .unwrap();
@@ -638,18 +791,7 @@ mod tests {
         let ci = st.params[0].ci95.unwrap();
         let cut = p[0] + 0.5 * (ci[1] - p[0]);
         prob.hi[0] = cut;
-        let se = st.params[0].std_error.unwrap();
-        let prof = profile_interval(
-            &prob,
-            &p,
-            cost,
-            0,
-            st.dof,
-            st.t95,
-            se,
-            &ProfileSettings::default(),
-        )
-        .unwrap();
+        let prof = profile_of(&prob, &p, cost, 0, &st);
         assert_eq!(
             prof.upper,
             ProfileEnd {
@@ -662,5 +804,106 @@ mod tests {
         let pin = Pinned::new(&prob, 1, 7.0).unwrap();
         assert_eq!(pin.full(&[1.0, 2.0]), vec![1.0, 7.0, 2.0]);
         assert_eq!(pin.reduce(&[1.0, 7.0, 2.0]), vec![1.0, 2.0]);
+    }
+
+    /// y = a·b·x: only the product is identifiable, and the bounds of b fix a.
+    struct Product {
+        x: Vec<f64>,
+        y: Vec<f64>,
+        lo: Vec<f64>,
+        hi: Vec<f64>,
+        scale: Vec<f64>,
+        /// The model cannot be evaluated for a above this.
+        fail_above: f64,
+    }
+
+    impl LeastSquaresProblem for Product {
+        fn n_params(&self) -> usize {
+            2
+        }
+        data_accessors!();
+        fn residuals(&self, p: &[f64], r: &mut [f64]) -> Result<(), IdentError> {
+            if p[0] > self.fail_above {
+                return Err(IdentError::ModelFailure("a is too large".into()));
+            }
+            for i in 0..self.x.len() {
+                r[i] = p[0] * p[1] * self.x[i] - self.y[i];
+            }
+            Ok(())
+        }
+        fn linearize(&self, p: &[f64], sink: &mut dyn JacobianSink) -> Result<(), IdentError> {
+            if p[0] > self.fail_above {
+                return Err(IdentError::ModelFailure("a is too large".into()));
+            }
+            for i in 0..self.x.len() {
+                let x = self.x[i];
+                sink.push(&[p[0] * p[1] * x - self.y[i]], &[p[1] * x, p[0] * x]);
+            }
+            Ok(())
+        }
+    }
+
+    fn product(fail_above: f64) -> Product {
+        let x: Vec<f64> = (1..=30).map(|i| 0.1 * i as f64).collect();
+        let y = x
+            .iter()
+            .enumerate()
+            .map(|(i, x)| 3.0 * x + 0.05 * (((i * 37) % 11) as f64 - 5.0) / 5.0)
+            .collect();
+        Product {
+            x,
+            y,
+            lo: vec![0.01, 0.5],
+            hi: vec![100.0, 2.0],
+            scale: vec![1.0, 1.0],
+            fail_above,
+        }
+    }
+
+    /// A flat profile: with b ∈ [0.5, 2] and only a·b = c identified, the profile of a is
+    /// flat from c/2 to c/0.5 and then linear (b at its bound), so the ends are exactly
+    /// a = (c ∓ t s / √Σx²) / b_bound with c = Σxy / Σx² and s² = S_min / dof. Before the
+    /// trace start and the bisection safeguard the walk ran out of fits inside the flat part;
+    /// the rank-deficient normal matrix is reduced by QR (its Cholesky factor fails).
+    #[test]
+    fn flat_profile_ends_where_the_bounds_of_the_others_bind() {
+        let prob = product(f64::INFINITY);
+        let (p, cost, st) = fit_and_stats(&prob, &[1.0, 1.0]);
+        let sxx: f64 = prob.x.iter().map(|x| x * x).sum();
+        let sxy: f64 = prob.x.iter().zip(&prob.y).map(|(x, y)| x * y).sum();
+        let c = sxy / sxx;
+        assert!((p[0] * p[1] - c).abs() < 1e-9 * c, "{p:?} vs c = {c}");
+        let s_min: f64 = prob
+            .x
+            .iter()
+            .zip(&prob.y)
+            .map(|(x, y)| (y - c * x).powi(2))
+            .sum();
+        let s = (s_min / st.dof as f64).sqrt();
+        let d = st.t95 * s / sxx.sqrt();
+        let (lo, hi) = ((c - d) / 2.0, (c + d) / 0.5);
+        let prof = profile_of(&prob, &p, cost, 0, &st);
+        assert_eq!(prof.lower.kind, EndKind::Crossed, "{prof:?}");
+        assert_eq!(prof.upper.kind, EndKind::Crossed, "{prof:?}");
+        assert!((prof.lower.value - lo).abs() < 1e-4 * d, "{prof:?} vs {lo}");
+        assert!((prof.upper.value - hi).abs() < 1e-4 * d, "{prof:?} vs {hi}");
+        assert!(prof.lower_cost.is_none(), "{prof:?}");
+    }
+
+    /// Where the pinned fit cannot even start (the model fails there), the end is reported
+    /// as not reached — a lower limit short of the failure — instead of failing the profile.
+    #[test]
+    fn failing_model_beyond_an_end_is_not_reached() {
+        let edge = 2.5;
+        let prob = product(edge);
+        let (p, cost, st) = fit_and_stats(&prob, &[1.0, 2.0]);
+        assert!(p[0] < edge);
+        let prof = profile_of(&prob, &p, cost, 0, &st);
+        assert_eq!(prof.upper.kind, EndKind::NotReached, "{prof:?}");
+        assert!(
+            prof.upper.value <= edge && prof.upper.value > p[0],
+            "{prof:?}"
+        );
+        assert_eq!(prof.lower.kind, EndKind::Crossed, "{prof:?}");
     }
 }

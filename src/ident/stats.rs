@@ -42,6 +42,9 @@ pub struct FitStatistics {
     pub corr_index: Vec<usize>,
     /// Correlation matrix of those parameters.
     pub correlation: Vec<Vec<f64>>,
+    /// Covariance matrix of those parameters, physical units (`s²` times the inverse of the
+    /// scaled normal matrix, with the null directions dropped).
+    pub covariance: Vec<Vec<f64>>,
     /// Singular values of the scaled Jacobian of those parameters, descending.
     pub singular_values: Vec<f64>,
     /// Residual variance `s²` (of the weighted residuals).
@@ -107,6 +110,7 @@ pub fn fit_statistics(
         params,
         corr_index: free.clone(),
         correlation: Vec::new(),
+        covariance: Vec::new(),
         singular_values: Vec::new(),
         sigma2: f64::NAN,
         dof,
@@ -192,39 +196,117 @@ pub fn fit_statistics(
             };
         }
     }
-    for a in 0..k {
-        for b in (a + 1)..k {
-            if corr[a][b].abs() > CORRELATION_WARNING {
-                out.warnings.push(format!(
-                    "{} and {} are strongly correlated (r = {:.3}): the data mostly determine a \
-                     combination of them, so their individual values are uncertain",
-                    name(free[a]),
-                    name(free[b]),
-                    corr[a][b]
-                ));
-            }
-        }
-    }
+    correlation_warnings(&corr, &free, names, &mut out.warnings);
+    out.covariance = (0..k)
+        .map(|a| {
+            (0..k)
+                .map(|b| sigma2 * scale[free[a]] * scale[free[b]] * cov[(a, b)])
+                .collect()
+        })
+        .collect();
     out.correlation = corr;
     out.singular_values = sv;
     out
 }
 
-/// "a, b and c": the parameters with the largest components of column `c` of `v`.
+/// Most parameters a warning lists by name.
+const LISTED: usize = 8;
+
+/// `names` joined with ", ", at most [`LISTED`] of them, then "and N more".
+fn listing(names: &[String]) -> String {
+    if names.len() <= LISTED {
+        names.join(", ")
+    } else {
+        format!(
+            "{} and {} more",
+            names[..LISTED].join(", "),
+            names.len() - LISTED
+        )
+    }
+}
+
+/// "a, b and c": the parameters whose components of column `c` of `v` are at least half the
+/// largest (and above 0.2), largest first.
 fn dominant(v: faer::MatRef<'_, f64>, c: usize, free: &[usize], names: &[String]) -> String {
     let k = free.len();
     let mut comp: Vec<(f64, usize)> = (0..k).map(|a| (v[(a, c)].abs(), free[a])).collect();
     comp.sort_by(|x, y| y.0.total_cmp(&x.0));
+    let largest = comp.first().map_or(0.0, |c| c.0);
     let top: Vec<String> = comp
         .iter()
-        .take(3)
-        .filter(|(w, _)| *w > 0.2)
+        .filter(|(w, _)| *w > 0.2 && *w >= 0.5 * largest)
         .map(|(_, j)| names.get(*j).cloned().unwrap_or_default())
         .collect();
     if top.is_empty() {
         "a mixture of many parameters".into()
     } else {
-        top.join(", ")
+        listing(&top)
+    }
+}
+
+/// Warns of the strongly correlated pairs (|r| > [`CORRELATION_WARNING`]): one warning per
+/// pair, or — when a group of more than two parameters is linked by such pairs — one warning
+/// for the whole group (ten pairs of five parameters are one finding, not ten).
+fn correlation_warnings(
+    corr: &[Vec<f64>],
+    free: &[usize],
+    names: &[String],
+    warnings: &mut Vec<String>,
+) {
+    let k = free.len();
+    let name = |a: usize| names.get(free[a]).cloned().unwrap_or_default();
+    let strong = |a: usize, b: usize| corr[a][b].abs() > CORRELATION_WARNING;
+    // Groups: connected components of the strong-pair graph, in order of first member.
+    let mut group = vec![usize::MAX; k];
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    for a in 0..k {
+        if group[a] != usize::MAX || !(0..k).any(|b| b != a && strong(a, b)) {
+            continue;
+        }
+        let g = groups.len();
+        let mut members = vec![a];
+        group[a] = g;
+        let mut i = 0;
+        while i < members.len() {
+            let x = members[i];
+            for (b, gb) in group.iter_mut().enumerate() {
+                if *gb == usize::MAX && b != x && strong(x, b) {
+                    *gb = g;
+                    members.push(b);
+                }
+            }
+            i += 1;
+        }
+        members.sort_unstable();
+        groups.push(members);
+    }
+    for members in groups {
+        if let [a, b] = members[..] {
+            warnings.push(format!(
+                "{} and {} are strongly correlated (r = {:.3}): the data mostly determine a \
+                 combination of them, so their individual values are uncertain",
+                name(a),
+                name(b),
+                corr[a][b]
+            ));
+            continue;
+        }
+        let pairs = members
+            .iter()
+            .enumerate()
+            .flat_map(|(i, &a)| members[i + 1..].iter().map(move |&b| (a, b)))
+            .filter(|&(a, b)| strong(a, b));
+        let (count, largest) = pairs.fold((0usize, 0.0_f64), |(n, m), (a, b)| {
+            (n + 1, m.max(corr[a][b].abs()))
+        });
+        let listed: Vec<String> = members.iter().map(|&a| name(a)).collect();
+        warnings.push(format!(
+            "{} parameters are strongly correlated with one another ({count} pairs with \
+             |r| > {CORRELATION_WARNING}, up to {largest:.3}): {}; the data mostly determine \
+             combinations of them, so their individual values are uncertain",
+            members.len(),
+            listing(&listed)
+        ));
     }
 }
 
@@ -317,5 +399,87 @@ mod tests {
             .iter()
             .any(|w| w.contains("k1 and k2 are strongly correlated")));
         assert_eq!(st.corr_index, vec![0, 1]);
+    }
+
+    /// Three nearly dependent columns (the third is nearly the sum of the others) and a
+    /// fourth independent one: one warning names the group of three (three strong pairs),
+    /// not three pair warnings; the covariance is
+    /// s²·(JᵀJ)⁻¹ in physical units, checked against the normal equations solved directly.
+    #[test]
+    fn correlated_group_is_one_warning_and_covariance_is_physical() {
+        let scale = [2.0, 0.5, 1.0, 4.0];
+        let mut acc = Accumulator::new(&scale, Reduction::Qr);
+        let mut rows = Vec::new();
+        for i in 0..60 {
+            let t = i as f64 / 60.0;
+            let row = [
+                t,
+                t * t,
+                t + t * t + 1e-3 * (t * 9.0).sin(),
+                ((i * 7) % 11) as f64,
+            ];
+            let r = (i % 3) as f64 * 0.01 - 0.01;
+            acc.push(&[r], &row);
+            rows.push((row, r));
+        }
+        let lin = acc.finish().unwrap();
+        let names: Vec<String> = ["k1", "k2", "k3", "c"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let st = fit_statistics(&lin, &scale, &[1.0; 4], &[-10.0; 4], &[10.0; 4], &names);
+        let group: Vec<&String> = st
+            .warnings
+            .iter()
+            .filter(|w| w.contains("correlated"))
+            .collect();
+        assert_eq!(group.len(), 1, "{:?} {:?}", st.warnings, st.correlation);
+        assert!(
+            group[0].starts_with("3 parameters are strongly correlated with one another (3 pairs")
+                && group[0].contains("k1, k2, k3;"),
+            "{}",
+            group[0]
+        );
+        // Covariance: s² (JᵀJ)⁻¹ with J the physical Jacobian, by Gauss–Jordan here.
+        let n = 4;
+        let mut a = vec![vec![0.0; 2 * n]; n];
+        let mut ss = 0.0;
+        for (row, r) in &rows {
+            for i in 0..n {
+                for j in 0..n {
+                    a[i][j] += row[i] * row[j];
+                }
+            }
+            ss += r * r;
+        }
+        for (i, ai) in a.iter_mut().enumerate() {
+            ai[n + i] = 1.0;
+        }
+        for c in 0..n {
+            let p = a[c][c];
+            for v in a[c].iter_mut() {
+                *v /= p;
+            }
+            for r in 0..n {
+                if r != c {
+                    let f = a[r][c];
+                    let pivot = a[c].clone();
+                    for (v, pv) in a[r].iter_mut().zip(&pivot) {
+                        *v -= f * pv;
+                    }
+                }
+            }
+        }
+        let s2 = ss / (rows.len() - n) as f64;
+        for i in 0..n {
+            for j in 0..n {
+                let exact = s2 * a[i][n + j];
+                let got = st.covariance[i][j];
+                assert!(
+                    (got - exact).abs() <= 1e-6 * (exact.abs() + s2 * a[i][n + i].abs()),
+                    "({i}, {j}): {got} vs {exact}"
+                );
+            }
+        }
     }
 }

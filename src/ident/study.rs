@@ -10,7 +10,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::io::TimeSeries;
-use crate::vehicle::model::Channel;
+use crate::vehicle::model::{Channel, RigModel};
 use crate::vehicle::params::FreeSet;
 use crate::vehicle::Vehicle;
 
@@ -19,7 +19,7 @@ use super::linearization::{Accumulator, Reduction};
 use super::lm::{minimize, IterRecord, LmSettings, LmStatus};
 use super::problem::LeastSquaresProblem;
 use super::profile::{profile_interval, EndKind, ProfileSettings};
-use super::stats::fit_statistics;
+use super::stats::{fit_statistics, FitStatistics};
 use super::vehicle_fit::{Experiment, VehicleFitProblem, Weighting};
 use super::IdentError;
 
@@ -63,6 +63,25 @@ impl Default for FitRequest {
     }
 }
 
+/// `dθᵢ/dθⱼ` along the profile trace of parameter `j` at the fit, from the covariance
+/// (`Σᵢⱼ / Σⱼⱼ`; zero for parameters without error bars), over all `n` parameters; `None`
+/// when `j` has no covariance entry.
+fn trace_slope(st: &FitStatistics, j: usize, n: usize) -> Option<Vec<f64>> {
+    let a = st.corr_index.iter().position(|&i| i == j)?;
+    let row = st.covariance.get(a)?;
+    let var = *row.get(a)?;
+    if !(var.is_finite() && var > 0.0) {
+        return None;
+    }
+    let mut slope = vec![0.0; n];
+    for (b, &i) in st.corr_index.iter().enumerate() {
+        if let (Some(s), Some(c)) = (slope.get_mut(i), row.get(b)) {
+            *s = c / var;
+        }
+    }
+    Some(slope)
+}
+
 /// One parameter of `fit.json`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ParamResult {
@@ -83,6 +102,13 @@ pub struct ParamResult {
     /// meets a bound is the bound, and a warning says so.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub profile_ci95: Option<[f64; 2]>,
+    /// How each end of `profile_ci95` was found: `crossed` (the profile statistic reaches
+    /// the t quantile there), `at_bound` (cut at the parameter's bound), `not_reached` (the
+    /// model cannot be evaluated beyond it) or `out_of_fits` (the cost hardly rises within
+    /// the fit budget); the last two are lower limits of the end. Present with
+    /// `profile_ci95`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub profile_ends: Option<[&'static str; 2]>,
 }
 
 /// One channel of one experiment in `fit.json`.
@@ -308,7 +334,7 @@ pub fn fit_vehicle(
         )));
     }
     let mut evaluations = 0;
-    let mut warnings = Vec::new();
+    let mut warnings = rate_warnings(problem.base(), problem.experiments());
     let mut p0 = p_start.clone();
     if request.starts > 1 {
         // The basin search runs on the first 1500 samples of every record.
@@ -398,6 +424,7 @@ pub fn fit_vehicle(
     );
     warnings.extend(st.warnings.iter().cloned());
     let mut profile_ci = vec![None; names.len()];
+    let mut profile_ends = vec![None; names.len()];
     for &j in &profile_index {
         let se = match st.params[j].std_error {
             Some(se) if !st.params[j].at_bound => se,
@@ -409,7 +436,8 @@ pub fn fit_vehicle(
                 continue;
             }
         };
-        let prof = profile_interval(
+        let slope = trace_slope(&st, j, names.len());
+        let prof = match profile_interval(
             &problem,
             &out.params,
             out.cost,
@@ -417,8 +445,16 @@ pub fn fit_vehicle(
             st.dof,
             st.t95,
             se,
+            slope.as_deref(),
             &ProfileSettings::default(),
-        )?;
+        ) {
+            Ok(p) => p,
+            Err(e) => {
+                // The fit stands; only this interval is lost.
+                warnings.push(format!("no profile interval for {}: {e}", names[j]));
+                continue;
+            }
+        };
         evaluations += prof.evaluations;
         for (end, side) in [(prof.lower, "lower"), (prof.upper, "upper")] {
             match end.kind {
@@ -432,6 +468,15 @@ pub fn fit_vehicle(
                      could not be evaluated beyond {}): that end is a lower limit",
                     names[j], end.value
                 )),
+                EndKind::OutOfFits => warnings.push(format!(
+                    "the {side} end of the profile interval of {} was not found within {} \
+                     pinned fits (the cost hardly rises up to {}): that end is a lower limit, \
+                     and {} is likely not identifiable from these data",
+                    names[j],
+                    ProfileSettings::default().max_fits,
+                    end.value,
+                    names[j]
+                )),
             }
         }
         if prof.lower_cost.is_some() {
@@ -441,7 +486,33 @@ pub fn fit_vehicle(
                 names[j]
             ));
         }
+        if prof.unconverged > 0 {
+            warnings.push(format!(
+                "{} of the pinned fits profiling {} stopped before converging: the profile \
+                 interval may be too narrow",
+                prof.unconverged, names[j]
+            ));
+        }
         profile_ci[j] = Some([prof.lower.value, prof.upper.value]);
+        profile_ends[j] = Some([prof.lower.kind.as_str(), prof.upper.kind.as_str()]);
+    }
+    // Student-t intervals past the bounds (a negative mass, say): the linearisation behind
+    // them does not hold that far.
+    let beyond: Vec<&str> = (0..names.len())
+        .filter(|&j| {
+            st.params[j]
+                .ci95
+                .is_some_and(|[lo, hi]| lo < problem.lower()[j] || hi > problem.upper()[j])
+        })
+        .map(|j| names[j].as_str())
+        .collect();
+    if !beyond.is_empty() {
+        warnings.push(format!(
+            "the 95 % Student-t intervals (ci95) of {} reach beyond their bounds (for a mass, \
+             inertia or rate, below zero): the linearisation behind them does not hold that \
+             far; --profile gives intervals that follow the cost within the bounds",
+            beyond.join(", ")
+        ));
     }
     let parameters: Vec<ParamResult> = (0..names.len())
         .map(|j| ParamResult {
@@ -452,6 +523,7 @@ pub fn fit_vehicle(
             ci95: st.params[j].ci95,
             at_bound: st.params[j].at_bound,
             profile_ci95: profile_ci[j],
+            profile_ends: profile_ends[j],
         })
         .collect();
     let initial_pred = problem.predict(&p_start)?;
@@ -490,6 +562,7 @@ pub fn fit_vehicle(
             fitted: fitted_pred[e].clone(),
         });
     }
+    warnings.extend(poor_fit_warning(&channels, problem.experiments()));
     let fitted = problem.vehicle_at(&out.params)?;
     let json = FitJson {
         status: out.status,
@@ -520,6 +593,62 @@ pub fn fit_vehicle(
         singular_values: st.singular_values,
         sigma,
     })
+}
+
+/// Channels whose `fit_percent` is below this get a warning.
+pub const POOR_FIT_PERCENT: f64 = 50.0;
+
+/// A warning naming the channels the fitted model explains poorly (`fit_percent` below
+/// [`POOR_FIT_PERCENT`]): the solver may have converged, but a fit like this usually means
+/// a units mistake (mm for m, degrees for radians), a mislabelled column or swapped inputs.
+fn poor_fit_warning(channels: &[ChannelResult], experiments: &[Experiment]) -> Option<String> {
+    let several = experiments.len() > 1;
+    let poor: Vec<String> = channels
+        .iter()
+        .filter(|c| c.fit_percent.is_nan() || c.fit_percent < POOR_FIT_PERCENT)
+        .map(|c| {
+            let file = match experiments.get(c.experiment) {
+                Some(e) if several => format!(" of {}", e.label),
+                _ => String::new(),
+            };
+            format!("{}{file} ({:.1} %)", c.name, c.fit_percent)
+        })
+        .collect();
+    if poor.is_empty() {
+        return None;
+    }
+    Some(format!(
+        "the fitted model explains little of {} (fit_percent below {POOR_FIT_PERCENT}): check \
+         the units and names of those columns and of the u_ inputs (a units mistake, a \
+         mislabelled column or swapped corners look like this)",
+        poor.join(", ")
+    ))
+}
+
+/// Warnings for records sampled too slowly for the start vehicle: below twice its highest
+/// body mode (|λ| of the rig-mode state matrix over 2π) the samples cannot follow the
+/// body's motion — typically `t` written in milliseconds.
+fn rate_warnings(vehicle: &Vehicle, experiments: &[Experiment]) -> Vec<String> {
+    let (a, _, _) = RigModel::new(vehicle).state_space();
+    let top = a
+        .complex_eigenvalues()
+        .iter()
+        .map(|l| l.norm())
+        .fold(0.0, f64::max)
+        / std::f64::consts::TAU;
+    experiments
+        .iter()
+        .filter(|e| top.is_finite() && 0.5 / e.dt < top)
+        .map(|e| {
+            format!(
+                "{}: the sample rate {:.4} Hz is below twice the start vehicle's highest body \
+                 mode ({top:.2} Hz), so the records cannot follow the body's motion: is t in \
+                 seconds?",
+                e.label,
+                1.0 / e.dt
+            )
+        })
+        .collect()
 }
 
 /// The first free parameter whose Jacobian column vanishes at `p`, if any.
