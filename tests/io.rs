@@ -222,6 +222,41 @@ fn non_uniform_t_names_row() {
     assert!(io::read_timeseries(&lo, &[]).is_ok());
 }
 
+/// A gap (ten samples missing) or a step in `t` is named at its own row, not at row 2:
+/// intervals are compared with the median one, which the fault does not move (the mean
+/// does, so every interval used to differ from it).
+#[test]
+fn gap_or_step_in_t_names_its_own_row() {
+    let d = tmp();
+    let base = good_csv(600);
+    let gap: String = base
+        .lines()
+        .enumerate()
+        // line 0 is the header: drop data rows 301..=310
+        .filter(|(i, _)| !(301..=310).contains(i))
+        .map(|(_, l)| format!("{l}\n"))
+        .collect();
+    let p = write(d.path(), "gap.csv", &gap);
+    check(
+        ts_err(&p, &[]),
+        &p,
+        &["column 't'", "row 301:", "(from t = 0.299 s)", "median"],
+    );
+    let step: String = base
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if i < 201 {
+                return format!("{l}\n");
+            }
+            let (t, rest) = l.split_once(',').unwrap();
+            format!("{},{rest}\n", t.parse::<f64>().unwrap() + 1e-4)
+        })
+        .collect();
+    let p = write(d.path(), "step.csv", &step);
+    check(ts_err(&p, &[]), &p, &["column 't'", "row 201:", "median"]);
+}
+
 #[test]
 fn non_increasing_t_names_row() {
     let d = tmp();
@@ -841,7 +876,8 @@ fn a_terminated_run_leaves_nothing_behind() {
     let filter = write(
         d.path(),
         "lag.json",
-        r#"{"num": [1.0], "den": [1.0, 10.0]}"#,
+        // second order: a first-order lag would add the near-Nyquist PSD warning
+        r#"{"num": [100.0], "den": [1.0, 14.0, 100.0]}"#,
     );
     let mut interrupted = 0;
     for (signal, wait_ms) in [("-TERM", 400), ("-INT", 400), ("-TERM", 2500)] {

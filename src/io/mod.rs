@@ -518,7 +518,9 @@ impl TimeSeries {
     }
 }
 
-/// Checks that `t` is strictly increasing and uniform; returns the mean interval, s.
+/// Checks that `t` is strictly increasing and uniform; returns the mean interval, s. Each
+/// interval is compared with the median one, so a gap or a step in `t` is named at its own
+/// row (against the mean, which a single gap shifts, every interval would differ).
 fn check_time(path: &Path, t: &[f64]) -> Result<f64, IoError> {
     for (i, w) in t.windows(2).enumerate() {
         if w[1] <= w[0] {
@@ -538,17 +540,22 @@ fn check_time(path: &Path, t: &[f64]) -> Result<f64, IoError> {
         _ => return Err(IoError::format(path, "too few samples of t")),
     };
     let dt = (last - first) / (t.len() - 1) as f64;
+    let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    let mid = steps.len() / 2;
+    let median = *steps.select_nth_unstable_by(mid, f64::total_cmp).1;
     for (i, w) in t.windows(2).enumerate() {
         let step = w[1] - w[0];
-        let slack = UNIFORM_TOLERANCE * dt + 4.0 * f64::EPSILON * w[1].abs().max(w[0].abs());
-        if (step - dt).abs() > slack {
+        let slack = UNIFORM_TOLERANCE * median + 4.0 * f64::EPSILON * w[1].abs().max(w[0].abs());
+        if (step - median).abs() > slack {
             return Err(IoError::value(
                 path,
                 "t",
                 i + 2,
                 format!(
-                    "sampling is not uniform: interval {step} s differs from the mean interval \
-                     {dt} s by more than {UNIFORM_TOLERANCE} relative"
+                    "sampling is not uniform: interval {step} s (from t = {} s) differs from \
+                     the typical (median) interval {median} s by more than {UNIFORM_TOLERANCE} \
+                     relative",
+                    w[0]
                 ),
             ));
         }
