@@ -20,8 +20,8 @@ pub struct Args {
     pub manifest: PathBuf,
     /// Run only shard I of N (0-based): jobs whose manifest index ≡ I (mod N), e.g.
     /// `--shard $SLURM_ARRAY_TASK_ID/16`.
-    #[arg(long)]
-    pub shard: Option<String>,
+    #[arg(long, value_parser = parse_shard, allow_hyphen_values = true)]
+    pub shard: Option<Shard>,
     /// Worker threads, at least 1 (default: all cores): at most this many jobs run at once,
     /// sharing the threads for their own parallel work.
     #[arg(long, value_parser = super::at_least_one)]
@@ -156,7 +156,7 @@ fn check_summary_destination(prefix: &Path, manifest: &Path, jobs: &[Job]) -> ro
 pub fn run(args: Args) -> roadsim::Result<()> {
     let text = roadsim::io::read_text(&args.manifest)?;
     let manifest = parse_manifest(&text, &args.manifest)?;
-    let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
+    let shard = args.shard;
     let jobs: Vec<&Job> = manifest
         .jobs
         .iter()
@@ -317,4 +317,9 @@ pub fn merge(args: MergeArgs) -> roadsim::Result<()> {
         ));
     }
     Ok(())
+}
+
+/// `--shard I/N` as clap parses it: a malformed value is a usage error (exit 2).
+fn parse_shard(text: &str) -> Result<Shard, String> {
+    Shard::parse(text).map_err(|e| e.to_string().trim_start_matches("--shard: ").to_string())
 }

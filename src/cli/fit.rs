@@ -32,8 +32,8 @@ pub struct Args {
     /// Free parameters, comma-separated names or globs (overrides `[fit].free`).
     #[arg(long, value_delimiter = ',')]
     pub free: Option<Vec<String>>,
-    /// Iteration limit of the Levenberg–Marquardt solver.
-    #[arg(long, default_value_t = 100)]
+    /// Iteration limit of the Levenberg–Marquardt solver (at least 1).
+    #[arg(long, default_value_t = 100, value_parser = max_iterations)]
     pub max_iterations: u64,
     /// Channel weighting.
     #[arg(long, value_enum, default_value = "rms")]
@@ -78,4 +78,9 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     let set = roadsim::report::ident::fit_outputs(&outcome)?;
     set.commit(&args.out)?;
     Ok(())
+}
+
+/// `--max-iterations`: at least 1 (a usage error otherwise, exit 2).
+fn max_iterations(s: &str) -> Result<u64, String> {
+    super::at_least_one(s).map(|n| n as u64)
 }
