@@ -181,9 +181,18 @@ fn comfort_errors_are_one_line_with_status_1() {
     ] {
         assert_one_line_error(&roadsim(cmd), "--column t is the time column");
     }
-    assert_one_line_error(
-        &roadsim(&["comfort", "--data", d, "--column", "a", "--weighting", "wz"]),
-        "wz",
+    // A weighting that does not exist is a usage error (exit 2, as every option value
+    // clap checks), naming the option and the value.
+    let o = roadsim(&["comfort", "--data", d, "--column", "a", "--weighting", "wz"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("'wz'") && err.contains("--weighting"), "{err}");
+    let o = roadsim(&["comfort", "--data", d, "--column", "a", "--weighting", "WD"]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
     );
     let missing = dir.path().join("missing.csv");
     assert_one_line_error(
@@ -385,6 +394,8 @@ fn optimize_reports_optimum_active_constraints_and_pareto_front() {
         &[
             "--params",
             "corner.*.damper",
+            "--travel-limit",
+            "0.012",
             "--pareto-points",
             "3",
             "--max-iterations",
@@ -833,16 +844,69 @@ fn peak_deflections(
                 .map(|k| {
                     let z =
                         out[0][k] - (c.x - body.cg_x) * out[1][k] + (c.y - body.cg_y) * out[2][k];
-                    (z - (uc[k] - uc[0])).abs()
+                    (z - uc[k]).abs()
                 })
                 .fold(0.0, f64::max)
         })
         .collect()
 }
 
+/// Suspension travel is a deviation from static equilibrium: raising every spindle by
+/// 10 mm moves the body with them (the run starts at rest at equilibrium under the first
+/// sample), so the design's deflection records are unchanged, and at the first sample —
+/// at rest, with the spindles level — each corner's deflection is its static offset
+/// under the first sample only. The records used to carry the 10 mm as travel.
+#[test]
+fn rig_design_travel_is_unchanged_by_a_static_offset_of_the_spindles() {
+    use roadsim::sensitivity::design::DesignModel;
+    use roadsim::sensitivity::vehicle::{Excitation, RigDesign};
+    let (vehicle, exc, params) = m151_rig_design();
+    let p: Vec<f64> = params.iter().map(|&id| vehicle.get(id)).collect();
+    let shifted = Excitation {
+        dt: exc.dt,
+        u: exc
+            .u
+            .iter()
+            .map(|c| c.iter().map(|v| v + 0.01).collect())
+            .collect(),
+    };
+    let a = RigDesign::new(&vehicle, &params, "seat", &exc)
+        .unwrap()
+        .respond(&p)
+        .unwrap();
+    let b = RigDesign::new(&vehicle, &params, "seat", &shifted)
+        .unwrap()
+        .respond(&p)
+        .unwrap();
+    for (ra, rb) in a.travel_samples.iter().zip(&b.travel_samples) {
+        for (x, y) in ra.iter().zip(rb) {
+            assert!((x - y).abs() < 1e-9, "{x} vs {y}");
+        }
+    }
+    for (x, y) in a.travel_peak.iter().zip(&b.travel_peak) {
+        assert!((x - y).abs() < 1e-9, "{x} vs {y}");
+    }
+    // At rest under a level offset alone the body rises by it: no deflection at all.
+    let level = Excitation {
+        dt: exc.dt,
+        u: vec![vec![0.01; 64]; 4],
+    };
+    let r = RigDesign::new(&vehicle, &params, "seat", &level)
+        .unwrap()
+        .respond(&p)
+        .unwrap();
+    for pk in r
+        .travel_peak
+        .iter()
+        .chain(&peak_deflections(&vehicle, &level))
+    {
+        assert!(pk.abs() < 1e-15, "{pk}");
+    }
+}
+
 /// The M151 rig-mode design ends converged and feasible, and its optimum satisfies the KKT
 /// conditions checked here independently: multipliers ≥ 0, complementary slackness, every
-/// sample carrying a multiplier at the limit, and stationarity of the Lagrangian with the
+/// sample carrying a multiplier above the KKT tolerance at the limit, and stationarity of the Lagrangian with the
 /// gradients of J and of the active samples' deflections recomputed by central differences
 /// of the model (relative step 1e-6 in physical units, not the optimiser's step of a few
 /// 1e-5 of each range). The Pareto front of the same study is monotone and every feasible point holds
@@ -900,13 +964,19 @@ fn m151_rig_design_converges_feasible_with_kkt_and_monotone_front() {
             (sum - c.multiplier).abs() <= 1e-6 * (1.0 + c.multiplier),
             "{c:?}"
         );
+        // Each sample: complementary slackness, and one whose multiplier is above the KKT
+        // tolerance (not zero to the solver's accuracy) sits at the limit.
         for s in &c.samples {
             assert!(s.multiplier > 0.0);
+            let slack = 1.0 - s.deflection.abs() / limit;
             assert!(
-                s.deflection.abs() / limit > 1.0 - 1e-6,
+                s.multiplier * slack <= settings.tolerance,
                 "{s:?} of {}",
                 c.name
             );
+            if s.multiplier > settings.tolerance {
+                assert!(slack < 1e-6, "{s:?} of {}", c.name);
+            }
         }
     }
     assert!(res
@@ -1291,6 +1361,52 @@ fn optimize_that_stops_short_warns() {
 /// design it passed (here the feasible start: the nominal design sets the default travel
 /// limit), not the infeasible last iterate. With one iteration the M151 run used to end 16 %
 /// past its travel limit, with a warning that the limits "cannot be met".
+/// Options `optimize` cannot honour are not passed over in silence: a rig test has no tire
+/// loads (`--tire-load-fraction` is ignored, with a warning) and no tire or unsprung
+/// parameters (named in a warning), and a Pareto front of one point is an error (it gave an
+/// empty front).
+#[test]
+fn optimize_warns_of_options_a_rig_test_ignores() {
+    let dir = tempfile::tempdir().unwrap();
+    let exc = dir.path().join("exc.csv");
+    excitation(&exc, 200.0, 10.0);
+    let out = dir.path().join("o");
+    let o = optimize(
+        &["--excitation", exc.to_str().unwrap()],
+        &out,
+        &[
+            "--params",
+            "corner.fl.damper,corner.fl.tire_stiffness",
+            "--tire-load-fraction",
+            "0.1",
+            "--pareto-points",
+            "0",
+            "--max-iterations",
+            "3",
+        ],
+    );
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("--tire-load-fraction applies to road tests"),
+        "{err}"
+    );
+    assert!(
+        err.contains("cannot change the index: corner.fl.tire_stiffness;"),
+        "{err}"
+    );
+    let never = dir.path().join("never");
+    assert_one_line_error(
+        &optimize(
+            &["--excitation", exc.to_str().unwrap()],
+            &never,
+            &["--pareto-points", "1"],
+        ),
+        "--pareto-points must be 0 (no front) or at least 2",
+    );
+    assert!(!never.exists());
+}
+
 #[test]
 fn optimize_stopped_early_reports_the_best_feasible_design() {
     let dir = tempfile::tempdir().unwrap();
@@ -1324,9 +1440,9 @@ fn optimize_stopped_early_reports_the_best_feasible_design() {
 }
 
 /// `active` means at (within 0.1 %) or past the limit. An infeasible 3-corner design leaves
-/// the front travel 8 % under its limit with the solver's residual multiplier 3e-5; that
-/// constraint was reported active (and listed in `active_constraints`) because its multiplier
-/// exceeded an absolute 1e-6.
+/// the rear-right travel 3 % under its limit with the solver's residual multiplier 3e-6;
+/// such a constraint was reported active (and listed in `active_constraints`) because its
+/// multiplier exceeded an absolute 1e-6.
 #[test]
 fn a_slack_constraint_is_never_active() {
     let dir = tempfile::tempdir().unwrap();
@@ -1354,7 +1470,7 @@ fn a_slack_constraint_is_never_active() {
             "--travel-measure",
             "rms",
             "--travel-limit",
-            "0.01",
+            "0.0085",
             "--pareto-points",
             "0",
         ],

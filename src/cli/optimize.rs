@@ -38,10 +38,11 @@ pub struct Args {
     /// Travel measure the limit applies to.
     #[arg(long, default_value = "peak", value_parser = ["peak", "rms"])]
     travel_measure: String,
-    /// Road holding: r.m.s. dynamic tire load under this fraction of the static load.
-    #[arg(long, default_value_t = 0.3, value_name = "F")]
-    tire_load_fraction: f64,
-    /// Points of the comfort–travel Pareto front (0: none).
+    /// Road holding: r.m.s. dynamic tire load under this fraction of the static load (road
+    /// tests only: a rig test has no tire loads) [default: 0.3]
+    #[arg(long, value_name = "F")]
+    tire_load_fraction: Option<f64>,
+    /// Points of the comfort–travel Pareto front (0: none, else at least 2).
     #[arg(long, default_value_t = 6, value_name = "N")]
     pareto_points: usize,
     /// SQP iteration limit.
@@ -68,15 +69,31 @@ pub fn run(args: Args) -> roadsim::Result<()> {
             )));
         }
     }
-    if !(args.tire_load_fraction.is_finite() && args.tire_load_fraction > 0.0) {
+    let tire_load_fraction = args.tire_load_fraction.unwrap_or(0.3);
+    if !(tire_load_fraction.is_finite() && tire_load_fraction > 0.0) {
         return Err(roadsim::Error::Invalid(format!(
-            "--tire-load-fraction must be positive, got {}",
-            args.tire_load_fraction
+            "--tire-load-fraction must be positive, got {tire_load_fraction}"
         )));
+    }
+    if args.pareto_points == 1 {
+        return Err(roadsim::Error::Invalid(
+            "--pareto-points must be 0 (no front) or at least 2 (a front needs two travel \
+             limits), got 1"
+                .into(),
+        ));
     }
     let vehicle = read_vehicle(&args.vehicle)?;
     let params = resolve_params(&vehicle, Some(&args.params), "--params", &[])?;
     let source = args.source.resolve(&vehicle)?;
+    if let Source::Rig(_) = source {
+        if args.tire_load_fraction.is_some() {
+            super::warn(
+                "--tire-load-fraction applies to road tests (--profile or --road-class): a rig \
+                 test drives the spindles and has no tire loads, so it is ignored",
+            );
+        }
+        super::sensitivity::warn_terrain_only(&vehicle, &params, "cannot change the index");
+    }
     let measure = if args.travel_measure == "rms" {
         TravelMeasure::Rms
     } else {
@@ -92,7 +109,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     let limits = DesignLimits {
         travel: args.travel_limit.unwrap_or(f64::NAN),
         measure,
-        tire_load_fraction: args.tire_load_fraction,
+        tire_load_fraction,
     };
     let progress = BarProgress::new();
     let design_source = match &source {

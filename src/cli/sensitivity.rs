@@ -149,6 +149,23 @@ impl SourceArgs {
     }
 }
 
+/// Warns that the tire and unsprung parameters among `params` do not enter a rig test
+/// (the spindles are driven), so that they `consequence` (e.g. "have zero sensitivity").
+pub(crate) fn warn_terrain_only(vehicle: &Vehicle, params: &[ParamId], consequence: &str) {
+    let tire: Vec<String> = params
+        .iter()
+        .filter(|p| matches!(p, ParamId::Corner { field, .. } if field.is_terrain_only()))
+        .map(|&p| vehicle.param_name(p))
+        .collect();
+    if !tire.is_empty() {
+        super::warn(&format!(
+            "tire and unsprung parameters do not enter a rig test (the spindles are driven), \
+             so these {consequence}: {}; give --profile or --road-class for a road test",
+            tire.join(", ")
+        ));
+    }
+}
+
 /// A progress bar on stderr (hidden when stderr is not a terminal).
 pub(crate) struct BarProgress {
     bar: Mutex<Option<ProgressBar>>,
@@ -327,19 +344,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     let report = match &source {
         // A rig test: the model driven by the file's spindle motion.
         Source::Rig(excitation) => {
-            let tire: Vec<String> = params
-                .iter()
-                .filter(|p| matches!(p, ParamId::Corner { field, .. } if field.is_terrain_only()))
-                .map(|&p| vehicle.param_name(p))
-                .collect();
-            if !tire.is_empty() {
-                super::warn(&format!(
-                    "tire and unsprung parameters do not enter a rig test (the spindles \
-                     are driven), so these have zero sensitivity: {}; give --profile or \
-                     --road-class for a road test",
-                    tire.join(", ")
-                ));
-            }
+            warn_terrain_only(&vehicle, &params, "have zero sensitivity");
             let index = ComfortIndex::new(&vehicle, &params, &args.sensor, excitation)?;
             run_study(
                 &index,

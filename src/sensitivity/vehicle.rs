@@ -398,7 +398,11 @@ impl RigDesign {
 }
 
 /// Deflections `z_body(corner) − u_corner` from the body motion at the CG: per corner the
-/// peak |deflection|, the r.m.s. deflection and the signed record, m.
+/// peak |deflection|, the r.m.s. deflection and the signed record, m. Both are deviations
+/// from the static equilibrium under zero spindle displacement, so a static offset of the
+/// spindles that the body follows (the rig run starts at equilibrium under its first
+/// sample) leaves the deflection unchanged; it used to subtract the first sample from u
+/// but not from the body, which shifted every deflection by that offset.
 type Deflections = (Vec<f64>, Vec<f64>, Vec<Vec<f64>>);
 
 fn deflections(
@@ -414,11 +418,10 @@ fn deflections(
     let mut records = Vec::with_capacity(u.len());
     for (c, uc) in v.corners().iter().zip(u) {
         let (lx, ly) = (c.x - b.cg_x, c.y - b.cg_y);
-        let u0 = uc.first().copied().unwrap_or(0.0);
         let rec: Vec<f64> = uc
             .iter()
             .zip(bounce.iter().zip(pitch.iter().zip(roll)))
-            .map(|(uk, (bk, (pk, rk)))| bk - lx * pk + ly * rk - (uk - u0))
+            .map(|(uk, (bk, (pk, rk)))| bk - lx * pk + ly * rk - uk)
             .collect();
         peak.push(rec.iter().fold(0.0_f64, |a, d| a.max(d.abs())));
         rms.push((rec.iter().map(|d| d * d).sum::<f64>() / rec.len().max(1) as f64).sqrt());
