@@ -15,7 +15,13 @@ pub struct Args {
     column: String,
     /// Frequency weighting: wk, wd, we, wc, wf, wj (ISO 2631-1), or absorbed-power
     /// (vertical absorbed power, watts).
-    #[arg(long, default_value = "wk", value_name = "W")]
+    #[arg(
+        long,
+        default_value = "wk",
+        value_name = "W",
+        ignore_case = true,
+        value_parser = ["wk", "wd", "we", "wc", "wf", "wj", "absorbed-power"]
+    )]
     weighting: String,
     /// Also write the JSON to this file.
     #[arg(long, value_name = "FILE.json")]
@@ -42,6 +48,9 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     let json = match weighting {
         Some(w) => {
             let r = comfort::evaluate(a, ts.dt, w).map_err(context)?;
+            for msg in &r.warnings {
+                super::warn(msg);
+            }
             serde_json::to_value(&r)
         }
         None => {

@@ -98,7 +98,14 @@ pub struct ComfortReport {
     /// Annex C comfort reaction to a_w; `None` (JSON `null`) for the rotational `we` and the
     /// motion-sickness `wf`, to which Annex C's translational comfort scale does not apply.
     pub comfort: Option<String>,
+    /// Plain-language warnings (e.g. a record shorter than the MTVV window); absent from
+    /// the JSON when there are none. An addition to the contract's keys.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
+
+/// The MTVV integration time ISO 2631-1 recommends, s.
+pub const MTVV_TAU: f64 = 1.0;
 
 /// Weights `a` (sampled at interval `dt`, s) with `w` and returns the weighted signal.
 pub fn weight(a: &[f64], dt: f64, w: Weighting) -> Result<Vec<f64>, ComfortError> {
@@ -107,16 +114,35 @@ pub fn weight(a: &[f64], dt: f64, w: Weighting) -> Result<Vec<f64>, ComfortError
 }
 
 /// Evaluates one acceleration channel `a` (m/s², rad/s² for `we`) sampled at `dt` (s).
+///
+/// The record is weighted and evaluated divided by a power of two near its peak |a| and the
+/// values scaled back, so that the squares and fourth powers neither underflow (1e-300 m/s² gave zeros)
+/// nor overflow (beyond about 1e75 m/s²).
 pub fn evaluate(a: &[f64], dt: f64, w: Weighting) -> Result<ComfortReport, ComfortError> {
-    let aw = weight(a, dt, w)?;
-    let r = report_weighted(&aw, dt, w);
-    // Values near the f64 limit (1e300 m/s²) overflow the fourth powers and squares.
+    check_signal(a, dt)?;
+    // A power of two near the peak: the scaling is exact, so values in the normal range
+    // are bit-for-bit those of the unscaled evaluation.
+    let peak = a.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    let scale = if peak > 0.0 && peak.is_finite() {
+        2.0_f64.powi((peak.log2().round() as i32).clamp(-1022, 1023))
+    } else {
+        1.0
+    };
+    let unit: Vec<f64> = a.iter().map(|v| v / scale).collect();
+    let aw = weight(&unit, dt, w)?;
+    let mut r = report_weighted(&aw, dt, w);
+    r.a_w *= scale;
+    r.vdv *= scale;
+    r.mtvv *= scale;
+    if r.comfort.is_some() {
+        r.comfort = Some(comfort_label(r.a_w).to_string());
+    }
     if ![r.a_w, r.vdv, r.mtvv, r.crest_factor]
         .iter()
         .all(|v| v.is_finite())
     {
         return Err(ComfortError::Invalid(
-            "the evaluation overflows (accelerations beyond about 1e75 m/s²; is the unit right?)"
+            "the evaluation overflows (accelerations near the f64 limit; is the unit right?)"
                 .into(),
         ));
     }
@@ -126,16 +152,26 @@ pub fn evaluate(a: &[f64], dt: f64, w: Weighting) -> Result<ComfortReport, Comfo
 /// The evaluation values of an already weighted signal.
 pub fn report_weighted(a_w: &[f64], dt: f64, w: Weighting) -> ComfortReport {
     let r = rms(a_w);
+    let duration = a_w.len() as f64 * dt;
+    let mut warnings = Vec::new();
+    if duration < MTVV_TAU {
+        warnings.push(format!(
+            "the record ({duration} s) is shorter than the MTVV window τ = {MTVV_TAU} s: mtvv \
+             is its running r.m.s. over a partial window divided by τ (ISO 2631-1 eq. 2), \
+             below a_w, and the MTVV/a_w ratio is not meaningful"
+        ));
+    }
     ComfortReport {
         weighting: w.name().to_string(),
         a_w: r,
         vdv: vdv(a_w, dt),
-        mtvv: mtvv(a_w, dt, 1.0),
+        mtvv: mtvv(a_w, dt, MTVV_TAU),
         crest_factor: crest_factor(a_w),
         comfort: match w {
             Weighting::We | Weighting::Wf => None,
             _ => Some(comfort_label(r).to_string()),
         },
+        warnings,
     }
 }
 
@@ -260,15 +296,52 @@ mod tests {
     use crate::comfort::absorbed::{absorbed_power, absorbed_power_filter, METRES_PER_FOOT};
     use std::f64::consts::PI;
 
-    /// A record near the f64 limit overflows the fourth powers: an error, not `null`s in
-    /// the JSON and a comfort label for an infinite a_w.
+    /// The evaluation scales with the record exactly: at 1e-300 m/s² the squares and fourth
+    /// powers used to underflow to a_w = VDV = MTVV = 0, and beyond about 1e75 m/s² the
+    /// fourth powers overflowed; only values whose VDV exceeds the f64 range are an error
+    /// (not `null`s in the JSON and a comfort label for an infinite a_w).
     #[test]
-    fn overflowing_records_are_an_error() {
-        let a: Vec<f64> = (0..400).map(|k| 1e300 * (k as f64 * 0.1).sin()).collect();
-        let e = evaluate(&a, 0.01, Weighting::Wk).unwrap_err().to_string();
+    fn evaluation_scales_exactly_from_tiny_to_huge_records() {
+        let unit: Vec<f64> = (0..400).map(|k| (k as f64 * 0.1).sin()).collect();
+        let r1 = evaluate(&unit, 0.01, Weighting::Wk).unwrap();
+        assert!(r1.a_w > 0.1);
+        for amp in [1e-300, 1e-80, 1e75, 1e300] {
+            let a: Vec<f64> = unit.iter().map(|v| v * amp).collect();
+            let r = evaluate(&a, 0.01, Weighting::Wk).unwrap();
+            for (got, want) in [(r.a_w, r1.a_w), (r.vdv, r1.vdv), (r.mtvv, r1.mtvv)] {
+                assert!(
+                    (got / (want * amp) - 1.0).abs() < 1e-12,
+                    "{amp}: {got} vs {want}"
+                );
+            }
+            assert!((r.crest_factor / r1.crest_factor - 1.0).abs() < 1e-12);
+        }
+        let huge: Vec<f64> = (0..4000)
+            .map(|k| 0.99 * f64::MAX * (k as f64 * 0.3).sin())
+            .collect();
+        let e = evaluate(&huge, 0.01, Weighting::Wk)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("overflows"), "{e}");
-        let small: Vec<f64> = a.iter().map(|v| v * 1e-300).collect();
-        assert!(evaluate(&small, 0.01, Weighting::Wk).is_ok());
+    }
+
+    /// A record shorter than τ = 1 s gets a warning: its MTVV (partial window divided by τ,
+    /// as ISO 2631-1 eq. 2 reads) is below a_w. A record of at least τ gets none.
+    #[test]
+    fn records_shorter_than_the_mtvv_window_are_warned_of() {
+        let sine = |n: usize| -> Vec<f64> {
+            (0..n)
+                .map(|k| (2.0 * PI * 5.0 * k as f64 / 500.0).sin())
+                .collect()
+        };
+        let short = evaluate(&sine(250), 1.0 / 500.0, Weighting::Wk).unwrap();
+        assert!(short.mtvv < short.a_w);
+        assert_eq!(short.warnings.len(), 1, "{:?}", short.warnings);
+        assert!(short.warnings[0].contains("shorter than the MTVV window"));
+        let long = evaluate(&sine(500), 1.0 / 500.0, Weighting::Wk).unwrap();
+        assert!(long.warnings.is_empty(), "{:?}", long.warnings);
+        let json = serde_json::to_value(&long).unwrap();
+        assert!(json.get("warnings").is_none());
     }
 
     /// VDV of A sin(ωt) over whole periods T: (∫ A⁴ sin⁴ dt)^¼ = A (3T/8)^¼.
