@@ -458,6 +458,18 @@ fn cli_commands_run_and_reject_bad_input() {
         &integrate("a_fl", &["--a", "1e12"]),
         "too fast for the sample interval",
     );
+    // One faster than the sampling resolves (a·dt > 1): written, with one warning line.
+    let o = integrate("a_fl", &["--a", "4000"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.starts_with("warning: --a 4000 rad/s is not resolved") && err.lines().count() == 1,
+        "{err}"
+    );
+    assert!(integrate("a_fl", &[]).stderr.is_empty());
+    for f in ["x.csv", "x.svg"] {
+        std::fs::remove_file(dir.join(f)).unwrap();
+    }
 
     // psd
     let o = roadsim(&[
@@ -568,8 +580,64 @@ fn cli_commands_run_and_reject_bad_input() {
     for f in ["wide.json", "wide.svg", "cut.json", "cut.svg"] {
         std::fs::remove_file(dir.join(f)).unwrap();
     }
+    // Without numerator zeros the order-4 fit of eq. 6 puts a pole near 875 kHz and one near
+    // 1e-6 Hz: `shape` warns, naming the sample rate `noise` needs (which refuses lower
+    // rates); the filter is still written and works at that rate.
+    let o = roadsim(&[
+        "shape",
+        "--psd",
+        p,
+        "--order",
+        "4",
+        "--num-order",
+        "0",
+        "--out",
+        &out("far.json"),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let warning = err
+        .lines()
+        .find(|l| l.contains("far above the band"))
+        .unwrap_or_else(|| panic!("{err}"));
+    assert!(warning.contains("far below the band"), "{warning}");
+    let rate: f64 = warning
+        .split("--rate of at least ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|r| r.parse().ok())
+        .unwrap_or_else(|| panic!("{warning}"));
+    let noise_at = |hz: f64| {
+        roadsim(&[
+            "noise",
+            "--filter",
+            &out("far.json"),
+            "--duration",
+            "0.5",
+            "--rate",
+            &format!("{hz}"),
+            "--seed",
+            "1",
+            "--warmup",
+            "0",
+            "--out",
+            &out("far_noise.csv"),
+        ])
+    };
+    assert_one_line_error(&noise_at(0.9 * rate), "too fast");
+    let o = noise_at(1.01 * rate);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "far.json",
+        "far.svg",
+        "far_noise.csv",
+        "far_noise.svg",
+        "far_noise_validation.svg",
+    ] {
+        let _ = std::fs::remove_file(dir.join(f));
+    }
     // A PSD on f = 0.1 … 100 Hz that `shape` fits poorly: the filter is written, with one
-    // warning line; returns the filter JSON.
+    // warning line on the fit (and one on far poles, if any); returns the filter JSON.
     let poor_fit = |name: &str, level: &dyn Fn(usize) -> f64, order: &str| -> Value {
         let mut text = String::from("f,psd\n");
         for k in 1..=1000 {
@@ -588,8 +656,20 @@ fn cli_commands_run_and_reject_bad_input() {
         ]);
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(o.status.success(), "{err}");
-        assert!(err.starts_with("warning:") && err.contains("dB"), "{err}");
-        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        // One poor-fit line (and, when the fit also put a pole far out of band, that line).
+        assert!(
+            err.lines().all(|l| l.starts_with("warning: H(s) ")),
+            "{err}"
+        );
+        let poor: Vec<&str> = err
+            .lines()
+            .filter(|l| l.contains("misses the desired response by up to"))
+            .collect();
+        assert_eq!(poor.len(), 1, "{err}");
+        assert!(
+            err.lines().count() == 1 || err.contains("outside 0.5-50 Hz"),
+            "{err}"
+        );
         support::read_json(dir.join(json))
     };
     // A spiky (multisine-like) PSD that no low-order H(s) follows.

@@ -43,7 +43,8 @@ pub struct Args {
 pub fn run(args: Args) -> roadsim::Result<()> {
     let Filter::DoubleIntegrator = args.filter;
     let g = DoubleIntegrator::new(args.k, args.a)?;
-    let f = log_grid(args.fmin, args.fmax, args.points)?;
+    let f = log_grid(args.fmin, args.fmax, args.points)
+        .map_err(|e| roadsim::Error::Invalid(format!("options --fmin/--fmax/--points: {e}")))?;
     let bode = g.bode(&f)?;
     let svg = roadsim::report::signal::bode_figure(&bode, &g)?;
     let (dir, table, svg_name) = output_beside(&args.out)?;

@@ -41,6 +41,17 @@ pub fn run(args: Args) -> roadsim::Result<()> {
             args.data.display()
         ))
     })?;
+    if args.a * ts.dt > 1.0 {
+        super::warn(&format!(
+            "--a {} rad/s is not resolved by the {} s sampling of {} (a·dt = {:.3} > 1: the \
+             filter's time constant 1/a is shorter than a sample interval), so the output loses \
+             accuracy; sample faster or lower --a",
+            args.a,
+            ts.dt,
+            args.data.display(),
+            args.a * ts.dt
+        ));
+    }
     let svg = roadsim::report::signal::figure2(&ts.t, accel, &disp)?;
     let (dir, table, svg_name) = output_beside(&args.out)?;
     let name = format!("{}_disp", args.column);

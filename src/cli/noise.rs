@@ -84,6 +84,9 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         .map_err(|e| roadsim::Error::Invalid(format!("{path}: keys num/den: {e}")))?;
     let record = filtered_noise(&tf, &settings)
         .map_err(|e| roadsim::Error::Invalid(format!("{path}: {e}")))?;
+    for w in &record.warnings {
+        super::warn(&format!("{path}: {w}"));
+    }
     let fig5 = roadsim::report::signal::figure5(&record, &names, 20.0)?;
     let validation = roadsim::report::signal::noise_validation(&record, &tf, args.rate)?;
     let (dir, table, svg_name) = output_beside(&args.out)?;

@@ -27,9 +27,11 @@ pub struct Args {
 
 /// Runs `roadsim psd`.
 pub fn run(args: Args) -> roadsim::Result<()> {
+    // The option is checked (and named) before the data file is read.
+    let mut welch = Welch::new(args.segment)
+        .map_err(|e| roadsim::Error::Invalid(format!("option --segment: {e}")))?;
     let ts = super::read_signal(&args.data, &args.column)?;
     let x = super::signal_column(&ts, &args.data, &args.column)?;
-    let mut welch = Welch::new(args.segment)?;
     if x.len() < args.segment {
         return Err(roadsim::Error::Invalid(format!(
             "{}: column {} has {} samples, fewer than --segment {}",

@@ -44,6 +44,16 @@ pub(crate) fn parse_band(s: &str) -> roadsim::Result<(f64, f64)> {
 /// Runs `roadsim shape`.
 pub fn run(args: Args) -> roadsim::Result<()> {
     let band = parse_band(&args.band)?;
+    let settings = ShapeSettings {
+        order: args.order,
+        num_order: args.num_order,
+        band_hz: band,
+        ..ShapeSettings::default()
+    };
+    // The options are checked (and named) before the PSD file is read.
+    settings
+        .validate()
+        .map_err(|e| roadsim::Error::Invalid(format!("options --order/--num-order/--band: {e}")))?;
     let table = read_table(&args.psd, &["f", "psd"])?;
     let missing =
         |c: &str| roadsim::Error::Invalid(format!("{}: missing column {c}", args.psd.display()));
@@ -51,12 +61,6 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     let p = table.column("psd").ok_or_else(|| missing("psd"))?;
     let desired = desired_response(f, p)
         .map_err(|e| roadsim::Error::Invalid(format!("{}: {e}", args.psd.display())))?;
-    let settings = ShapeSettings {
-        order: args.order,
-        num_order: args.num_order,
-        band_hz: band,
-        ..ShapeSettings::default()
-    };
     let fit = fit_shape(&desired.f, &desired.magnitude, &settings)
         .map_err(|e| roadsim::Error::Invalid(format!("{}: {e}", args.psd.display())))?;
     if fit.band_hz != band {
@@ -77,6 +81,9 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     set.add_json(&name, &FilterFile::from_fit(&fit))?;
     set.add_text(svg_name, svg);
     set.commit(&dir)?;
+    if let Some(msg) = out_of_band_poles(&fit)? {
+        super::warn(&msg);
+    }
     if fit.max_error_db > POOR_FIT_DB {
         super::warn(&format!(
             "H(s) misses the desired response by up to {:.1} dB ({:.1} dB r.m.s.) \
@@ -90,6 +97,45 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         ));
     }
     Ok(())
+}
+
+/// How far outside the fit band (factor on the band's edge frequencies) a pole may lie
+/// before `shape` warns.
+const OUT_OF_BAND: f64 = 100.0;
+
+/// A warning for poles far outside the fit band: the data did not ask for them (a fit
+/// short of order or of numerator order puts them there), and a pole far above the band
+/// makes `noise` refuse sample rates below |s|·1e-3 Hz·s (its step limit |s| dt ≤ 1e3).
+fn out_of_band_poles(fit: &roadsim::signal::shape::ShapeFit) -> roadsim::Result<Option<String>> {
+    let poles = fit.tf.poles()?;
+    let (lo, hi) = fit.band_hz;
+    let tau = std::f64::consts::TAU;
+    let fast = poles.iter().map(|p| p.norm()).fold(0.0_f64, f64::max);
+    let slow = poles.iter().map(|p| p.norm()).fold(f64::INFINITY, f64::min);
+    let mut parts = Vec::new();
+    if fast > OUT_OF_BAND * tau * hi {
+        parts.push(format!(
+            "a pole at {:.4} Hz, far above the band: `noise` needs --rate of at least {:.4} Hz \
+             for it",
+            fast / tau,
+            fast / roadsim::signal::tf::MAX_POLE_STEP
+        ));
+    }
+    if slow.is_finite() && slow * OUT_OF_BAND < tau * lo {
+        parts.push(format!(
+            "a pole at {:.4e} Hz, far below the band: `noise` warms up for ten of its time \
+             constants (at most 600 s)",
+            slow / tau
+        ));
+    }
+    if parts.is_empty() {
+        return Ok(None);
+    }
+    Ok(Some(format!(
+        "H(s) has {} (more than {OUT_OF_BAND} times outside {lo}-{hi} Hz); the data do not \
+         ask for such poles, and a different --order or --num-order may avoid them",
+        parts.join(", and ")
+    )))
 }
 
 /// A fit error beyond which `shape` warns (6 dB: a factor of two in |H|), dB.

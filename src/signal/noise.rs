@@ -46,6 +46,8 @@ pub struct NoiseRecord {
     pub channels: Vec<Vec<f64>>,
     /// Warm-up actually used, s.
     pub warmup_s: f64,
+    /// Plain-language warnings (e.g. where the output PSD cannot follow `|H|²`).
+    pub warnings: Vec<String>,
 }
 
 /// White Gaussian noise of one-sided PSD 1 unit²/Hz at `rate_hz` (variance `rate_hz / 2`):
@@ -270,6 +272,53 @@ pub fn droop_equaliser(tf: &TransferFunction, dt: f64) -> Result<Vec<f64>, Signa
     Ok(taps)
 }
 
+/// The band edge (fraction of the Nyquist frequency) up to which [`equalisation_shortfall`]
+/// checks the output PSD.
+pub const CHECKED_BAND: f64 = 0.96;
+
+/// Largest deviation (dB) of the output PSD from `|H|²` that [`equalisation_shortfall`]
+/// tolerates.
+pub const SHORTFALL_DB: f64 = 1.0;
+
+/// Where the equalised output PSD `|E H_d|²` misses `|H|²` by more than [`SHORTFALL_DB`]
+/// below [`CHECKED_BAND`] of the Nyquist frequency: `(first frequency, worst deviation in
+/// dB, its frequency)`, Hz. A filter that rolls off as `1/s` (one more pole than zeros) has
+/// a held response whose aliases cancel towards Nyquist, so no equaliser within
+/// [`EQUALISER_MAX_GAIN`] matches it there.
+pub fn equalisation_shortfall(
+    tf: &TransferFunction,
+    dt: f64,
+    taps: &[f64],
+) -> Option<(f64, f64, f64)> {
+    const GRID: usize = 240;
+    let m = taps.len() / 2;
+    let mut first = None;
+    let mut worst = (0.0_f64, 0.0_f64);
+    for i in 1..=GRID {
+        let theta = std::f64::consts::PI * CHECKED_BAND * i as f64 / GRID as f64;
+        let h = tf.eval(C64::new(0.0, theta / dt)).norm();
+        // E(θ) = e₀ + 2 Σ e_m cos mθ (symmetric taps).
+        let e = taps[m]
+            + 2.0
+                * (1..=m)
+                    .map(|j| taps[m + j] * (j as f64 * theta).cos())
+                    .sum::<f64>();
+        let got = (e * held_response(tf, dt, theta)).norm();
+        if !(h > 0.0 && h.is_finite() && got.is_finite()) {
+            continue;
+        }
+        let db = 20.0 * (got / h).log10();
+        let f = theta / (std::f64::consts::TAU * dt);
+        if db.abs() > SHORTFALL_DB && first.is_none() {
+            first = Some(f);
+        }
+        if db.abs() > worst.0.abs() {
+            worst = (db, f);
+        }
+    }
+    first.map(|f| (f, worst.0, worst.1))
+}
+
 /// Most samples a channel may have, warm-up included (4 GB of f64 per buffer).
 const MAX_SAMPLES: usize = 500_000_000;
 
@@ -283,6 +332,11 @@ pub fn filtered_noise(
     s: &NoiseSettings,
 ) -> Result<NoiseRecord, SignalError> {
     let len = s.validate()?;
+    if tf.num.iter().all(|&c| c == 0.0) {
+        return Err(SignalError::Invalid(
+            "key num: the numerator is zero, so the filter passes nothing".into(),
+        ));
+    }
     if let Some(p) = tf.poles()?.iter().find(|p| p.re >= 0.0) {
         return Err(SignalError::Unstable { re: p.re, im: p.im });
     }
@@ -305,13 +359,30 @@ pub fn filtered_noise(
             let mut y = vec![0.0; u.len()];
             filter.filter(&u, &mut y)?;
             y.drain(..skip);
+            // −0.0 (from rest) written as 0.
+            for v in &mut y {
+                *v += 0.0;
+            }
             Ok(y)
         })
         .collect::<Result<Vec<_>, SignalError>>()?;
+    let warnings = equalisation_shortfall(tf, dt, &eq)
+        .map(|(from, db, at)| {
+            format!(
+                "the output PSD misses |H|² by more than {SHORTFALL_DB} dB from {from:.4} Hz \
+                 ({db:+.1} dB at {at:.4} Hz, Nyquist {:.4} Hz): a filter that rolls off this \
+                 slowly cannot be matched near Nyquist by a sampled record; a higher --rate \
+                 moves the shortfall above the band of interest",
+                0.5 / dt
+            )
+        })
+        .into_iter()
+        .collect();
     Ok(NoiseRecord {
         t: (0..len).map(|k| k as f64 * dt).collect(),
         channels,
         warmup_s,
+        warnings,
     })
 }
 
@@ -398,6 +469,58 @@ mod tests {
             assert!(worst < 5e-3, "{fs} Hz: {worst}");
             assert!(droop < 0.8, "{fs} Hz: {droop}");
         }
+    }
+
+    /// A first-order lag (one more pole than zeros) cannot be matched near Nyquist: its held
+    /// response's aliases cancel there. The shortfall is found, starts above 0.3 fs, and its
+    /// worst value agrees (to 0.1 dB) with the response measured through the filter's own
+    /// impulse response; eq. 6 (1/s² tail) has none at 200 Hz and 1 kHz.
+    #[test]
+    fn shortfall_near_nyquist_is_found_for_a_first_order_tail_only() {
+        let fs = 1000.0;
+        let dt = 1.0 / fs;
+        let w = std::f64::consts::TAU * 100.0;
+        let lag = TransferFunction::new(vec![w], vec![1.0, w]).unwrap();
+        let eq = droop_equaliser(&lag, dt).unwrap();
+        let (from, db, at) = equalisation_shortfall(&lag, dt, &eq).unwrap();
+        assert!(
+            from > 0.3 * fs && from < at && at <= 0.48 * fs,
+            "{from} {db} {at}"
+        );
+        assert!(db < -3.0, "{db}");
+        let theta = std::f64::consts::TAU * at * dt;
+        let m = EQUALISER_HALF as f64;
+        let y = measured_response(&lag, dt, &eq, theta) * C64::from_polar(1.0, theta * -m);
+        let h = lag.eval(C64::new(0.0, theta / dt)).norm();
+        assert!((20.0 * (y.norm() / h).log10() - db).abs() < 0.1, "{db}");
+        for fs in [200.0, 1000.0] {
+            let (tf, dt) = eq6_at(fs);
+            let eq = droop_equaliser(&tf, dt).unwrap();
+            assert_eq!(equalisation_shortfall(&tf, dt, &eq), None, "{fs}");
+        }
+        let settings = NoiseSettings {
+            duration_s: 1.0,
+            rate_hz: fs,
+            seed: 1,
+            channels: 1,
+            warmup_s: Some(0.0),
+        };
+        let rec = filtered_noise(&lag, &settings).unwrap();
+        assert_eq!(rec.warnings.len(), 1);
+        assert!(
+            rec.warnings[0].contains("misses |H|²"),
+            "{}",
+            rec.warnings[0]
+        );
+        // From rest: the first sample is +0, not −0.
+        assert!(rec.channels[0]
+            .iter()
+            .all(|v| *v != 0.0 || v.is_sign_positive()));
+        let (tf, _) = eq6_at(fs);
+        assert!(filtered_noise(&tf, &settings).unwrap().warnings.is_empty());
+        let zero = TransferFunction::new(vec![0.0], vec![1.0, 2.0]).unwrap();
+        let e = filtered_noise(&zero, &settings).unwrap_err().to_string();
+        assert!(e.contains("key num") && e.contains("zero"), "{e}");
     }
 
     /// Output variance of a first-order lag k/(s + p) driven by one-sided PSD 1:

@@ -533,7 +533,7 @@ pub struct DiscreteFilter {
 const FOLD_LIMIT: f64 = 100.0;
 
 /// Largest |pole| · dt a filter may have (see [`DiscreteFilter::new`]).
-const MAX_POLE_STEP: f64 = 1e3;
+pub const MAX_POLE_STEP: f64 = 1e3;
 
 impl DiscreteFilter {
     /// Discretises `tf` at interval `dt` (s).
