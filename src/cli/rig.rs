@@ -149,20 +149,23 @@ pub fn run(args: Args) -> roadsim::Result<()> {
             s.worst_corner_error,
             s.tolerance
         );
-        if !s.target_band_limited && s.target_band_energy < 1.0 - s.tolerance * s.tolerance {
+        if !s.target_band_limited && s.band_error_floor > s.tolerance {
             msg.push_str(&format!(
-                "; {:.2} % of the target's energy lies outside the correction band {lo}-{hi} Hz, \
-                 so the error stays above about {:.3} (band-limit it with --band-limit-target, \
+                "; {:.2} % of the target's energy lies outside the correction band {lo}-{hi} Hz \
+                 (with its tapered edges), so the error cannot fall much below about {:.3} \
+                 (rig.json band_error_floor; band-limit the target with --band-limit-target, \
                  or widen --band)",
                 100.0 * (1.0 - s.target_band_energy),
-                (1.0 - s.target_band_energy).max(0.0).sqrt()
+                s.band_error_floor
             ));
         }
         if s.fade_error_share > 0.5 {
             msg.push_str(&format!(
                 "; {:.0} % of the remaining squared error lies in the {} s fades at the start and \
-                 end, where the rig starts and ends at rest and the target does not (fade the \
-                 target in and out over a few seconds, as field targets are prepared)",
+                 end, where the drive corrections are faded out so that the rig starts and ends \
+                 at rest: there the response follows the target only as far as the target itself \
+                 is near rest (fading the target in and out over a few seconds, as field targets \
+                 are prepared, lowers this part)",
                 100.0 * s.fade_error_share,
                 s.fade_s
             ));

@@ -184,6 +184,11 @@ pub struct RigSummary {
     /// rig controlled in that band can reproduce; the squared error stays roughly above
     /// `1 − target_band_energy` unless the target is band-limited first.
     pub target_band_energy: f64,
+    /// The relative r.m.s. error of a response that reproduces exactly the band-limited
+    /// target, `‖target − band-limited‖ / ‖target‖`: about the error a rig controlled in the
+    /// band cannot go below (0 for a band-limited target). It is below
+    /// `√(1 − target_band_energy)`, since the band's edges are tapered.
+    pub band_error_floor: f64,
     /// True when the target was band-limited to the correction band before iterating (the
     /// error and correlation are then against the band-limited target).
     pub target_band_limited: bool,
@@ -292,6 +297,16 @@ pub fn rig_study_with(
         .map(|a| crate::rig::target::band_limit(a, rate, band))
         .collect();
     let target_band_energy = crate::rig::target::energy_fraction(&limited, &target);
+    let band_error_floor = if band_limit_target {
+        0.0
+    } else {
+        let outside: Vec<Vec<f64>> = target
+            .iter()
+            .zip(&limited)
+            .map(|(a, l)| a.iter().zip(l).map(|(x, y)| x - y).collect())
+            .collect();
+        crate::rig::target::energy_fraction(&outside, &target).sqrt()
+    };
     let target = if band_limit_target { limited } else { target };
     let plant = RigPlant::new(vehicle, actuator, rate)?;
     let result = iterate(&plant, &target, settings)?;
@@ -337,6 +352,7 @@ pub fn rig_study_with(
         rate_hz: rate,
         band_hz: band,
         target_band_energy,
+        band_error_floor,
         target_band_limited: band_limit_target,
         fade_s: settings.fade_s,
         fade_error_share: fade_error_share(
