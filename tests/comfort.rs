@@ -1363,8 +1363,8 @@ fn optimize_that_stops_short_warns() {
 /// past its travel limit, with a warning that the limits "cannot be met".
 /// Options `optimize` cannot honour are not passed over in silence: a rig test has no tire
 /// loads (`--tire-load-fraction` is ignored, with a warning) and no tire or unsprung
-/// parameters (named in a warning), and a Pareto front of one point is an error (it gave an
-/// empty front).
+/// parameters (named in a warning), and a Pareto front of one point is a usage error (it
+/// gave an empty front).
 #[test]
 fn optimize_warns_of_options_a_rig_test_ignores() {
     let dir = tempfile::tempdir().unwrap();
@@ -1396,13 +1396,16 @@ fn optimize_warns_of_options_a_rig_test_ignores() {
         "{err}"
     );
     let never = dir.path().join("never");
-    assert_one_line_error(
-        &optimize(
-            &["--excitation", exc.to_str().unwrap()],
-            &never,
-            &["--pareto-points", "1"],
-        ),
-        "--pareto-points must be 0 (no front) or at least 2",
+    let o = optimize(
+        &["--excitation", exc.to_str().unwrap()],
+        &never,
+        &["--pareto-points", "1"],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert!(
+        err.contains("--pareto-points") && err.contains("at least 2"),
+        "{err}"
     );
     assert!(!never.exists());
 }

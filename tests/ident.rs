@@ -881,7 +881,7 @@ fn cli_fit_profile_of_a_scaling_invariant_mass_ends_at_the_others_bounds() {
 }
 
 /// Unit mistakes that still converge get a warning each: `t` in milliseconds (2 "s"
-/// between samples, far below twice the body modes) and spindle displacements in mm (the
+/// between samples, far below ten times the body modes) and spindle displacements in mm (the
 /// fitted model explains almost nothing of the responses). Both used to end `converged` with
 /// only bound warnings. The correct record gets neither warning.
 #[test]
@@ -928,6 +928,10 @@ fn cli_fit_warns_of_unit_mistakes_that_still_converge() {
     assert!(!rate(&ok) && !poor(&ok), "{ok:?}");
     let ms = warnings("ms.csv", &scaled(&|h| h == "t", 1000.0));
     assert!(rate(&ms), "{ms:?}");
+    // 5 "Hz", as a 5 kHz record written in ms reads: above twice the M151's highest body
+    // mode (1.84 Hz), below ten times it; it was not warned of.
+    let ms5k = warnings("ms5k.csv", &scaled(&|h| h == "t", 100.0));
+    assert!(rate(&ms5k), "{ms5k:?}");
     let mm = warnings("mm.csv", &scaled(&|h| h.starts_with("u_"), 1000.0));
     assert!(poor(&mm) && !rate(&mm), "{mm:?}");
 }

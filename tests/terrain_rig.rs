@@ -460,12 +460,16 @@ fn cli_rig_band_limits_targets_with_content_beyond_the_rig() {
     assert_eq!(plain["converged"], serde_json::Value::Bool(false));
     assert!(plain["rms_error"].as_f64().unwrap() > 0.69);
     // The floor is the error of a response equal to the band-limited target: √½ for the
-    // tone, at most the achieved error and √(1 − band energy) (the band's edges taper).
+    // tone, here at most the achieved error, and below √(1 − band energy) (the band's edges
+    // taper).
     let floor = plain["band_error_floor"].as_f64().unwrap();
     assert!(floor > 0.5f64.sqrt() - 0.01, "{floor}");
     assert!(floor <= plain["rms_error"].as_f64().unwrap(), "{floor}");
     assert!(floor <= (1.0 - f_plain).sqrt(), "{floor}");
-    assert!(err.contains(&format!("about {floor:.3}")), "{err}");
+    assert!(
+        err.contains(&format!("would have error {floor:.3}")),
+        "{err}"
+    );
     assert!(
         err.contains("warning") && err.contains("--band-limit-target"),
         "{err}"

@@ -43,7 +43,7 @@ pub struct Args {
     #[arg(long, value_name = "F")]
     tire_load_fraction: Option<f64>,
     /// Points of the comfort–travel Pareto front (0: none, else at least 2).
-    #[arg(long, default_value_t = 6, value_name = "N")]
+    #[arg(long, default_value_t = 6, value_name = "N", value_parser = pareto_points)]
     pareto_points: usize,
     /// SQP iteration limit.
     #[arg(long, default_value_t = 40, value_name = "N")]
@@ -74,13 +74,6 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         return Err(roadsim::Error::Invalid(format!(
             "--tire-load-fraction must be positive, got {tire_load_fraction}"
         )));
-    }
-    if args.pareto_points == 1 {
-        return Err(roadsim::Error::Invalid(
-            "--pareto-points must be 0 (no front) or at least 2 (a front needs two travel \
-             limits), got 1"
-                .into(),
-        ));
     }
     let vehicle = read_vehicle(&args.vehicle)?;
     let params = resolve_params(&vehicle, Some(&args.params), "--params", &[])?;
@@ -195,4 +188,13 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         ));
     }
     Ok(())
+}
+
+/// `--pareto-points`: 0 (no front) or at least 2 (a usage error otherwise, exit 2).
+fn pareto_points(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(1) => Err("must be 0 (no front) or at least 2 (a front needs two travel limits)".into()),
+        Ok(n) => Ok(n),
+        Err(_) => Err(format!("`{s}` is not a whole number")),
+    }
 }

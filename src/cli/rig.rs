@@ -152,9 +152,9 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         if !s.target_band_limited && s.band_error_floor > s.tolerance {
             msg.push_str(&format!(
                 "; {:.2} % of the target's energy lies outside the correction band {lo}-{hi} Hz \
-                 (with its tapered edges), so the error cannot fall much below about {:.3} \
-                 (rig.json band_error_floor; band-limit the target with --band-limit-target, \
-                 or widen --band)",
+                 (with its tapered edges): a response equal to the band-limited target would \
+                 have error {:.3} (rig.json band_error_floor), and the iteration cannot do much \
+                 better (band-limit the target with --band-limit-target, or widen --band)",
                 100.0 * (1.0 - s.target_band_energy),
                 s.band_error_floor
             ));

@@ -113,18 +113,26 @@ fn out_of_band_poles(fit: &roadsim::signal::shape::ShapeFit) -> roadsim::Result<
     let fast = poles.iter().map(|p| p.norm()).fold(0.0_f64, f64::max);
     let slow = poles.iter().map(|p| p.norm()).fold(f64::INFINITY, f64::min);
     let mut parts = Vec::new();
-    if fast > OUT_OF_BAND * tau * hi {
+    // A pole far above the band matters when `noise` then needs a rate above a usual one
+    // for the band (four times its upper edge).
+    let needed = fast / roadsim::signal::tf::MAX_POLE_STEP;
+    if fast > OUT_OF_BAND * tau * hi && needed > 4.0 * hi {
         parts.push(format!(
-            "a pole at {:.4} Hz, far above the band: `noise` needs --rate of at least {:.4} Hz \
-             for it",
-            fast / tau,
-            fast / roadsim::signal::tf::MAX_POLE_STEP
+            "a pole at {:.4} Hz, far above the band, which the data do not ask for (a \
+             different --order or --num-order may avoid it): `noise` needs --rate of at \
+             least {needed:.4} Hz for it",
+            fast / tau
         ));
     }
-    if slow.is_finite() && slow * OUT_OF_BAND < tau * lo {
+    // One far below it may be what the data ask for (a road's |H| ∝ 1/f is an integrator),
+    // but `noise` cannot warm it up.
+    let warmup = 10.0 / slow;
+    if slow.is_finite() && slow * OUT_OF_BAND < tau * lo && warmup > 600.0 {
         parts.push(format!(
-            "a pole at {:.4e} Hz, far below the band: `noise` warms up for ten of its time \
-             constants (at most 600 s)",
+            "a pole at {:.4e} Hz, far below the band: `noise`'s default warm-up (ten time \
+             constants, {warmup:.3e} s) is cut to 600 s, so its records start short of \
+             stationary at the lowest frequencies (give --warmup, or --band with a higher \
+             low edge)",
             slow / tau
         ));
     }
@@ -132,9 +140,8 @@ fn out_of_band_poles(fit: &roadsim::signal::shape::ShapeFit) -> roadsim::Result<
         return Ok(None);
     }
     Ok(Some(format!(
-        "H(s) has {} (more than {OUT_OF_BAND} times outside {lo}-{hi} Hz); the data do not \
-         ask for such poles, and a different --order or --num-order may avoid them",
-        parts.join(", and ")
+        "H(s) has {} (more than {OUT_OF_BAND} times outside {lo}-{hi} Hz)",
+        parts.join("; and ")
     )))
 }
 

@@ -562,7 +562,11 @@ pub fn fit_vehicle(
             fitted: fitted_pred[e].clone(),
         });
     }
-    warnings.extend(poor_fit_warning(&channels, problem.experiments()));
+    warnings.extend(poor_fit_warnings(
+        &channels,
+        problem.experiments(),
+        &fitted_pred,
+    ));
     let fitted = problem.vehicle_at(&out.params)?;
     let json = FitJson {
         status: out.status,
@@ -598,36 +602,85 @@ pub fn fit_vehicle(
 /// Channels whose `fit_percent` is below this get a warning.
 pub const POOR_FIT_PERCENT: f64 = 50.0;
 
-/// A warning naming the channels the fitted model explains poorly (`fit_percent` below
+/// A fitted channel whose r.m.s. (about its mean) is below this fraction of the measured
+/// one counts as one the model predicts almost nothing of.
+const QUIET_FRACTION: f64 = 0.01;
+
+/// Warnings naming the channels the fitted model explains poorly (`fit_percent` below
 /// [`POOR_FIT_PERCENT`]): the solver may have converged, but a fit like this usually means
 /// a units mistake (mm for m, degrees for radians), a mislabelled column or swapped inputs.
-fn poor_fit_warning(channels: &[ChannelResult], experiments: &[Experiment]) -> Option<String> {
+/// Channels of which the model predicts almost nothing (r.m.s. under [`QUIET_FRACTION`] of
+/// the record's) are named apart: most often the drive does not excite them (roll under
+/// in-phase inputs), so they hold only noise.
+fn poor_fit_warnings(
+    channels: &[ChannelResult],
+    experiments: &[Experiment],
+    fitted: &[Vec<Vec<f64>>],
+) -> Vec<String> {
     let several = experiments.len() > 1;
-    let poor: Vec<String> = channels
-        .iter()
-        .filter(|c| c.fit_percent.is_nan() || c.fit_percent < POOR_FIT_PERCENT)
-        .map(|c| {
-            let file = match experiments.get(c.experiment) {
-                Some(e) if several => format!(" of {}", e.label),
-                _ => String::new(),
-            };
-            format!("{}{file} ({:.1} %)", c.name, c.fit_percent)
-        })
-        .collect();
-    if poor.is_empty() {
-        return None;
+    let spread = |v: &[f64]| -> f64 {
+        let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len().max(1) as f64).sqrt()
+    };
+    let (mut quiet, mut poor) = (Vec::new(), Vec::new());
+    let mut index = vec![0usize; experiments.len()];
+    for c in channels {
+        let k = index.get(c.experiment).copied().unwrap_or(0);
+        if let Some(i) = index.get_mut(c.experiment) {
+            *i += 1;
+        }
+        if !(c.fit_percent.is_nan() || c.fit_percent < POOR_FIT_PERCENT) {
+            continue;
+        }
+        let file = match experiments.get(c.experiment) {
+            Some(e) if several => format!(" of {}", e.label),
+            _ => String::new(),
+        };
+        let label = format!("{}{file} ({:.1} %)", c.name, c.fit_percent);
+        let measured = experiments
+            .get(c.experiment)
+            .and_then(|e| e.measured.get(k))
+            .map_or(f64::NAN, |y| spread(y));
+        let predicted = fitted
+            .get(c.experiment)
+            .and_then(|f| f.get(k))
+            .map_or(f64::NAN, |y| spread(y));
+        if predicted < QUIET_FRACTION * measured {
+            quiet.push(label);
+        } else {
+            poor.push(label);
+        }
     }
-    Some(format!(
-        "the fitted model explains little of {} (fit_percent below {POOR_FIT_PERCENT}): check \
-         the units and names of those columns and of the u_ inputs (a units mistake, a \
-         mislabelled column or swapped corners look like this)",
-        poor.join(", ")
-    ))
+    let mut out = Vec::new();
+    if !poor.is_empty() {
+        out.push(format!(
+            "the fitted model explains little of {} (fit_percent below {POOR_FIT_PERCENT}): \
+             check the units and names of those columns and of the u_ inputs (a units \
+             mistake, a mislabelled column, swapped corners or an offset such as gravity in an \
+             acceleration look like this)",
+            poor.join(", ")
+        ));
+    }
+    if !quiet.is_empty() {
+        out.push(format!(
+            "the fitted model predicts almost none of {} (its r.m.s. is under {} % of the \
+             record's): a channel the drive does not excite (roll under in-phase inputs) \
+             holds only noise — with --weighting rms such a channel inflates every error bar \
+             (use --weighting noise or drop the column) — or its unit is far off (mm for m)",
+            quiet.join(", "),
+            100.0 * QUIET_FRACTION
+        ));
+    }
+    out
 }
 
-/// Warnings for records sampled too slowly for the start vehicle: below twice its highest
-/// body mode (|λ| of the rig-mode state matrix over 2π) the samples cannot follow the
-/// body's motion — typically `t` written in milliseconds.
+/// Samples per period of the highest body mode below which a record is warned of.
+const MODE_SAMPLES: f64 = 10.0;
+
+/// Warnings for records sampled too slowly for the start vehicle: below [`MODE_SAMPLES`]
+/// times its highest body mode (|λ| of the rig-mode state matrix over 2π) the samples
+/// resolve the body's motion poorly (below twice it, not at all) — typically `t` written in
+/// milliseconds, which makes a 5 kHz record read as 5 Hz.
 fn rate_warnings(vehicle: &Vehicle, experiments: &[Experiment]) -> Vec<String> {
     let (a, _, _) = RigModel::new(vehicle).state_space();
     let top = a
@@ -638,12 +691,12 @@ fn rate_warnings(vehicle: &Vehicle, experiments: &[Experiment]) -> Vec<String> {
         / std::f64::consts::TAU;
     experiments
         .iter()
-        .filter(|e| top.is_finite() && 0.5 / e.dt < top)
+        .filter(|e| top.is_finite() && 1.0 / e.dt < MODE_SAMPLES * top)
         .map(|e| {
             format!(
-                "{}: the sample rate {:.4} Hz is below twice the start vehicle's highest body \
-                 mode ({top:.2} Hz), so the records cannot follow the body's motion: is t in \
-                 seconds?",
+                "{}: the sample rate {:.4} Hz is below {MODE_SAMPLES} times the start \
+                 vehicle's highest body mode ({top:.2} Hz), so the records resolve the body's \
+                 motion poorly: is t in seconds?",
                 e.label,
                 1.0 / e.dt
             )
@@ -728,4 +781,60 @@ fn near_misses(ts: &crate::io::TimeSeries, inputs: &[String], responses: &[Strin
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A channel the model predicts almost nothing of (roll under in-phase inputs: the record
+    /// is sensor noise) is named apart from one it predicts wrongly (a units or labelling
+    /// mistake), and a well-fitted channel in neither.
+    #[test]
+    fn poor_fits_are_told_apart_from_unexcited_channels() {
+        let n = 400;
+        let signal: Vec<f64> = (0..n).map(|k| (0.05 * k as f64).sin()).collect();
+        let noise: Vec<f64> = (0..n)
+            .map(|k| 1e-4 * (((k * 7919) % 101) as f64 / 50.0 - 1.0))
+            .collect();
+        let wrong: Vec<f64> = signal.iter().map(|v| -v).collect();
+        let exp = Experiment {
+            label: "run.csv".into(),
+            dt: 0.01,
+            u: vec![vec![0.0; n]; 2],
+            channels: vec![Channel::Bounce, Channel::Pitch, Channel::Roll],
+            measured: vec![signal.clone(), signal.clone(), noise.clone()],
+        };
+        let fitted = vec![vec![signal.clone(), wrong.clone(), vec![0.0; n]]];
+        let ch = |name: &str, measured: &[f64], fit: &[f64]| {
+            let nr = nrmse(measured, fit);
+            ChannelResult {
+                name: name.into(),
+                experiment: 0,
+                nrmse: nr,
+                fit_percent: 100.0 * (1.0 - nr),
+                sigma: 1.0,
+            }
+        };
+        let channels = vec![
+            ch("bounce", &signal, &signal),
+            ch("pitch", &signal, &wrong),
+            ch("roll", &noise, &fitted[0][2]),
+        ];
+        let w = poor_fit_warnings(&channels, &[exp], &fitted);
+        assert_eq!(w.len(), 2, "{w:?}");
+        assert!(
+            w[0].starts_with("the fitted model explains little of pitch (")
+                && !w[0].contains("roll")
+                && !w[0].contains("bounce"),
+            "{}",
+            w[0]
+        );
+        assert!(
+            w[1].starts_with("the fitted model predicts almost none of roll (")
+                && w[1].contains("--weighting noise"),
+            "{}",
+            w[1]
+        );
+    }
 }

@@ -552,15 +552,24 @@ fn check_time(path: &Path, t: &[f64]) -> Result<f64, IoError> {
                 "t",
                 i + 2,
                 format!(
-                    "sampling is not uniform: interval {step} s (from t = {} s) differs from \
-                     the typical (median) interval {median} s by more than {UNIFORM_TOLERANCE} \
-                     relative",
-                    w[0]
+                    "sampling is not uniform: interval {} s (from t = {} s) differs from the \
+                     typical (median) interval {} s by more than {UNIFORM_TOLERANCE} relative",
+                    ten_digits(step),
+                    w[0],
+                    ten_digits(median)
                 ),
             ));
         }
     }
     Ok(dt)
+}
+
+/// `x` rounded to ten significant digits, in its shortest form (0.0011, not the difference
+/// 0.0011000000000000003 two sample times give).
+fn ten_digits(x: f64) -> String {
+    format!("{x:.9e}")
+        .parse::<f64>()
+        .map_or_else(|_| x.to_string(), |v| v.to_string())
 }
 
 /// The values of one column of a table to write: numbers, or text (e.g. parameter names).

@@ -185,9 +185,9 @@ pub struct RigSummary {
     /// `1 − target_band_energy` unless the target is band-limited first.
     pub target_band_energy: f64,
     /// The relative r.m.s. error of a response that reproduces exactly the band-limited
-    /// target, `‖target − band-limited‖ / ‖target‖`: about the error a rig controlled in the
-    /// band cannot go below (0 for a band-limited target). It is below
-    /// `√(1 − target_band_energy)`, since the band's edges are tapered.
+    /// target, `‖target − band-limited‖ / ‖target‖` (0 for a band-limited target): about the
+    /// best a rig controlled in the band can do — the drive may follow part of the tapered
+    /// edges and end a little below it. It is below `√(1 − target_band_energy)`.
     pub band_error_floor: f64,
     /// True when the target was band-limited to the correction band before iterating (the
     /// error and correlation are then against the band-limited target).

@@ -400,9 +400,10 @@ impl RigDesign {
 /// Deflections `z_body(corner) − u_corner` from the body motion at the CG: per corner the
 /// peak |deflection|, the r.m.s. deflection and the signed record, m. Both are deviations
 /// from the static equilibrium under zero spindle displacement, so a static offset of the
-/// spindles that the body follows (the rig run starts at equilibrium under its first
-/// sample) leaves the deflection unchanged; it used to subtract the first sample from u
-/// but not from the body, which shifted every deflection by that offset.
+/// spindles that the body follows rigidly (level, pitch or roll; the rig run starts at
+/// equilibrium under its first sample) leaves the deflection unchanged, while a warp is a
+/// real static deflection; it used to subtract the first sample from u but not from the
+/// body, which shifted every deflection by that offset.
 type Deflections = (Vec<f64>, Vec<f64>, Vec<Vec<f64>>);
 
 fn deflections(
