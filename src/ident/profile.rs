@@ -395,8 +395,8 @@ fn profile_end<P: LeastSquaresProblem>(
             _ => &inner,
         };
         let pinned = Pinned::new(problem, index, v)?;
-        let start = trace_start(&pinned, near, v, &slope, &mut resid);
-        out.evaluations += 2;
+        let (start, evaluated) = trace_start(&pinned, near, v, &slope, &mut resid);
+        out.evaluations += evaluated;
         let fit = match minimize(&pinned, &start, &settings.solver) {
             Ok(f) => f,
             Err(IdentError::ModelFailure(_) | IdentError::StartFailure(_)) => {
@@ -508,14 +508,15 @@ fn profile_end<P: LeastSquaresProblem>(
 }
 
 /// The start of the pinned fit at `v`: the known solution `near` moved along the trace
-/// slope to `v` (within the bounds) when that has the lower cost, else `near` itself.
+/// slope to `v` (within the bounds) when that has the lower cost, else `near` itself; with
+/// the number of model evaluations spent choosing.
 fn trace_start<P: LeastSquaresProblem>(
     pinned: &Pinned<'_, P>,
     near: &Point,
     v: f64,
     slope: &[f64],
     resid: &mut [f64],
-) -> Vec<f64> {
+) -> (Vec<f64>, u64) {
     let dv = v - near.v;
     let moved: Vec<f64> = near
         .q
@@ -525,7 +526,7 @@ fn trace_start<P: LeastSquaresProblem>(
         .map(|((q, s), (lo, hi))| (q + s * dv).clamp(*lo, *hi))
         .collect();
     if moved == near.q {
-        return moved;
+        return (moved, 0);
     }
     let mut cost = |q: &[f64]| match pinned.residuals(q, resid) {
         Ok(()) => {
@@ -539,9 +540,9 @@ fn trace_start<P: LeastSquaresProblem>(
         Err(_) => f64::INFINITY,
     };
     if cost(&moved) < cost(&near.q) {
-        moved
+        (moved, 2)
     } else {
-        near.q.clone()
+        (near.q.clone(), 2)
     }
 }
 
