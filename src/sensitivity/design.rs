@@ -12,11 +12,11 @@
 //!   the maximising sample changes. It is treated as the semi-infinite constraint it is:
 //!   every sample is its own smooth constraint ±d_k/limit − 1 ≤ 0, and at each iterate the
 //!   QP carries the near-peak ones (the largest local maxima of |d| within [`LOBE_BAND`] of
-//!   the peak, each with its two neighbours, plus every sample that carried a multiplier in
-//!   the last QP). So the step sees every piece of the max it can land on, the multipliers
-//!   of the pieces combine their gradients (an element of the generalised gradient of the
-//!   peak), and the exact peak over all samples is what the merit function and the
-//!   feasibility test use;
+//!   the peak, each with [`NEIGHBOURS`] samples a side, plus every sample that carried a
+//!   multiplier in the last QP). So the step sees every piece of the max it can land on, the
+//!   multipliers of the pieces combine their gradients (an element of the generalised
+//!   gradient of the peak), and the exact peak over all samples is what the merit function
+//!   and the feasibility test use;
 //! - gradients by finite differences of the model's responses (central, or second-order
 //!   one-sided next to a bound), 2n model runs per iteration, in parallel; the sample
 //!   pieces are differentiated at their fixed sample index, where they are smooth. The
@@ -316,6 +316,12 @@ pub const LOBE_BAND: f64 = 0.05;
 
 /// At most this many local maxima (the largest) per peak constraint.
 const MAX_LOBES: usize = 12;
+
+/// Samples on each side of a local maximum carried with it. As the design moves, a lobe's
+/// maximum moves in time; with one neighbour the QP lost it after a sample and crept along
+/// the constraint (the identified M151's design: 94 SQP iterations; with two, 15 to the same
+/// optimum; with four the 8-corner truck fared worse).
+pub const NEIGHBOURS: usize = 2;
 
 /// Penalty on the elastic variable of the step QP (the objective is O(1)).
 const RHO: f64 = 1e4;
@@ -620,7 +626,7 @@ fn lobes(s: &[f64], j: usize, limit: f64, out: &mut BTreeSet<Piece>) {
     maxima.truncate(MAX_LOBES);
     for (_, k) in maxima {
         let negative = s[k] < 0.0;
-        for kk in k.saturating_sub(1)..=(k + 1).min(last) {
+        for kk in k.saturating_sub(NEIGHBOURS)..=(k + NEIGHBOURS).min(last) {
             out.insert(Piece::Sample { j, k: kk, negative });
         }
     }
@@ -1475,15 +1481,20 @@ mod tests {
             })
             .collect();
         // Peak 1.0 at k = 6 (negative), the maximum 0.98 at k = 2 is within 0.05; 0.7 is not.
+        // Each with two neighbours a side (sample 4 in both: slack as the positive piece).
         assert_eq!(
             got,
             vec![
+                (0, false),
                 (1, false),
                 (2, false),
                 (3, false),
+                (4, false),
+                (4, true),
                 (5, true),
                 (6, true),
-                (7, true)
+                (7, true),
+                (8, true)
             ]
         );
     }
@@ -1694,7 +1705,11 @@ mod tests {
             .iter()
             .filter(|p| matches!(p, Piece::Sample { .. }))
             .count();
-        assert!(samples > 3 && samples <= 3 * MAX_LOBES + 1, "{samples}");
+        let per_lobe = 2 * NEIGHBOURS + 1;
+        assert!(
+            samples > per_lobe && samples <= per_lobe * MAX_LOBES + 1,
+            "{samples}"
+        );
         for c in &d.cols {
             for pt in [&c.a, &c.b] {
                 assert!(pt.resp.travel_samples.is_empty());
