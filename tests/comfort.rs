@@ -1363,10 +1363,6 @@ fn optimize_that_stops_short_warns() {
     );
 }
 
-/// A run stopped before its iteration found a feasible successor reports the best feasible
-/// design it passed (here the feasible start: the nominal design sets the default travel
-/// limit), not the infeasible last iterate. With one iteration the M151 run used to end 16 %
-/// past its travel limit, with a warning that the limits "cannot be met".
 /// Options `optimize` cannot honour are not passed over in silence: a rig test has no tire
 /// loads (`--tire-load-fraction` is ignored, with a warning) and no tire or unsprung
 /// parameters (named in a warning), and a Pareto front of one point is a usage error (it
@@ -1416,6 +1412,10 @@ fn optimize_warns_of_options_a_rig_test_ignores() {
     assert!(!never.exists());
 }
 
+/// A run stopped before its iteration found a feasible successor reports the best feasible
+/// design it passed (here the feasible start: the nominal design sets the default travel
+/// limit), not the infeasible last iterate. With one iteration the M151 run used to end 16 %
+/// past its travel limit, with a warning that the limits "cannot be met".
 #[test]
 fn optimize_stopped_early_reports_the_best_feasible_design() {
     let dir = tempfile::tempdir().unwrap();

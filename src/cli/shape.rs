@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use roadsim::io::{read_table, OutputSet};
+use roadsim::signal::noise::{full_warmup, MAX_WARMUP_S};
 use roadsim::signal::shape::{desired_response, fit_shape, FilterFile, ShapeSettings};
 
 use super::bode::output_beside;
@@ -126,13 +127,13 @@ fn out_of_band_poles(fit: &roadsim::signal::shape::ShapeFit) -> roadsim::Result<
     }
     // One far below it may be what the data ask for (a road's |H| ∝ 1/f is an integrator),
     // but `noise` cannot warm it up.
-    let warmup = 10.0 / slow;
-    if slow.is_finite() && slow * OUT_OF_BAND < tau * lo && warmup > 600.0 {
+    let warmup = full_warmup(&fit.tf)?;
+    if slow.is_finite() && slow * OUT_OF_BAND < tau * lo && warmup > MAX_WARMUP_S {
         parts.push(format!(
             "a pole at {:.4e} Hz, far below the band: `noise`'s default warm-up (ten time \
-             constants, {warmup:.3e} s) is cut to 600 s, so its records start short of \
-             stationary at the lowest frequencies (give --warmup, or --band with a higher \
-             low edge)",
+             constants, {warmup:.3e} s) is cut to {MAX_WARMUP_S} s, so its records start \
+             short of stationary at the lowest frequencies (give --warmup, or --band with a \
+             higher low edge)",
             slow / tau
         ));
     }

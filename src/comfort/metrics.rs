@@ -129,7 +129,7 @@ pub fn evaluate(a: &[f64], dt: f64, w: Weighting) -> Result<ComfortReport, Comfo
         1.0
     };
     let unit: Vec<f64> = a.iter().map(|v| v / scale).collect();
-    let aw = weight(&unit, dt, w)?;
+    let aw = w.discretize(dt)?.apply(&unit)?;
     let mut r = report_weighted(&aw, dt, w);
     r.a_w *= scale;
     r.vdv *= scale;

@@ -623,29 +623,22 @@ fn poor_fit_warnings(
         (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len().max(1) as f64).sqrt()
     };
     let (mut quiet, mut poor) = (Vec::new(), Vec::new());
-    let mut index = vec![0usize; experiments.len()];
-    for c in channels {
-        let k = index.get(c.experiment).copied().unwrap_or(0);
-        if let Some(i) = index.get_mut(c.experiment) {
-            *i += 1;
-        }
+    // `channels` lists every experiment's channels in order: pair each with its records.
+    let records = experiments
+        .iter()
+        .zip(fitted)
+        .flat_map(|(e, f)| e.measured.iter().zip(f).map(move |(y, yh)| (e, y, yh)));
+    for (c, (e, y, yh)) in channels.iter().zip(records) {
         if !(c.fit_percent.is_nan() || c.fit_percent < POOR_FIT_PERCENT) {
             continue;
         }
-        let file = match experiments.get(c.experiment) {
-            Some(e) if several => format!(" of {}", e.label),
-            _ => String::new(),
+        let file = if several {
+            format!(" of {}", e.label)
+        } else {
+            String::new()
         };
         let label = format!("{}{file} ({:.1} %)", c.name, c.fit_percent);
-        let measured = experiments
-            .get(c.experiment)
-            .and_then(|e| e.measured.get(k))
-            .map_or(f64::NAN, |y| spread(y));
-        let predicted = fitted
-            .get(c.experiment)
-            .and_then(|f| f.get(k))
-            .map_or(f64::NAN, |y| spread(y));
-        if predicted < QUIET_FRACTION * measured {
+        if spread(yh) < QUIET_FRACTION * spread(y) {
             quiet.push(label);
         } else {
             poor.push(label);
@@ -682,13 +675,7 @@ const MODE_SAMPLES: f64 = 10.0;
 /// resolve the body's motion poorly (below twice it, not at all) — typically `t` written in
 /// milliseconds, which makes a 5 kHz record read as 5 Hz.
 fn rate_warnings(vehicle: &Vehicle, experiments: &[Experiment]) -> Vec<String> {
-    let (a, _, _) = RigModel::new(vehicle).state_space();
-    let top = a
-        .complex_eigenvalues()
-        .iter()
-        .map(|l| l.norm())
-        .fold(0.0, f64::max)
-        / std::f64::consts::TAU;
+    let top = RigModel::new(vehicle).highest_mode_hz();
     experiments
         .iter()
         .filter(|e| top.is_finite() && 1.0 / e.dt < MODE_SAMPLES * top)

@@ -65,15 +65,24 @@ pub fn white_noise(
     Ok((0..len).map(|_| normal.sample(&mut rng)).collect())
 }
 
-/// The default warm-up for `tf`: 10 / min |Re(pole)|, capped at 600 s (0 for a gain).
-pub fn default_warmup(tf: &TransferFunction) -> Result<f64, SignalError> {
+/// Longest default warm-up, s.
+pub const MAX_WARMUP_S: f64 = 600.0;
+
+/// The warm-up ten time constants of the slowest pole take, 10 / min |Re(pole)| (s; 0 for
+/// a gain), before [`default_warmup`] caps it at [`MAX_WARMUP_S`].
+pub fn full_warmup(tf: &TransferFunction) -> Result<f64, SignalError> {
     let poles = tf.poles()?;
     let slowest = poles.iter().map(|p| -p.re).fold(f64::INFINITY, f64::min);
     Ok(if poles.is_empty() {
         0.0
     } else {
-        (10.0 / slowest).min(600.0)
+        10.0 / slowest
     })
+}
+
+/// The default warm-up for `tf`: [`full_warmup`] capped at [`MAX_WARMUP_S`].
+pub fn default_warmup(tf: &TransferFunction) -> Result<f64, SignalError> {
+    Ok(full_warmup(tf)?.min(MAX_WARMUP_S))
 }
 
 impl NoiseSettings {

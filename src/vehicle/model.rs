@@ -272,6 +272,17 @@ impl RigModel {
         (a, b, e)
     }
 
+    /// The frequency of the fastest body mode, Hz: the largest |λ| of the state matrix A
+    /// over 2π (for an underdamped mode its undamped natural frequency).
+    pub fn highest_mode_hz(&self) -> f64 {
+        let (a, _, _) = self.state_space();
+        a.complex_eigenvalues()
+            .iter()
+            .map(|l| l.norm())
+            .fold(0.0, f64::max)
+            / std::f64::consts::TAU
+    }
+
     /// Static equilibrium `q₀` (bounce m, pitch rad, roll rad) under constant spindle
     /// displacements `u0` (m, corner order): `K q₀ = B_k u0` on the active degrees of freedom.
     pub fn equilibrium(&self, u0: &[f64]) -> Result<Vector3<f64>, VehicleError> {
