@@ -279,6 +279,25 @@ fn sensitivity_writes_contract_json_tables_and_figures() {
             assert!(p["acceptable_open"].is_null());
         }
     }
+    // The `acceptable` table's rows carry the JSON's intervals and open flags.
+    let table = std::fs::read_to_string(out.join("acceptable.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = table
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    let with: Vec<&serde_json::Value> = params
+        .iter()
+        .filter(|p| !p["acceptable"].is_null())
+        .collect();
+    assert_eq!(rows.len(), with.len(), "{table}");
+    for (row, p) in rows.iter().zip(with) {
+        assert_eq!(row[0], p["name"].as_str().unwrap());
+        for k in 0..2 {
+            let flag = p["acceptable_open"][k].as_bool().unwrap();
+            assert_eq!(row[3 + k], if flag { "true" } else { "false" }, "{table}");
+        }
+    }
     let sobol = v["sobol"].as_array().unwrap();
     assert_eq!(sobol.len(), 3);
     for s in sobol {
@@ -1524,7 +1543,7 @@ fn limits_met_nowhere_or_everywhere_are_reported() {
         let v: serde_json::Value = support::read_json(out.join("sensitivity.json"));
         let table = std::fs::read_to_string(out.join("acceptable.csv")).unwrap();
         let lines: Vec<&str> = table.lines().collect();
-        assert_eq!(lines[0], "parameter,lo,hi");
+        assert_eq!(lines[0], "parameter,lo,hi,lo_open,hi_open");
         assert_eq!(lines.len(), 1 + rows, "{table}");
         for (i, p) in v["parameters"].as_array().unwrap().iter().enumerate() {
             if rows == 0 {
@@ -1546,6 +1565,8 @@ fn limits_met_nowhere_or_everywhere_are_reported() {
                     cells[2].parse::<f64>().unwrap(),
                     p["range"][1].as_f64().unwrap()
                 );
+                // The open flags are in the table too (they were only in the JSON).
+                assert_eq!(&cells[3..], ["true", "true"], "{table}");
             }
         }
     }

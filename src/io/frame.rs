@@ -183,6 +183,7 @@ pub(crate) fn encode(
         .map(|(name, data)| match data {
             super::Cells::Numbers(v) => Column::new((*name).into(), *v),
             super::Cells::Text(v) => Column::new((*name).into(), *v),
+            super::Cells::Flags(v) => Column::new((*name).into(), *v),
         })
         .collect();
     let mut df = DataFrame::new(height, cols).map_err(|e| one_line(&e.to_string()))?;

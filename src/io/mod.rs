@@ -579,6 +579,8 @@ pub enum Cells<'a> {
     Numbers(&'a [f64]),
     /// Text, one string per row.
     Text(&'a [String]),
+    /// Flags (`true` / `false` in CSV, booleans in Parquet).
+    Flags(&'a [bool]),
 }
 
 impl Cells<'_> {
@@ -587,6 +589,7 @@ impl Cells<'_> {
         match self {
             Cells::Numbers(v) => v.len(),
             Cells::Text(v) => v.len(),
+            Cells::Flags(v) => v.len(),
         }
     }
     /// True when the column has no rows.

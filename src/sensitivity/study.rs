@@ -121,6 +121,8 @@ pub enum TableColumn {
     Numbers(Vec<f64>),
     /// Text, one string per row.
     Text(Vec<String>),
+    /// Flags, one per row.
+    Flags(Vec<bool>),
 }
 
 impl TableColumn {
@@ -129,6 +131,7 @@ impl TableColumn {
         match self {
             TableColumn::Numbers(v) => crate::io::Cells::Numbers(v),
             TableColumn::Text(v) => crate::io::Cells::Text(v),
+            TableColumn::Flags(v) => crate::io::Cells::Flags(v),
         }
     }
 }
@@ -139,11 +142,12 @@ pub type ResultTable = Vec<(String, TableColumn)>;
 impl StudyReport {
     /// The results as tables `(stem, columns)`, each led by the text column `parameter`
     /// (the parameter's name): `parameters` (one row per parameter), `acceptable`
-    /// (`parameter`, `lo`, `hi`: a row for each parameter whose range holds an acceptable
-    /// interval, so possibly none), `sweeps` (one column of values and one of J per
+    /// (`parameter`, `lo`, `hi`, `lo_open`, `hi_open`: a row for each parameter whose range
+    /// holds an acceptable interval, so possibly none; an end is open when it is the range's
+    /// own bound with J still within the limit there), `sweeps` (one column of values and one of J per
     /// parameter, no name column), `sobol` and `morris`.
     pub fn tables(&self) -> Vec<(String, ResultTable)> {
-        use TableColumn::{Numbers, Text};
+        use TableColumn::{Flags, Numbers, Text};
         let names: Vec<String> = self.parameters.iter().map(|p| p.name.clone()).collect();
         let col = |f: &dyn Fn(&ParameterResult) -> f64| -> TableColumn {
             Numbers(self.parameters.iter().map(f).collect())
@@ -161,10 +165,13 @@ impl StudyReport {
             ],
         )];
         // Only parameters with an acceptable interval have a row (none may).
-        let with: Vec<(&str, [f64; 2])> = self
+        let with: Vec<(&str, [f64; 2], [bool; 2])> = self
             .parameters
             .iter()
-            .filter_map(|p| p.acceptable.map(|a| (p.name.as_str(), a)))
+            .filter_map(|p| {
+                p.acceptable
+                    .map(|a| (p.name.as_str(), a, p.acceptable_open.unwrap_or([false; 2])))
+            })
             .collect();
         out.push((
             "acceptable".into(),
@@ -175,6 +182,14 @@ impl StudyReport {
                 ),
                 ("lo".into(), Numbers(with.iter().map(|w| w.1[0]).collect())),
                 ("hi".into(), Numbers(with.iter().map(|w| w.1[1]).collect())),
+                (
+                    "lo_open".into(),
+                    Flags(with.iter().map(|w| w.2[0]).collect()),
+                ),
+                (
+                    "hi_open".into(),
+                    Flags(with.iter().map(|w| w.2[1]).collect()),
+                ),
             ],
         ));
         let mut sw = Vec::new();

@@ -175,7 +175,11 @@ impl ComfortIndex {
     }
 
     /// The sweep / sampling ranges: `[fit.bounds]` where the vehicle file gives finite bounds
-    /// for the parameter, else nominal ± 50 % (± 0.1 m for a position at zero).
+    /// for the parameter, else nominal ± 50 % (± 0.1 m for a position at zero). A bound at
+    /// which the parameter is invalid — 0 for a mass, inertia or rate, whose `[fit.bounds]`
+    /// are cut to their open lower end 0 ([`Vehicle::bounds`]) — moves to 95 % of the way
+    /// from the nominal value to it (the rule of the road test's infeasible ends), so that a
+    /// damper bounded `[0, 20000]` at 2400 N s/m is swept from 120.
     pub fn ranges(&self) -> Result<Bounds, SensitivityError> {
         let mut lo = Vec::with_capacity(self.params.len());
         let mut hi = Vec::with_capacity(self.params.len());
@@ -183,8 +187,16 @@ impl ComfortIndex {
             let b = self.vehicle.bounds(p);
             let v = self.vehicle.get(p);
             if has_explicit_bounds(&self.vehicle, p) && b.lo.is_finite() && b.hi.is_finite() {
-                lo.push(b.lo);
-                hi.push(b.hi);
+                let valid = |x: f64| self.vehicle.clone().set(p, x).is_ok();
+                let inside = |end: f64| {
+                    if valid(end) {
+                        end
+                    } else {
+                        v + 0.95 * (end - v)
+                    }
+                };
+                lo.push(inside(b.lo));
+                hi.push(inside(b.hi));
             } else {
                 // Only positions can be zero; they get ± 0.1 m.
                 let half = if v == 0.0 { 0.1 } else { 0.5 * v.abs() };
@@ -1201,5 +1213,41 @@ mod tests {
         assert!((r.hi[0] - hi).abs() < 1e-9, "{} vs {hi}", r.hi[0]);
         assert!((r.lo[0] - lo).abs() < 1e-9, "{} vs {lo}", r.lo[0]);
         assert_eq!((r.lo[1], r.hi[1]), (200.0, 8000.0));
+    }
+
+    /// A rate bounded from 0 (where it is invalid) is swept from 95 % of the way from its
+    /// nominal value to 0, and the sweep evaluates there (it failed at 0 before).
+    #[test]
+    fn a_range_from_zero_starts_inside_the_valid_values() {
+        let mut f = m151().file().clone();
+        let fit = f.fit.as_mut().unwrap();
+        fit.free = vec!["corner.fl.damper".into(), "body.iyy".into()];
+        fit.bounds.insert("corner.*.damper".into(), [0.0, 20000.0]);
+        fit.bounds.insert("body.iyy".into(), [-5.0, 8000.0]);
+        let v = Vehicle::new(f, Path::new("m151-zero.toml")).unwrap();
+        let params = vec![
+            v.param("corner.fl.damper").unwrap(),
+            v.param("body.iyy").unwrap(),
+        ];
+        let (c0, i0) = (v.get(params[0]), v.get(params[1]));
+        let idx = ComfortIndex::new(&v, &params, "seat", &excitation(200.0, 4.0)).unwrap();
+        let r = idx.ranges().unwrap();
+        assert!(
+            (r.lo[0] - 0.05 * c0).abs() < 1e-9 * c0,
+            "{} vs {}",
+            r.lo[0],
+            0.05 * c0
+        );
+        assert!(
+            (r.lo[1] - 0.05 * i0).abs() < 1e-9 * i0,
+            "{} vs {}",
+            r.lo[1],
+            0.05 * i0
+        );
+        assert_eq!((r.hi[0], r.hi[1]), (20000.0, 8000.0));
+        let sw = sweeps(&idx, &idx.nominal(), &r, 5, &NoProgress).unwrap();
+        assert!(sw
+            .iter()
+            .all(|s| s.values[0] > 0.0 && s.index.iter().all(|j| j.is_finite() && *j > 0.0)));
     }
 }
