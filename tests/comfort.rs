@@ -938,7 +938,7 @@ fn rig_design_travel_is_unchanged_by_a_static_offset_of_the_spindles() {
 #[test]
 fn m151_rig_design_converges_feasible_with_kkt_and_monotone_front() {
     use roadsim::sensitivity::design::{
-        DesignLimits, DesignModel, DesignStatus, SqpSettings, TravelMeasure,
+        DesignLimits, DesignModel, DesignStatus, SqpSettings, StartSettings, TravelMeasure,
     };
     use roadsim::sensitivity::vehicle::{design_study, DesignSource, RigDesign};
     use roadsim::sensitivity::NoProgress;
@@ -957,6 +957,7 @@ fn m151_rig_design_converges_feasible_with_kkt_and_monotone_front() {
         &limits,
         4,
         &settings,
+        &StartSettings::default(),
         &NoProgress,
     )
     .unwrap();
@@ -1428,6 +1429,100 @@ fn optimize_warns_of_options_a_rig_test_ignores() {
         err.contains("--pareto-points") && err.contains("at least 2"),
         "{err}"
     );
+    assert!(!never.exists());
+}
+
+/// `--starts N`: the nominal design and N − 1 Latin-hypercube starts, each end listed in
+/// optimize.json, the reported optimum the best feasible end; same seed, same bytes.
+#[test]
+fn optimize_from_several_starts_reports_every_end_and_the_best() {
+    let dir = tempfile::tempdir().unwrap();
+    let exc = dir.path().join("exc.csv");
+    excitation(&exc, 200.0, 6.0);
+    let run = |out: &Path, extra: &[&str]| {
+        let mut a = vec![
+            "--params",
+            "corner.fl.damper,corner.rr.spring",
+            "--pareto-points",
+            "0",
+            "--max-iterations",
+            "15",
+        ];
+        a.extend_from_slice(extra);
+        optimize(&["--excitation", exc.to_str().unwrap()], out, &a)
+    };
+    let out = dir.path().join("o");
+    let o = run(&out, &["--starts", "3", "--seed", "5"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = support::read_json(out.join("optimize.json"));
+    let starts = v["starts"].as_array().unwrap();
+    assert_eq!(starts.len(), 3);
+    let vehicle: Vec<f64> = v["result"]["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["initial"].as_f64().unwrap())
+        .collect();
+    let best = v["best_start"].as_u64().unwrap() as usize;
+    // The best start's own initial values are the result's (the nominal design for start 0).
+    let first: Vec<f64> = starts[0]["start"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    if best == 0 {
+        assert_eq!(first, vehicle);
+    }
+    let feasible_min = starts
+        .iter()
+        .filter(|s| s["max_violation"].as_f64().is_some_and(|m| m <= 1e-6))
+        .map(|s| s["index"].as_f64().unwrap())
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(v["result"]["index"].as_f64().unwrap(), feasible_min, "{v}");
+    assert_eq!(
+        starts[best]["end"],
+        serde_json::Value::Array(
+            v["result"]["parameters"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|p| p["value"].clone())
+                .collect()
+        )
+    );
+    // The extra starts lie in the ranges and differ from the nominal design.
+    for s in &starts[1..] {
+        let x = s["start"].as_array().unwrap();
+        for (xi, p) in x.iter().zip(v["result"]["parameters"].as_array().unwrap()) {
+            let (lo, hi) = (
+                p["bounds"][0].as_f64().unwrap(),
+                p["bounds"][1].as_f64().unwrap(),
+            );
+            let xi = xi.as_f64().unwrap();
+            assert!(xi >= lo && xi <= hi, "{xi} outside [{lo}, {hi}]");
+        }
+        assert_ne!(s["start"], starts[0]["start"]);
+    }
+    let again = dir.path().join("again");
+    assert!(run(&again, &["--starts", "3", "--seed", "5"])
+        .status
+        .success());
+    assert_eq!(
+        std::fs::read(out.join("optimize.json")).unwrap(),
+        std::fs::read(again.join("optimize.json")).unwrap()
+    );
+    // One start (the default) lists the nominal design alone.
+    let one = dir.path().join("one");
+    assert!(run(&one, &[]).status.success());
+    let v1: serde_json::Value = support::read_json(one.join("optimize.json"));
+    assert_eq!(v1["starts"].as_array().unwrap().len(), 1);
+    assert_eq!(v1["best_start"], 0);
+    assert_eq!(v1["starts"][0]["start"], starts[0]["start"]);
+    let never = dir.path().join("never");
+    let o = run(&never, &["--starts", "0"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--starts"), "{}", stderr(&o));
     assert!(!never.exists());
 }
 

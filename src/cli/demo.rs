@@ -1237,7 +1237,7 @@ fn design_params(
 /// Belgian block, where the tires are in the model, so road holding is constrained too
 /// (`roadsim::sensitivity::vehicle::design_study` with `DesignSource::Terrain`).
 fn terrain_design(ctx: &Context) -> roadsim::Result<StepOutput> {
-    use roadsim::sensitivity::design::{DesignLimits, SqpSettings, TravelMeasure};
+    use roadsim::sensitivity::design::{DesignLimits, SqpSettings, StartSettings, TravelMeasure};
     use roadsim::sensitivity::vehicle::DesignSource;
     use roadsim::sensitivity::NoProgress;
     use roadsim::vehicle::terrain::TerrainSettings;
@@ -1267,6 +1267,7 @@ fn terrain_design(ctx: &Context) -> roadsim::Result<StepOutput> {
         &limits,
         0,
         &settings,
+        &StartSettings::default(),
         &NoProgress,
     )?;
     let res = &d.result;
@@ -1321,7 +1322,7 @@ fn terrain_design(ctx: &Context) -> roadsim::Result<StepOutput> {
 /// working-space constraint, and the comfort–travel Pareto front
 /// (`roadsim::sensitivity::vehicle::design_study`, rig mode on the rig run's spindle motion).
 fn comfort_design(ctx: &Context) -> roadsim::Result<StepOutput> {
-    use roadsim::sensitivity::design::{DesignLimits, SqpSettings, TravelMeasure};
+    use roadsim::sensitivity::design::{DesignLimits, SqpSettings, StartSettings, TravelMeasure};
     use roadsim::sensitivity::vehicle::DesignSource;
     use roadsim::sensitivity::NoProgress;
     let vehicle = &ctx.fit()?.outcome.fitted;
@@ -1345,6 +1346,7 @@ fn comfort_design(ctx: &Context) -> roadsim::Result<StepOutput> {
         &limits,
         pareto_points,
         &settings,
+        &StartSettings::default(),
         &NoProgress,
     )?;
     let res = &d.result;

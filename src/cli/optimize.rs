@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use roadsim::io::OutputSet;
-use roadsim::sensitivity::design::{DesignLimits, SqpSettings, TravelMeasure};
+use roadsim::sensitivity::design::{DesignLimits, SqpSettings, StartSettings, TravelMeasure};
 use roadsim::sensitivity::vehicle::{design_study, DesignSource};
 
 use super::sensitivity::{read_vehicle, resolve_params, BarProgress, Source, SourceArgs};
@@ -58,6 +58,14 @@ pub struct Args {
     /// (raise it for models whose response is not smooth at that scale).
     #[arg(long, default_value_t = 1e-6, value_name = "H")]
     fd_step: f64,
+    /// Starts of the SQP, the nominal design included: more than one adds a seeded Latin
+    /// hypercube of starts over the parameter ranges and keeps the best end (the SQP is
+    /// local; optimize.json lists every start's end).
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = starts)]
+    starts: usize,
+    /// Seed of the extra starts.
+    #[arg(long, default_value_t = 1, value_name = "SEED")]
+    seed: u64,
 }
 
 /// Runs `roadsim optimize`.
@@ -117,6 +125,10 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         &limits,
         args.pareto_points,
         &settings,
+        &StartSettings {
+            starts: args.starts,
+            seed: args.seed,
+        },
         &progress,
     )?;
     let mut out = OutputSet::new();
@@ -147,6 +159,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         );
     }
     out.commit(&args.out)?;
+    warn_local_optima(&study, settings.feasibility);
     let r = &study.result;
     let stopped_short = matches!(
         r.status,
@@ -188,6 +201,50 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         ));
     }
     Ok(())
+}
+
+/// Warns when the starts ended at different optima (feasible ends whose J differ by more
+/// than 0.1 %): the design space has several local optima.
+fn warn_local_optima(study: &roadsim::sensitivity::vehicle::DesignStudy, feasibility: f64) {
+    let ends: Vec<f64> = study
+        .starts
+        .iter()
+        .filter(|s| s.max_violation.is_some_and(|v| v <= feasibility))
+        .filter_map(|s| s.index)
+        .collect();
+    let (lo, hi) = ends
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &j| {
+            (a.min(j), b.max(j))
+        });
+    if ends.len() > 1 && hi > lo * 1.001 {
+        super::warn(&format!(
+            "the {} starts ended at different optima (feasible ends with a_w from {lo:.6} to \
+             {hi:.6} m/s²): the design space has several local optima; the best, start {}, \
+             is reported and optimize.json lists every start's end",
+            study.starts.len(),
+            study.best_start
+        ));
+    }
+    let failed = study.starts.iter().filter(|s| s.error.is_some()).count();
+    if failed > 0 {
+        super::warn(&format!(
+            "{failed} of the {} starts could not be evaluated (optimize.json gives each \
+             error)",
+            study.starts.len()
+        ));
+    }
+}
+
+/// `--starts`: 1 to [`roadsim::sensitivity::design::MAX_STARTS`] (a usage error otherwise,
+/// exit 2).
+fn starts(s: &str) -> Result<usize, String> {
+    let max = roadsim::sensitivity::design::MAX_STARTS;
+    match s.trim().parse::<usize>() {
+        Ok(n) if (1..=max).contains(&n) => Ok(n),
+        Ok(n) => Err(format!("must be 1 to {max}, got {n}")),
+        Err(_) => Err(format!("`{s}` is not a whole number")),
+    }
 }
 
 /// `--pareto-points`: 0 (no front) or at least 2 (a usage error otherwise, exit 2).

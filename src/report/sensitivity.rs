@@ -223,6 +223,7 @@ pub fn comfort_study(
                 &req.limits,
                 req.pareto_points,
                 &req.settings,
+                &crate::sensitivity::design::StartSettings::default(),
                 progress,
             )?;
             if !d.pareto.is_empty() {

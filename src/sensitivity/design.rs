@@ -49,9 +49,13 @@ use super::{Progress, SensitivityError};
 
 mod pareto;
 mod qp;
+mod starts;
 
 pub use pareto::{pareto_front, ParetoPoint};
 use qp::{identity, Qp, QpSolution};
+pub use starts::{
+    optimize_from_starts, start_points, MultiStartResult, StartOutcome, StartSettings, MAX_STARTS,
+};
 
 /// What a design evaluation returns.
 #[derive(Debug, Clone, PartialEq)]
@@ -1313,10 +1317,18 @@ mod tests {
     use super::*;
     use crate::sensitivity::NoProgress;
 
-    /// J = 1 + (x − 2)² + (y − 1)², "travel" x + y ≤ 2 → optimum (1.5, 0.5), J = 1.5,
-    /// constraint active with multiplier 1 (in J units: ∂J/∂x = −1 = −λ).
-    struct Quadratic(Vec<String>, Vec<String>);
-    impl DesignModel for Quadratic {
+    /// A design of parameters `x`, `y` on one corner `c` whose responses are `respond`.
+    pub(super) struct Analytic(
+        pub Vec<String>,
+        pub Vec<String>,
+        pub fn(&[f64]) -> DesignResponse,
+    );
+    impl Analytic {
+        pub(super) fn new(respond: fn(&[f64]) -> DesignResponse) -> Self {
+            Self(vec!["x".into(), "y".into()], vec!["c".into()], respond)
+        }
+    }
+    impl DesignModel for Analytic {
         fn names(&self) -> &[String] {
             &self.0
         }
@@ -1324,20 +1336,26 @@ mod tests {
             &self.1
         }
         fn respond(&self, p: &[f64]) -> Result<DesignResponse, SensitivityError> {
-            let (x, y) = (p[0], p[1]);
-            Ok(DesignResponse {
-                index: 1.0 + (x - 2.0).powi(2) + (y - 1.0).powi(2),
-                travel_peak: vec![x + y],
-                travel_rms: vec![0.5 * (x + y)],
-                tire_load_ratio: vec![0.1 * x],
-                travel_samples: Vec::new(),
-            })
+            Ok((self.2)(p))
+        }
+    }
+
+    /// J = 1 + (x − 2)² + (y − 1)², "travel" x + y ≤ 2 → optimum (1.5, 0.5), J = 1.5,
+    /// constraint active with multiplier 1 (in J units: ∂J/∂x = −1 = −λ).
+    fn quadratic(p: &[f64]) -> DesignResponse {
+        let (x, y) = (p[0], p[1]);
+        DesignResponse {
+            index: 1.0 + (x - 2.0).powi(2) + (y - 1.0).powi(2),
+            travel_peak: vec![x + y],
+            travel_rms: vec![0.5 * (x + y)],
+            tire_load_ratio: vec![0.1 * x],
+            travel_samples: Vec::new(),
         }
     }
 
     #[test]
     fn sqp_finds_the_constrained_optimum_of_a_quadratic() {
-        let m = Quadratic(vec!["x".into(), "y".into()], vec!["c".into()]);
+        let m = Analytic::new(quadratic);
         let bounds = Bounds::new(&m.0, vec![0.0, 0.0], vec![3.0, 3.0]).unwrap();
         let limits = DesignLimits {
             travel: 2.0,
@@ -1504,7 +1522,7 @@ mod tests {
     /// `max_iterations`; a zero feasibility tolerance is rejected.
     #[test]
     fn statuses_report_infeasibility_and_the_iteration_limit() {
-        let m = Quadratic(vec!["x".into(), "y".into()], vec!["c".into()]);
+        let m = Analytic::new(quadratic);
         let bounds = Bounds::new(&m.0, vec![0.0, 0.0], vec![3.0, 3.0]).unwrap();
         let settings = SqpSettings::default();
         let tight = DesignLimits {

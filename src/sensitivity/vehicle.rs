@@ -522,8 +522,13 @@ pub struct DesignStudy {
     pub road_holding_constrained: bool,
     /// The nominal design's largest travel measure, m.
     pub nominal_travel: f64,
-    /// The optimisation.
+    /// The optimisation (of the best start).
     pub result: crate::sensitivity::design::DesignResult,
+    /// Which start gave `result` (0: the nominal design; see
+    /// [`crate::sensitivity::design::optimize_from_starts`]).
+    pub best_start: usize,
+    /// Every start's outcome (one, the nominal design, unless more were asked for).
+    pub starts: Vec<crate::sensitivity::design::StartOutcome>,
     /// Names of the active constraints at the optimum.
     pub active_constraints: Vec<String>,
     /// The comfort–travel trade-off.
@@ -561,6 +566,7 @@ pub fn design_study(
     limits: &crate::sensitivity::design::DesignLimits,
     pareto_points: usize,
     settings: &crate::sensitivity::design::SqpSettings,
+    starts: &crate::sensitivity::design::StartSettings,
     progress: &dyn super::Progress,
 ) -> Result<DesignStudy, SensitivityError> {
     match source {
@@ -574,6 +580,7 @@ pub fn design_study(
                 limits,
                 pareto_points,
                 settings,
+                starts,
                 progress,
             )
         }
@@ -590,6 +597,7 @@ pub fn design_study(
                 limits,
                 pareto_points,
                 settings,
+                starts,
                 progress,
             )
         }
@@ -605,9 +613,10 @@ fn run_design<M: crate::sensitivity::design::DesignModel>(
     limits: &crate::sensitivity::design::DesignLimits,
     pareto_points: usize,
     settings: &crate::sensitivity::design::SqpSettings,
+    starts: &crate::sensitivity::design::StartSettings,
     progress: &dyn super::Progress,
 ) -> Result<DesignStudy, SensitivityError> {
-    use crate::sensitivity::design::{optimize, pareto_front, TravelMeasure};
+    use crate::sensitivity::design::{optimize_from_starts, pareto_front, TravelMeasure};
     let p0 = index.nominal();
     let r0 = model.respond(&p0)?;
     let travel0 = match limits.measure {
@@ -622,7 +631,8 @@ fn run_design<M: crate::sensitivity::design::DesignModel>(
         limits.travel
     };
     let lim = crate::sensitivity::design::DesignLimits { travel, ..*limits };
-    let result = optimize(model, &p0, &bounds, &lim, settings, progress)?;
+    let multi = optimize_from_starts(model, &p0, &bounds, &lim, settings, starts, progress)?;
+    let result = multi.result;
     let pareto = if pareto_points >= 2 {
         let t: Vec<f64> = (0..pareto_points)
             .map(|k| travel * (0.6 + 0.8 * k as f64 / (pareto_points - 1) as f64))
@@ -654,6 +664,8 @@ fn run_design<M: crate::sensitivity::design::DesignModel>(
             .map(|c| c.name.clone())
             .collect(),
         result,
+        best_start: multi.best,
+        starts: multi.starts,
         pareto,
         optimized_vehicle,
     })
