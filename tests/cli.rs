@@ -99,6 +99,54 @@ fn failures_exit_1_with_one_line() {
     assert_eq!(std::fs::read_to_string(&file).unwrap(), "x");
 }
 
+/// A table `--out` of the wrong type is refused before the work, naming the path as given
+/// (it named only the file name, "s.txt: cannot write").
+#[test]
+fn a_wrong_table_extension_names_the_whole_path() {
+    let d = tempfile::tempdir().unwrap();
+    let fx = fixtures(d.path());
+    let veh = fx.join("m151.toml");
+    let run = fx.join("m151_rig_run.csv");
+    let accel = fx.join("field_accel.csv");
+    let out = d.path().join("sub").join("s.txt");
+    let o_str = out.to_str().unwrap();
+    let cases: Vec<Vec<&str>> = vec![
+        vec![
+            "simulate",
+            "--vehicle",
+            veh.to_str().unwrap(),
+            "--data",
+            run.to_str().unwrap(),
+        ],
+        vec!["bode", "--filter", "double-integrator"],
+        vec![
+            "integrate",
+            "--data",
+            accel.to_str().unwrap(),
+            "--column",
+            "a_fl",
+        ],
+        vec![
+            "psd",
+            "--data",
+            accel.to_str().unwrap(),
+            "--column",
+            "a_fl",
+            "--segment",
+            "256",
+        ],
+    ];
+    for mut a in cases {
+        a.extend_from_slice(&["--out", o_str]);
+        let o = roadsim(&a);
+        assert_one_line_error(
+            &o,
+            &format!("{o_str}: cannot write: unsupported file type '.txt'"),
+        );
+        assert!(!d.path().join("sub").exists(), "{a:?} left output behind");
+    }
+}
+
 /// Values that `Display` would spell out in hundreds of digits are printed in scientific
 /// notation in the error line (`-1e300`, not 301 digits).
 #[test]

@@ -1189,6 +1189,51 @@ fn batch_resume_refits_a_changed_job() {
     );
 }
 
+/// Resuming does not depend on how the manifest's path is spelled: the same manifest named
+/// `m.toml`, `./m.toml`, by its absolute path or from its parent folder skips the finished
+/// job (each spelling refitted every job: the fingerprint hashed the paths as resolved).
+#[test]
+fn batch_resume_does_not_depend_on_the_manifest_path_spelling() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("study");
+    std::fs::create_dir(&root).unwrap();
+    for f in ["m151.toml", "m151_rig_run.csv"] {
+        std::fs::copy(support::fixture_path(f), root.join(f)).unwrap();
+    }
+    support::write(
+        &root,
+        "m.toml",
+        "summary = \"s\"\n[[job]]\nname = \"g\"\nvehicle = \"m151.toml\"\n\
+         data = [\"m151_rig_run.csv\"]\nout = \"fits/g\"\nfree = [\"body.iyy\"]\n",
+    );
+    let run = |cwd: &Path, manifest: &str| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_roadsim"))
+            .args(["batch", manifest])
+            .current_dir(cwd)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let fit_json = root.join("fits/g/fit.json");
+    run(&root, "m.toml");
+    let stamp = || std::fs::metadata(&fit_json).unwrap().modified().unwrap();
+    let first = stamp();
+    let absolute = root.join("m.toml");
+    for (cwd, manifest) in [
+        (root.as_path(), "./m.toml"),
+        (root.as_path(), absolute.to_str().unwrap()),
+        (dir.path(), "study/m.toml"),
+        (dir.path(), "./study/../study/m.toml"),
+    ] {
+        run(cwd, manifest);
+        assert_eq!(
+            stamp(),
+            first,
+            "refitted when run as `{manifest}` from {cwd:?}"
+        );
+    }
+}
+
 /// A column one or two edits from a response channel the file lacks is most likely a typo:
 /// still ignored (the contract), but `fit.json` says so (it was dropped without a word).
 #[test]
@@ -1310,6 +1355,26 @@ fn batch_runs_jobs_reports_failures_skips_finished_and_merges_shards() {
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("job broken failed"), "{err}");
+    // The job's line is a warning; the run's failure is one `error:` line, the last.
+    let lines: Vec<&str> = err.trim_end().lines().collect();
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.starts_with("warning: job broken failed")),
+        "{err}"
+    );
+    assert_eq!(
+        lines.iter().filter(|l| l.starts_with("error: ")).count(),
+        1,
+        "{err}"
+    );
+    assert!(
+        lines
+            .last()
+            .unwrap()
+            .starts_with("error: 1 of 3 jobs failed"),
+        "{err}"
+    );
     assert!(dir.path().join("fits/acc/fit.json").is_file());
     assert!(dir.path().join("fits/disp/fit.json").is_file());
     let rows = csv_rows(&dir.path().join("summary.csv"));

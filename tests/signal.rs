@@ -472,17 +472,20 @@ fn cli_commands_run_and_reject_bad_input() {
     }
 
     // psd
-    let o = roadsim(&[
-        "psd",
-        "--data",
-        a,
-        "--column",
-        "a_fl",
-        "--segment",
-        "256",
-        "--out",
-        &out("psd.csv"),
-    ]);
+    let psd = |column: &str, segment: &str, to: &str| {
+        roadsim(&[
+            "psd",
+            "--data",
+            a,
+            "--column",
+            column,
+            "--segment",
+            segment,
+            "--out",
+            &out(to),
+        ])
+    };
+    let o = psd("a_fl", "256", "psd.csv");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = std::fs::read_to_string(dir.join("psd.csv")).unwrap();
     assert!(text.starts_with("f,psd"));
@@ -490,34 +493,20 @@ fn cli_commands_run_and_reject_bad_input() {
     let o = roadsim(&["psd", "--data", a, "--column", "a_fl", "--segment", "256"]);
     assert!(o.status.success());
     assert!(String::from_utf8_lossy(&o.stdout).starts_with("f,psd"));
-    assert_one_line_error(
-        &roadsim(&[
-            "psd",
-            "--data",
-            a,
-            "--column",
-            "a_fl",
-            "--segment",
-            "5000",
-            "--out",
-            &out("p2.csv"),
-        ]),
-        "segment",
-    );
-    assert_one_line_error(
-        &roadsim(&[
-            "psd",
-            "--data",
-            a,
-            "--column",
-            "zz",
-            "--segment",
-            "256",
-            "--out",
-            &out("p2.csv"),
-        ]),
-        "zz",
-    );
+    assert_one_line_error(&psd("a_fl", "5000", "p2.csv"), "segment");
+    // A segment far longer than the record is the same error at once, and one beyond any
+    // allocation is refused before the data are read (they allocated first: 5.5 GB for
+    // 1e8, an abort with a backtrace for 1e9, "capacity overflow" for usize::MAX).
+    for (segment, says) in [
+        ("10000000", "fewer than --segment 10000000"),
+        ("100000000", "at most 16777216"),
+        ("18446744073709551615", "at most 16777216"),
+    ] {
+        let o = psd("a_fl", segment, "p2.csv");
+        assert_one_line_error(&o, "--segment");
+        assert!(String::from_utf8_lossy(&o.stderr).contains(says), "{o:?}");
+    }
+    assert_one_line_error(&psd("zz", "256", "p2.csv"), "zz");
 
     // shape
     let mut psd_text = String::from("f,psd\n");

@@ -201,7 +201,11 @@ pub fn run(args: Args) -> roadsim::Result<()> {
                     Outcome::Done(r) | Outcome::Skipped(r) => r,
                     Outcome::Failed(r) => {
                         bar.suspend(|| {
-                            eprintln!("job {} failed: {}", r.job, super::one_line(&r.error))
+                            super::warn(&format!(
+                                "job {} failed: {}",
+                                r.job,
+                                super::one_line(&r.error)
+                            ))
                         });
                         r
                     }

@@ -47,7 +47,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         .map_err(|e| roadsim::Error::Invalid(format!("options --fmin/--fmax/--points: {e}")))?;
     let bode = g.bode(&f)?;
     let svg = roadsim::report::signal::bode_figure(&bode, &g)?;
-    let (dir, table, svg_name) = output_beside(&args.out)?;
+    let (dir, table, svg_name) = table_beside(&args.out)?;
     let mut set = OutputSet::new();
     set.add_table(
         &table,
@@ -61,6 +61,13 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     set.add_text(svg_name, svg);
     set.commit(&dir)?;
     Ok(())
+}
+
+/// [`output_beside`] of a table's `--out`, checked to be `.csv` or `.parquet` (an error
+/// naming the path as given).
+pub(crate) fn table_beside(out: &Path) -> roadsim::Result<(PathBuf, PathBuf, PathBuf)> {
+    roadsim::io::check_table_path(out)?;
+    output_beside(out)
 }
 
 /// Splits an output path into its folder (`.` if none), its file name, and the name of the

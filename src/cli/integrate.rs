@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use roadsim::io::OutputSet;
 use roadsim::signal::double_integration::DoubleIntegrator;
 
-use super::bode::output_beside;
+use super::bode::table_beside;
 
 /// Options of `roadsim integrate`.
 #[derive(Debug, clap::Args)]
@@ -53,8 +53,21 @@ pub fn run(args: Args) -> roadsim::Result<()> {
             args.a * ts.dt
         ));
     }
+    let error = g.sampling_error(accel, ts.dt)?;
+    if error.abs() > roadsim::signal::sampling::WARN_FRACTION {
+        super::warn(&format!(
+            "{}: the displacement's r.m.s. reads about {:.1} % {} (estimated from the record's \
+             spectrum): at {} Hz the acceleration's content reaches near Nyquist, where the \
+             sampled G2 loses accuracy between samples (a sample rate of five times the highest \
+             frequency of interest keeps it under 1 %)",
+            args.data.display(),
+            100.0 * error.abs(),
+            if error < 0.0 { "low" } else { "high" },
+            roadsim::io::ten_digits(1.0 / ts.dt)
+        ));
+    }
     let svg = roadsim::report::signal::figure2(&ts.t, accel, &disp)?;
-    let (dir, table, svg_name) = output_beside(&args.out)?;
+    let (dir, table, svg_name) = table_beside(&args.out)?;
     let name = format!("{}_disp", args.column);
     let mut set = OutputSet::new();
     set.add_table(&table, &[("t", &ts.t), (name.as_str(), &disp)])?;

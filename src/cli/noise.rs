@@ -6,7 +6,7 @@ use roadsim::io::{read_text, OutputSet};
 use roadsim::signal::noise::{filtered_noise, NoiseSettings};
 use roadsim::signal::shape::FilterFile;
 
-use super::bode::output_beside;
+use super::bode::table_beside;
 
 /// Options of `roadsim noise`.
 #[derive(Debug, clap::Args)]
@@ -89,7 +89,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     }
     let fig5 = roadsim::report::signal::figure5(&record, &names, 20.0)?;
     let validation = roadsim::report::signal::noise_validation(&record, &tf, args.rate)?;
-    let (dir, table, svg_name) = output_beside(&args.out)?;
+    let (dir, table, svg_name) = table_beside(&args.out)?;
     let mut cols: Vec<(&str, &[f64])> = vec![("t", &record.t)];
     for (n, c) in names.iter().zip(&record.channels) {
         cols.push((n.as_str(), c));

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use roadsim::io::{encode_table, OutputSet};
 use roadsim::signal::welch::Welch;
 
-use super::bode::output_beside;
+use super::bode::table_beside;
 
 /// Options of `roadsim psd`.
 #[derive(Debug, clap::Args)]
@@ -27,9 +27,11 @@ pub struct Args {
 
 /// Runs `roadsim psd`.
 pub fn run(args: Args) -> roadsim::Result<()> {
-    // The option is checked (and named) before the data file is read.
-    let mut welch = Welch::new(args.segment)
-        .map_err(|e| roadsim::Error::Invalid(format!("option --segment: {e}")))?;
+    // The option is checked (and named) before the data file is read, and against the
+    // record before anything the size of a segment is allocated.
+    let option =
+        |e: roadsim::signal::SignalError| roadsim::Error::Invalid(format!("option --segment: {e}"));
+    Welch::check_segment(args.segment).map_err(option)?;
     let ts = super::read_signal(&args.data, &args.column)?;
     let x = super::signal_column(&ts, &args.data, &args.column)?;
     if x.len() < args.segment {
@@ -41,12 +43,14 @@ pub fn run(args: Args) -> roadsim::Result<()> {
             args.segment
         )));
     }
-    let psd = welch.psd(x, ts.rate())?;
+    let psd = Welch::new(args.segment)
+        .map_err(option)?
+        .psd(x, ts.rate())?;
     let cols: [(&str, &[f64]); 2] = [("f", &psd.f), ("psd", &psd.psd)];
     match &args.out {
         Some(out) => {
             let svg = roadsim::report::signal::figure3(&psd, None)?;
-            let (dir, table, svg_name) = output_beside(out)?;
+            let (dir, table, svg_name) = table_beside(out)?;
             let mut set = OutputSet::new();
             set.add_table(&table, &cols)?;
             set.add_text(svg_name, svg);

@@ -33,8 +33,11 @@ pub struct Args {
     /// The body sensor the index is evaluated at.
     #[arg(long, default_value = "seat", value_name = "NAME")]
     sensor: String,
-    /// Comfort limit on a_w (m/s²) for the acceptable intervals; default: the upper
-    /// boundary of the nominal design's ISO 2631-1 Annex C comfort class.
+    /// Comfort limit on a_w (m/s²) for the acceptable intervals; default: where the nominal
+    /// design's ISO 2631-1 Annex C comfort label gives way to the next (0.315, 0.561,
+    /// 0.894, 1.414 or 2.236: Annex C's ranges overlap, and the labels change at the
+    /// geometric mean of each overlap, e.g. √(0.8·1.0) between "fairly uncomfortable" and
+    /// "uncomfortable"), or 1.25 × the nominal a_w above 2.236.
     #[arg(long, value_name = "A_W")]
     limit: Option<f64>,
     /// Points per one-at-a-time sweep.

@@ -64,7 +64,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         .map_err(|e| roadsim::Error::Invalid(format!("{}: {e}", args.psd.display())))?;
     let fit = fit_shape(&desired.f, &desired.magnitude, &settings)
         .map_err(|e| roadsim::Error::Invalid(format!("{}: {e}", args.psd.display())))?;
-    if fit.band_hz != band {
+    if band.0 < fit.data_hz.0 || band.1 > fit.data_hz.1 {
         super::warn(&format!(
             "the fit band {}-{} Hz (--band) reaches beyond the frequencies of {}; H(s) is fitted \
              over {}-{} Hz, where the PSD has data (band_hz in {})",
@@ -82,6 +82,9 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     set.add_json(&name, &FilterFile::from_fit(&fit))?;
     set.add_text(svg_name, svg);
     set.commit(&dir)?;
+    for w in &fit.warnings {
+        super::warn(&format!("{}: {w}", args.psd.display()));
+    }
     if let Some(msg) = out_of_band_poles(&fit)? {
         super::warn(&msg);
     }

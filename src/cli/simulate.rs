@@ -28,6 +28,7 @@ pub struct Args {
 
 /// Runs `roadsim simulate`.
 pub fn run(args: Args) -> roadsim::Result<()> {
+    io::check_table_path(&args.out)?;
     let text = io::read_text(&args.vehicle)?;
     let vehicle = Vehicle::from_toml(&text, &args.vehicle)?;
     let channels = match &args.channels {

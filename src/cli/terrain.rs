@@ -65,6 +65,7 @@ pub fn split_out(out: &Path) -> roadsim::Result<(PathBuf, PathBuf)> {
 
 /// Runs `roadsim terrain`.
 pub fn run(args: Args) -> roadsim::Result<()> {
+    roadsim::io::check_table_path(&args.out)?;
     let mut settings = TerrainSettings::new(args.speed, args.rate).map_err(VehicleError::from)?;
     settings.max_step = args.max_step;
     settings.validate().map_err(VehicleError::from)?;

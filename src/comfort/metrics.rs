@@ -4,6 +4,7 @@
 
 use serde::Serialize;
 
+use super::filter::DiscreteFilter;
 use super::weighting::Weighting;
 use super::ComfortError;
 
@@ -23,10 +24,22 @@ pub fn vdv(a_w: &[f64], dt: f64) -> f64 {
 
 /// Maximum transient vibration value: the maximum over time of the running r.m.s. with
 /// linear integration over the last `tau` seconds (ISO 2631-1 eq. 2; τ = 1 s recommended),
-/// `a_w(t0) = [1/τ ∫_{t0-τ}^{t0} a_w² dt]^½`. Before the first full window the integral
-/// starts at the record's start (and is still divided by τ).
+/// `a_w(t0) = [1/τ ∫_{t0-τ}^{t0} a_w² dt]^½`, the integral by the rectangle rule over
+/// exactly τ: ⌊τ/dt⌋ whole samples and the fraction τ/dt − ⌊τ/dt⌋ of the one before, so
+/// that a window of 1 s at 97.3 Hz spans 1 s, not round(97.3) samples (which biased MTVV by
+/// up to 0.14 %). Before the first full window the integral starts at the record's start
+/// (and is still divided by τ).
 pub fn mtvv(a_w: &[f64], dt: f64, tau: f64) -> f64 {
-    let w = ((tau / dt).round() as usize).max(1);
+    let span = tau / dt;
+    // Whole samples of the window, and the share of the one before them.
+    let (w, frac) = if (span - span.round()).abs() <= 1e-9 * span {
+        (span.round().max(1.0) as usize, 0.0)
+    } else {
+        (
+            span.floor().max(1.0) as usize,
+            (span - span.floor()).max(0.0),
+        )
+    };
     let mut acc = 0.0;
     let mut best: f64 = 0.0;
     for (k, v) in a_w.iter().enumerate() {
@@ -34,9 +47,14 @@ pub fn mtvv(a_w: &[f64], dt: f64, tau: f64) -> f64 {
         if k >= w {
             acc -= a_w[k - w] * a_w[k - w];
         }
-        best = best.max(acc.max(0.0));
+        let part = if frac > 0.0 && k >= w {
+            frac * a_w[k - w] * a_w[k - w]
+        } else {
+            0.0
+        };
+        best = best.max((acc + part).max(0.0));
     }
-    (best / w as f64).sqrt()
+    (best / (w as f64 + frac)).sqrt()
 }
 
 /// Crest factor: peak |a_w| over a_w (r.m.s.); 0 for a zero signal.
@@ -129,8 +147,21 @@ pub fn evaluate(a: &[f64], dt: f64, w: Weighting) -> Result<ComfortReport, Comfo
         1.0
     };
     let unit: Vec<f64> = a.iter().map(|v| v / scale).collect();
-    let aw = w.discretize(dt)?.apply(&unit)?;
+    let filter = w.discretize(dt)?;
+    let aw = filter.apply(&unit)?;
     let mut r = report_weighted(&aw, dt, w);
+    let error = sampling_error(&filter, &unit, w)?;
+    if error.abs() > crate::signal::sampling::WARN_FRACTION {
+        r.warnings.push(format!(
+            "a_w reads about {:.1} % {} (estimated from the record's spectrum): at {} Hz \
+             the weighted content reaches near Nyquist, where the sampled weighting loses \
+             accuracy between samples; VDV, MTVV and the crest factor share the error \
+             (a sample rate of five times the highest frequency of interest keeps it under 1 %)",
+            100.0 * error.abs(),
+            if error < 0.0 { "low" } else { "high" },
+            crate::io::ten_digits(1.0 / dt)
+        ));
+    }
     r.a_w *= scale;
     r.vdv *= scale;
     r.mtvv *= scale;
@@ -147,6 +178,38 @@ pub fn evaluate(a: &[f64], dt: f64, w: Weighting) -> Result<ComfortReport, Comfo
         ));
     }
     Ok(r)
+}
+
+/// The relative error of a_w that sampling at `filter`'s interval causes for the record `a`
+/// ([`crate::signal::sampling::rms_gain_error`], the weighting's slowest pole setting how
+/// long its unit-sample response is followed).
+pub fn sampling_error(
+    filter: &DiscreteFilter,
+    a: &[f64],
+    w: Weighting,
+) -> Result<f64, ComfortError> {
+    let cascade = w.cascade();
+    let sys = cascade.state_space()?;
+    let slowest = sys
+        .a
+        .complex_eigenvalues()
+        .iter()
+        .map(|p| -p.re)
+        .fold(f64::INFINITY, f64::min);
+    let settle = if slowest.is_finite() && slowest > 0.0 {
+        30.0 / slowest
+    } else {
+        0.0
+    };
+    let err = |e: ComfortError| crate::signal::SignalError::Invalid(e.to_string());
+    crate::signal::sampling::rms_gain_error(
+        |u| filter.apply(u).map_err(err),
+        |f| cascade.gain(f),
+        settle,
+        a,
+        filter.dt(),
+    )
+    .map_err(|e| ComfortError::Invalid(e.to_string()))
 }
 
 /// The evaluation values of an already weighted signal.
@@ -383,6 +446,62 @@ mod tests {
         let peak = a.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
         assert!((crest_factor(&a) - peak / rms(&a)).abs() < 1e-12);
         assert_eq!(crest_factor(&[0.0; 8]), 0.0);
+    }
+
+    /// The sampling-error estimate against the exact error of a sampled sine: a 63 Hz sine
+    /// at 200 Hz reads 13.8 % low against the analytic |Wk(63 Hz)|/√2 (the ISO-checked
+    /// gain), 40 Hz 3.1 %; the estimate from the record's spectrum matches each to 0.3 %
+    /// and the report warns; at 2 kHz neither errs by 1 % nor warns.
+    #[test]
+    fn sampling_error_near_nyquist_is_estimated_and_warned_of() {
+        for (fs, f, warns) in [
+            (200.0, 63.0, true),
+            (200.0, 40.0, true),
+            (2000.0, 63.0, false),
+        ] {
+            let n = (20.0 * fs) as usize;
+            let a: Vec<f64> = (0..n)
+                .map(|k| (2.0 * PI * f * k as f64 / fs).sin())
+                .collect();
+            let r = evaluate(&a, 1.0 / fs, Weighting::Wk).unwrap();
+            // The weighting's start-up is over long before the record ends: the exact a_w.
+            let exact = Weighting::Wk.gain(f) / 2f64.sqrt();
+            let actual = r.a_w / exact - 1.0;
+            let filter = Weighting::Wk.discretize(1.0 / fs).unwrap();
+            let estimate = sampling_error(&filter, &a, Weighting::Wk).unwrap();
+            assert!(
+                (estimate - actual).abs() < 3e-3,
+                "{fs} Hz, {f} Hz: {estimate} vs {actual}"
+            );
+            let warned = r.warnings.iter().any(|w| w.starts_with("a_w reads about"));
+            assert_eq!(warned, warns, "{fs} Hz, {f} Hz: {:?}", r.warnings);
+            assert_eq!(actual.abs() > 0.01, warns, "{actual}");
+        }
+    }
+
+    /// With τ·fs not whole the window still spans τ: a stationary unit-amplitude square
+    /// wave (a² = 1 everywhere) has MTVV exactly 1 at any rate, and a burst shorter than τ
+    /// has MTVV² = its energy / τ (the window held round(τ fs) samples and divided by them:
+    /// +0.14 % at 97.3 Hz).
+    #[test]
+    fn mtvv_window_spans_tau_at_any_rate() {
+        for fs in [97.3, 150.7, 333.3, 100.0] {
+            let dt = 1.0 / fs;
+            let ones: Vec<f64> = (0..(10.0 * fs) as usize)
+                .map(|k| if k % 2 == 0 { 1.0 } else { -1.0 })
+                .collect();
+            assert!((mtvv(&ones, dt, 1.0) - 1.0).abs() < 1e-12, "{fs}");
+            let mut burst = vec![0.0; (10.0 * fs) as usize];
+            let n = (0.6 * fs) as usize;
+            for (k, v) in burst.iter_mut().skip(300).take(n).enumerate() {
+                *v = (2.0 * PI * 4.0 * k as f64 * dt).sin();
+            }
+            let energy: f64 = burst.iter().map(|v| v * v * dt).sum();
+            assert!(
+                (mtvv(&burst, dt, 1.0) - energy.sqrt()).abs() < 1e-12,
+                "{fs}"
+            );
+        }
     }
 
     #[test]

@@ -117,10 +117,12 @@ pub struct Job {
     pub request: FitRequest,
 }
 
-/// The fingerprint of a job's inputs and settings (16 hex digits): the job's vehicle, data
-/// and output paths, its fit request, and the size and modification time of each input
-/// file. `roadsim batch` stores it in the job's `fit.json` (`batch_job`) and refits a job
-/// whose fingerprint changed instead of reporting the earlier fit.
+/// The fingerprint of a job's inputs and settings (16 hex digits): the job's vehicle and data
+/// files (their canonical paths, so the same files however the manifest's path was spelled:
+/// `study.toml`, `./study.toml`, an absolute path, from another folder), its fit request,
+/// and the size and modification time of each input file. `roadsim batch` stores it in the
+/// job's `fit.json` (`batch_job`) and refits a job whose fingerprint changed instead of
+/// reporting the earlier fit.
 pub fn job_fingerprint(job: &Job) -> String {
     // FNV-1a, 64 bit: stable across runs and platforms (unlike std's hasher).
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -137,7 +139,7 @@ pub fn job_fingerprint(job: &Job) -> String {
     )
     .as_bytes());
     for p in std::iter::once(&job.vehicle).chain(&job.data) {
-        eat(p.to_string_lossy().as_bytes());
+        eat(crate::io::canonical_path(p).to_string_lossy().as_bytes());
         eat(format!("{:?}", crate::io::file_stamp(p)).as_bytes());
     }
     format!("{h:016x}")

@@ -288,6 +288,21 @@ pub fn file_stamp(path: &Path) -> Option<(u64, u128)> {
     Some((m.len(), t.as_nanos()))
 }
 
+/// Checks that `path` names a table roadsim can write (`.csv` or `.parquet`), so a command
+/// refuses a wrong `--out` before its work, naming the path as given.
+pub fn check_table_path(path: &Path) -> Result<(), IoError> {
+    frame::format_of(path)
+        .map(|_| ())
+        .map_err(|m| IoError::write(path, m))
+}
+
+/// The canonical form of `path` (absolute, symbolic links and `.`/`..` resolved), or the
+/// path itself when it cannot be resolved (e.g. it does not exist yet): the same file
+/// however the path was spelled.
+pub fn canonical_path(path: &Path) -> std::path::PathBuf {
+    std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf())
+}
+
 /// Reads a whole file, naming the path when it is missing, a directory or unreadable (for
 /// callers that decode a format of their own, e.g. the batch summaries of `ident::batch`).
 pub fn read_bytes(path: &Path) -> Result<Vec<u8>, IoError> {
@@ -566,7 +581,7 @@ fn check_time(path: &Path, t: &[f64]) -> Result<f64, IoError> {
 
 /// `x` rounded to ten significant digits, in its shortest form (0.0011, not the difference
 /// 0.0011000000000000003 two sample times give).
-fn ten_digits(x: f64) -> String {
+pub fn ten_digits(x: f64) -> String {
     format!("{x:.9e}")
         .parse::<f64>()
         .map_or_else(|_| x.to_string(), |v| v.to_string())

@@ -45,10 +45,11 @@ impl Default for StudySettings {
     }
 }
 
-/// The default comfort limit for a nominal index `j0` (m/s²): the upper boundary of the
-/// Annex C comfort class that `j0` falls in (see
-/// [`crate::comfort::metrics::comfort_boundaries`]) — "no worse than the nominal design's
-/// comfort reaction" — or 1.25 `j0` above the last boundary.
+/// The default comfort limit for a nominal index `j0` (m/s²): the a_w at which the Annex C
+/// comfort label of `j0` gives way to the next ([`crate::comfort::metrics::comfort_boundaries`]:
+/// the geometric means of Annex C's overlapping ranges, so "fairly uncomfortable", 0.5–1.0
+/// in Annex C, ends at 0.894) — "no worse than the nominal design's comfort reaction" — or
+/// 1.25 `j0` above the last boundary.
 pub fn default_limit(j0: f64) -> f64 {
     comfort_boundaries()
         .into_iter()
@@ -258,11 +259,11 @@ pub fn run_study<I: IndexWithGradient + ?Sized>(
             index.names().len()
         )));
     }
-    if settings.sweep_points < 3 {
+    if !(3..=10_000).contains(&settings.sweep_points) {
         return Err(SensitivityError::SampleCount {
             option: "sweep points",
             value: settings.sweep_points,
-            expected: "at least 3",
+            expected: "3 to 10000",
         });
     }
     let counted = Counted {

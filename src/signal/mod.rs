@@ -7,6 +7,7 @@ use thiserror::Error;
 pub mod double_integration;
 pub mod lti;
 pub mod noise;
+pub mod sampling;
 pub mod shape;
 pub mod stats;
 pub mod tf;

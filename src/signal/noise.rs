@@ -375,7 +375,7 @@ pub fn filtered_noise(
             Ok(y)
         })
         .collect::<Result<Vec<_>, SignalError>>()?;
-    let warnings = equalisation_shortfall(tf, dt, &eq)
+    let mut warnings: Vec<String> = equalisation_shortfall(tf, dt, &eq)
         .map(|(from, db, at)| {
             format!(
                 "the output PSD misses |H|² by more than {SHORTFALL_DB} dB from {from:.4} Hz \
@@ -387,6 +387,18 @@ pub fn filtered_noise(
         })
         .into_iter()
         .collect();
+    let full = full_warmup(tf)?;
+    if s.warmup_s.is_none() && full > warmup_s {
+        // The slowest mode's share of the stationary variance still missing at the start.
+        let deficit = (-20.0 * warmup_s / full).exp();
+        warnings.push(format!(
+            "the default warm-up is cut to {warmup_s} s, short of the {full:.4e} s (ten time \
+             constants) the filter's slowest pole (|Re p| = {:.4e} rad/s) needs: the record \
+             starts up to {:.0} % below its stationary variance; --warmup S sets a longer one",
+            10.0 / full,
+            100.0 * deficit
+        ));
+    }
     Ok(NoiseRecord {
         t: (0..len).map(|k| k as f64 * dt).collect(),
         channels,
@@ -560,5 +572,57 @@ mod tests {
             &s
         )
         .is_err());
+    }
+
+    /// A pole too slow for the default warm-up: the record cannot start stationary, and the
+    /// warning says by how much. For 1/(s + p) started from rest the variance after T is
+    /// (1 − e^{−2pT}) of the stationary 1/(4p) (p = 0.001 rad/s, T = 600 s: 30 % short; the
+    /// mean x(0)² over 300 seeds was 0.66 of 1/(4p)). Explicit warm-ups are not warned of.
+    #[test]
+    fn a_default_warm_up_cut_short_is_warned_of() {
+        let p = 1e-3;
+        let tf = TransferFunction::new(vec![1.0], vec![1.0, p]).unwrap();
+        let mut s = NoiseSettings {
+            duration_s: 2.0,
+            rate_hz: 10.0,
+            seed: 0,
+            channels: 1,
+            warmup_s: None,
+        };
+        let rec = filtered_noise(&tf, &s).unwrap();
+        assert_eq!(rec.warmup_s, MAX_WARMUP_S);
+        let deficit = (-2.0 * p * MAX_WARMUP_S).exp();
+        let w: Vec<&String> = rec
+            .warnings
+            .iter()
+            .filter(|w| w.contains("warm-up"))
+            .collect();
+        assert_eq!(w.len(), 1, "{:?}", rec.warnings);
+        assert!(
+            w[0].contains("cut to 600 s") && w[0].contains("1.0000e4 s"),
+            "{}",
+            w[0]
+        );
+        assert!(
+            w[0].contains(&format!("up to {:.0} %", 100.0 * deficit)),
+            "{}",
+            w[0]
+        );
+        s.warmup_s = Some(600.0);
+        let rec = filtered_noise(&tf, &s).unwrap();
+        assert!(
+            rec.warnings.iter().all(|w| !w.contains("warm-up")),
+            "{:?}",
+            rec.warnings
+        );
+        // A filter that settles within the cap is not warned of.
+        let fast = TransferFunction::new(vec![1.0], vec![1.0, 1.0]).unwrap();
+        s.warmup_s = None;
+        let rec = filtered_noise(&fast, &s).unwrap();
+        assert!(
+            rec.warnings.iter().all(|w| !w.contains("warm-up")),
+            "{:?}",
+            rec.warnings
+        );
     }
 }

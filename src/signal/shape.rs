@@ -56,8 +56,13 @@ pub fn desired_response(f: &[f64], s_aa: &[f64]) -> Result<DesiredResponse, Sign
     };
     for (i, (&fi, &si)) in f.iter().zip(s_aa).enumerate() {
         if !fi.is_finite() || !si.is_finite() {
+            let (col, v) = if fi.is_finite() {
+                ("psd", si)
+            } else {
+                ("f", fi)
+            };
             return Err(SignalError::Invalid(format!(
-                "row {}: frequency and PSD must be finite",
+                "column {col}, row {}: value {v} is not finite",
                 i + 1
             )));
         }
@@ -78,7 +83,7 @@ pub fn desired_response(f: &[f64], s_aa: &[f64]) -> Result<DesiredResponse, Sign
         }
         if si < 0.0 {
             return Err(SignalError::Invalid(format!(
-                "row {}: PSD is negative ({si})",
+                "column psd, row {}: PSD is negative ({si})",
                 i + 1
             )));
         }
@@ -169,9 +174,16 @@ pub enum FitStatus {
 pub struct ShapeFit {
     /// The filter `H(s)` (`den[0] = 1`).
     pub tf: TransferFunction,
-    /// Fit band, Hz: the requested band, cut to the frequencies the PSD covers (a band
-    /// reaching beyond the data is fitted, and reported, only where there is data).
+    /// Fit band, Hz: the first and last frequency fitted (the PSD's points in the requested
+    /// band; a band reaching beyond the data is fitted, and reported, only where there is
+    /// data, and the fitted H is not checked between the band's edge and these points).
     pub band_hz: (f64, f64),
+    /// The frequencies (Hz) of the PSD's positive values anywhere in the table: a requested
+    /// band outside these reaches beyond the data.
+    pub data_hz: (f64, f64),
+    /// Points of the band left out of the fit: zero PSD values (a log-magnitude fit cannot
+    /// use them), as a one-line warning.
+    pub warnings: Vec<String>,
     /// Largest |20 log10 |H_fit| − 20 log10 |H_desired|| over the band's grid points, dB.
     pub max_error_db: f64,
     /// Root mean square of that error, weighted by log-frequency spacing, dB.
@@ -580,6 +592,13 @@ pub fn fit_shape(
         )));
     }
     let (lo, hi) = settings.band_hz;
+    let in_band = |fi: f64| fi.is_finite() && fi >= lo && fi <= hi;
+    let zeros: Vec<f64> = f
+        .iter()
+        .zip(magnitude)
+        .filter(|(fi, mi)| in_band(**fi) && **mi == 0.0)
+        .map(|(fi, _)| *fi)
+        .collect();
     let mut pts: Vec<(f64, f64)> = f
         .iter()
         .zip(magnitude)
@@ -688,16 +707,26 @@ pub fn fit_shape(
         .sum::<f64>()
         .sqrt();
     // The data's own range: positive, finite points anywhere in the table.
-    let (f_min, f_max) = f
+    let data_hz = f
         .iter()
         .zip(magnitude)
-        .filter(|(fi, mi)| fi.is_finite() && mi.is_finite() && **mi > 0.0)
+        .filter(|(fi, mi)| fi.is_finite() && **fi > 0.0 && mi.is_finite() && **mi > 0.0)
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (fi, _)| {
             (a.min(*fi), b.max(*fi))
         });
+    let warnings = match (zeros.first(), zeros.last()) {
+        (Some(a), Some(b)) => vec![format!(
+            "{} PSD values in the band are zero ({a}–{b} Hz) and were left out of the fit \
+             (a log-magnitude fit cannot use them): H(s) there is not checked against them",
+            zeros.len()
+        )],
+        _ => Vec::new(),
+    };
     Ok(ShapeFit {
         tf,
-        band_hz: (lo.max(f_min), hi.min(f_max)),
+        band_hz: (fb[0], fb[npts - 1]),
+        data_hz,
+        warnings,
         max_error_db,
         rms_error_db,
         status,
@@ -807,6 +836,44 @@ mod tests {
                 eq6.den
             );
         }
+    }
+
+    /// The band reported is the fitted points' (a PSD on a 0.163 Hz grid has its first point
+    /// in 0.5–50 Hz at 0.65 Hz; the band read 0.5 Hz, where H was never compared), and zero
+    /// PSD values in the band, which a log fit cannot use, are named in a warning (they were
+    /// dropped without a word, with a near-perfect fit reported).
+    #[test]
+    fn band_is_the_fitted_points_and_zero_values_are_warned_of() {
+        let eq6 = paper_eq6();
+        let df = 333.0 / 2048.0;
+        let f: Vec<f64> = (0..=1024).map(|k| k as f64 * df).collect();
+        let mut saa = acceleration_psd(&eq6, &f);
+        saa[0] = 1e-3;
+        let d = desired_response(&f, &saa).unwrap();
+        let fit = fit_shape(&d.f, &d.magnitude, &ShapeSettings::default()).unwrap();
+        let first = f.iter().copied().find(|&x| x >= 0.5).unwrap();
+        let last = f.iter().copied().rfind(|&x| x <= 50.0).unwrap();
+        assert_eq!(fit.band_hz, (first, last));
+        assert_eq!(fit.data_hz, (df, f[1024]));
+        assert!(fit.warnings.is_empty(), "{:?}", fit.warnings);
+        let zeroed: Vec<usize> = (0..f.len())
+            .filter(|&k| f[k] >= 15.0 && f[k] < 20.0)
+            .collect();
+        for &k in &zeroed {
+            saa[k] = 0.0;
+        }
+        let d = desired_response(&f, &saa).unwrap();
+        let fit = fit_shape(&d.f, &d.magnitude, &ShapeSettings::default()).unwrap();
+        assert_eq!(fit.warnings.len(), 1);
+        let w = &fit.warnings[0];
+        let (a, b) = (f[zeroed[0]], f[*zeroed.last().unwrap()]);
+        assert!(
+            w.starts_with(&format!(
+                "{} PSD values in the band are zero ({a}–{b} Hz)",
+                zeroed.len()
+            )),
+            "{w}"
+        );
     }
 
     #[test]

@@ -29,6 +29,10 @@ pub struct Psd {
     pub segments: usize,
 }
 
+/// Longest Welch segment, samples (2²⁴: a resolution of 60 µHz at 1 kHz; its buffers take
+/// about 0.7 GB, so a mistyped length is an error, not an allocation failure).
+pub const MAX_SEGMENT: usize = 1 << 24;
+
 /// Welch PSD workspace for one segment length (see the module documentation).
 pub struct Welch {
     segment: usize,
@@ -58,11 +62,7 @@ pub fn hann_periodic(n: usize) -> Vec<f64> {
 impl Welch {
     /// A workspace for segments of `segment` samples (at least 2).
     pub fn new(segment: usize) -> Result<Self, SignalError> {
-        if segment < 2 {
-            return Err(SignalError::Invalid(format!(
-                "Welch segment length must be at least 2, got {segment}"
-            )));
-        }
+        Self::check_segment(segment)?;
         let window = hann_periodic(segment);
         let window_power = window.iter().map(|w| w * w).sum();
         let fft = FftPlanner::new().plan_fft_forward(segment);
@@ -75,6 +75,22 @@ impl Welch {
             buf: vec![Complex::new(0.0, 0.0); segment],
             scratch,
         })
+    }
+
+    /// Checks a segment length without allocating: at least 2 and at most
+    /// [`MAX_SEGMENT`].
+    pub fn check_segment(segment: usize) -> Result<(), SignalError> {
+        if segment < 2 {
+            return Err(SignalError::Invalid(format!(
+                "Welch segment length must be at least 2, got {segment}"
+            )));
+        }
+        if segment > MAX_SEGMENT {
+            return Err(SignalError::Invalid(format!(
+                "Welch segment length must be at most {MAX_SEGMENT}, got {segment}"
+            )));
+        }
+        Ok(())
     }
 
     /// Segment length N.

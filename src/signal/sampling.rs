@@ -1,0 +1,88 @@
+//! How much a record's filtered r.m.s. loses to sampling.
+//!
+//! roadsim's filters (the comfort weightings, G2, the shaping filters) run a sampled record
+//! through a continuous-time system exactly for the record's cubic interpolant between
+//! samples ([`super::lti::CubicHold`]). A band-limited record is not piecewise cubic, and
+//! the interpolant attenuates content near the Nyquist frequency: about
+//! `0.023 (2π f/fs)⁴` at low f/fs, but 3 % at 0.2 fs and 14 % at 0.3 fs for the Wk
+//! weighting. [`rms_gain_error`] estimates the resulting relative error of the output's
+//! r.m.s. from the record's own spectrum: the sampled filter's gain |H_d(f)| — the discrete
+//! Fourier transform of its response to a unit sample, which holds every effect of the
+//! interpolation and of the images the sampled output folds back — against the exact
+//! |H(j2πf)|, weighted by the record's Welch PSD:
+//!
+//! ```text
+//!   e = sqrt(Σ_k S(f_k) |H_d(f_k)|² / Σ_k S(f_k) |H(j2πf_k)|²) − 1   (k ≥ 1, below Nyquist)
+//! ```
+//!
+//! Exact for a stationary record (and for a sine on a bin, in the limit of a long record);
+//! the commands warn when |e| exceeds [`WARN_FRACTION`].
+
+use rustfft::{num_complex::Complex, FftPlanner};
+
+use super::welch::Welch;
+use super::SignalError;
+
+/// Relative r.m.s. error beyond which the commands warn.
+pub const WARN_FRACTION: f64 = 0.01;
+
+/// Longest unit-sample response evaluated, samples.
+const MAX_IMPULSE: usize = 1 << 22;
+
+/// Welch segment of the record's spectrum, samples (at most; shorter records use their
+/// largest power of two, at least 16).
+const SEGMENT: usize = 4096;
+
+/// The relative error of the r.m.s. of `filter(x)` against the exact continuous filter of
+/// gain `exact(f)` (f in Hz), for a record `x` sampled every `dt` s (module docs).
+/// `filter` runs the sampled filter on a record from rest; `settle_s` is a time after which
+/// its response to a unit sample has died away (e.g. 30 / min |Re pole|). 0 when the record
+/// has no content away from DC.
+pub fn rms_gain_error(
+    filter: impl Fn(&[f64]) -> Result<Vec<f64>, SignalError>,
+    exact: impl Fn(f64) -> f64,
+    settle_s: f64,
+    x: &[f64],
+    dt: f64,
+) -> Result<f64, SignalError> {
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(SignalError::Invalid(format!(
+            "sample interval must be positive and finite, got {dt}"
+        )));
+    }
+    if x.len() < 16 {
+        return Ok(0.0);
+    }
+    let segment = SEGMENT.min(1 << x.len().ilog2());
+    let settle = if settle_s.is_finite() && settle_s > 0.0 {
+        (settle_s / dt).ceil().min(MAX_IMPULSE as f64) as usize
+    } else {
+        0
+    };
+    let len = (settle + 64)
+        .next_power_of_two()
+        .clamp(segment, MAX_IMPULSE);
+    // The unit sample sits a few samples in, where the interpolant is the interior one.
+    let mut unit = vec![0.0; len];
+    unit[8] = 1.0;
+    let h = filter(&unit)?;
+    let mut spectrum: Vec<Complex<f64>> = h.iter().map(|&v| Complex::new(v, 0.0)).collect();
+    FftPlanner::new()
+        .plan_fft_forward(len)
+        .process(&mut spectrum);
+    let psd = Welch::new(segment)?.psd(x, 1.0 / dt)?;
+    let step = len / segment;
+    let (mut sampled, mut ideal) = (0.0, 0.0);
+    for (k, (&f, &s)) in psd.f.iter().zip(&psd.psd).enumerate().skip(1) {
+        if k == segment / 2 {
+            break;
+        }
+        sampled += s * spectrum[k * step].norm_sqr();
+        ideal += s * exact(f).powi(2);
+    }
+    Ok(if ideal > 0.0 && sampled.is_finite() {
+        (sampled / ideal).sqrt() - 1.0
+    } else {
+        0.0
+    })
+}
