@@ -345,9 +345,10 @@ fn cli_terrain_error_paths() {
         assert_eq!(err.trim().lines().count(), 1, "{what}: {err}");
         assert!(!out.exists(), "{what}: partial output");
     }
-    // Dampers so stiff that the fixed step cannot follow the wheel hop: the blow-up is an
-    // error naming the corner and a step that works (it used to surface as a NaN point in
-    // the report), and that step does work.
+    // Dampers so stiff that the fixed step cannot follow the wheel hop: an error naming the
+    // corner and a step that works, before the traverse (past RK4's stability limit it could
+    // only diverge; it used to surface as a NaN point in the report), and that step does work
+    // (with a warning that it resolves the wheel hop coarsely).
     let text = std::fs::read_to_string(&m151).unwrap();
     let stiff: String = text
         .split("[fit]")
@@ -386,7 +387,7 @@ fn cli_terrain_error_paths() {
     let (code, _, err) = run("2.5e-4");
     assert_eq!(code, 1, "{err}");
     assert!(
-        err.contains("diverged") && err.contains("corner fl"),
+        err.contains("beyond the stability limit") && err.contains("corner fl"),
         "{err}"
     );
     assert_eq!(err.trim().lines().count(), 1, "{err}");
@@ -398,6 +399,10 @@ fn cli_terrain_error_paths() {
         .trim_end_matches([' ', 's', '\n']);
     let (code, _, err) = run(hint);
     assert_eq!(code, 0, "max_step {hint}: {err}");
+    assert!(
+        err.starts_with("warning: the integration step resolves corner fl's wheel hop coarsely"),
+        "{err}"
+    );
     // A missing vehicle file is named.
     let (code, _, err) = roadsim(&[
         "terrain",

@@ -171,6 +171,67 @@ fn nonlinear_matches_scipy_reference() {
     }
 }
 
+/// Stiff bump stops (120 times the springs, 11 mm deep) against DOP853
+/// (`tests/reference/vehicle_stiff_stop.py`): the record's 500 Hz step is 15 % off on bounce,
+/// which `simulate` wrote without a word; `simulate` now doubles the rate until the solution
+/// agrees with its refinement (16 times here) and says so, and every channel is within 2e-4
+/// (measured 1.9e-5 to 1.1e-4). A record the step resolves (the reference car above) is left
+/// at its own rate, bit for bit.
+#[test]
+fn stiff_bump_stops_are_resolved_by_raising_the_rate() {
+    let v = load("vehicle_stiff_stop.toml");
+    let (names, cols) = read_csv("vehicle_stiff_stop.csv");
+    let (u, dt) = record_inputs(&v, &names, &cols);
+    let channels = Channel::all(&v);
+    let plain = nonlinear::simulate(&v, dt, &u, &channels).unwrap();
+    let bounce = col(&names, &cols, "bounce");
+    assert!(
+        rel_rms(&plain[0], bounce) > 0.05,
+        "the case no longer needs a finer step"
+    );
+    let (y, res) = nonlinear::simulate_resolved(&v, dt, &u, &channels).unwrap();
+    assert!(res.resolved && res.factor == 16, "{res:?}");
+    assert!(res.estimated_error <= nonlinear::RESOLVED_TOLERANCE);
+    for (i, ch) in channels.iter().enumerate() {
+        let name = ch.name(&v);
+        if name.starts_with("roll") {
+            continue; // no roll degree of freedom on the centre line
+        }
+        let e = rel_rms(&y[i], col(&names, &cols, &name));
+        eprintln!("resolved vs DOP853: {name:12} {e:.3e}");
+        assert!(e < 2e-4, "{name}: {e}");
+    }
+    // The CLI writes the resolved response at the record's samples and says how.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sim.csv");
+    let o = roadsim(&[
+        "simulate",
+        "--vehicle",
+        data_path("vehicle_stiff_stop.toml").to_str().unwrap(),
+        "--data",
+        data_path("vehicle_stiff_stop.csv").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("needed 16 times the record's rate (8000 Hz)"),
+        "{err}"
+    );
+    let (sn, sc) = support::read_csv(&out);
+    assert_eq!(sc[0].len(), bounce.len());
+    assert_eq!(col(&sn, &sc, "bounce"), y[0].as_slice());
+    // Resolved at the record's own rate: exactly the plain simulation.
+    let rk = load("vehicle_rk_nonlinear.toml");
+    let (rn, rc) = read_csv("vehicle_rk_nonlinear.csv");
+    let (ru, rdt) = record_inputs(&rk, &rn, &rc);
+    let rch = Channel::all(&rk);
+    let (ry, rres) = nonlinear::simulate_resolved(&rk, rdt, &ru, &rch).unwrap();
+    assert_eq!(rres.factor, 1, "{rres:?}");
+    assert_eq!(ry, nonlinear::simulate(&rk, rdt, &ru, &rch).unwrap());
+}
+
 /// With every non-linear key present but zero (rebound = bump), the non-linear integrator
 /// returns bit-for-bit the linear exact solution.
 #[test]

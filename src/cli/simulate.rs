@@ -49,6 +49,25 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         _ => PathBuf::from("."),
     };
     let r = &study.response;
+    if let Some(res) = r.resolution {
+        let rate = roadsim::io::ten_digits(res.factor as f64 / data.dt);
+        if !res.resolved {
+            super::warn(&format!(
+                "the non-linear corners are not resolved even at {} times the record's rate \
+                 ({rate} Hz): the response still differs by {:.2e} (relative r.m.s., the worst \
+                 channel) from the one at twice that rate, so it may be that far off (stiff \
+                 bump stops need a fine step; a gentler stop or a higher-rate record helps)",
+                res.factor, res.estimated_error
+            ));
+        } else if res.factor > 1 {
+            super::warn(&format!(
+                "the non-linear corners needed {} times the record's rate ({rate} Hz) to \
+                 resolve: the response was computed there (within {:.2e} of the one at twice \
+                 that rate) and is written at the record's samples",
+                res.factor, res.estimated_error
+            ));
+        }
+    }
     let mut cols: Vec<(&str, &[f64])> = vec![("t", &r.t)];
     for (name, v) in r.names.iter().zip(&r.values) {
         cols.push((name.as_str(), v.as_slice()));

@@ -2095,6 +2095,9 @@ pub struct Response {
     pub names: Vec<String>,
     /// Their values, parallel to `names` (SI units of each channel).
     pub values: Vec<Vec<f64>>,
+    /// For a vehicle with non-linear corners, how its step was resolved
+    /// ([`super::nonlinear::simulate_resolved`]); `None` for a linear one (exact).
+    pub resolution: Option<super::nonlinear::Resolution>,
 }
 
 /// Drives the model (linear or non-linear corners) with a record's `u_<corner>` columns from
@@ -2117,7 +2120,13 @@ pub fn simulate_series(
         u.push(col);
     }
     // A model failure is the vehicle's (its values), seen under this file's inputs.
-    let values = simulate(vehicle, series.dt, &u, channels).map_err(|e| match e {
+    let resolved = if vehicle.is_linear() {
+        simulate(vehicle, series.dt, &u, channels).map(|v| (v, None))
+    } else {
+        super::nonlinear::simulate_resolved(vehicle, series.dt, &u, channels)
+            .map(|(v, r)| (v, Some(r)))
+    };
+    let (values, resolution) = resolved.map_err(|e| match e {
         VehicleError::Model(msg) => VehicleError::Invalid(format!(
             "{}: model: {msg} (inputs from {})",
             vehicle.path().display(),
@@ -2146,6 +2155,7 @@ pub fn simulate_series(
         channels: channels.to_vec(),
         names: channels.iter().map(|c| c.name(vehicle)).collect(),
         values,
+        resolution,
     })
 }
 

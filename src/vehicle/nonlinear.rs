@@ -155,6 +155,143 @@ pub fn equilibrium(vehicle: &Vehicle, u0: &[f64]) -> Result<Vector3<f64>, Vehicl
     ))
 }
 
+/// Relative r.m.s. difference between a solution and the one at twice the rate (on the
+/// record's samples) that [`simulate_resolved`] accepts.
+pub const RESOLVED_TOLERANCE: f64 = 1e-3;
+
+/// Largest factor on the record's rate [`simulate_resolved`] tries.
+pub const MAX_RATE_FACTOR: usize = 64;
+
+/// Most samples per channel [`simulate_resolved`] simulates at a raised rate.
+const MAX_RESOLVED_SAMPLES: usize = 20_000_000;
+
+/// How [`simulate_resolved`] resolved a record.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Resolution {
+    /// The rate the result was computed at, as a multiple of the record's (1: the record's).
+    pub factor: usize,
+    /// The result's largest relative r.m.s. difference over the channels from the solution
+    /// at twice its rate: an estimate of its error.
+    pub estimated_error: f64,
+    /// Whether that estimate is within [`RESOLVED_TOLERANCE`] (else the factor reached
+    /// [`MAX_RATE_FACTOR`] or the sample limit).
+    pub resolved: bool,
+}
+
+/// [`simulate`] with the step checked: the fixed step of the record's interval is first
+/// order where a bump stop engages or a damper changes rate, and a stiff stop (a rate a
+/// hundred times the spring's) can leave a 500 Hz solution 30 % off. So the record is also
+/// simulated at twice the rate — its inputs sampled from the same cubic interpolant the
+/// discretisation assumes between samples — and compared on the record's samples; while
+/// they differ by more than [`RESOLVED_TOLERANCE`] (relative r.m.s., the worst channel) the
+/// rate doubles again, up to [`MAX_RATE_FACTOR`]. The result is the coarsest solution that
+/// agrees with its refinement, on the record's samples (so a vehicle the record resolves,
+/// and every linear one, gives exactly [`simulate`]'s result).
+pub fn simulate_resolved(
+    vehicle: &Vehicle,
+    dt: f64,
+    u: &[&[f64]],
+    channels: &[Channel],
+) -> Result<(Vec<Vec<f64>>, Resolution), VehicleError> {
+    let mut prev = simulate(vehicle, dt, u, channels)?;
+    let len = u.first().map_or(0, |c| c.len());
+    let mut factor = 1;
+    let mut estimate = 0.0;
+    if vehicle.is_linear() {
+        return Ok((
+            prev,
+            Resolution {
+                factor,
+                estimated_error: 0.0,
+                resolved: true,
+            },
+        ));
+    }
+    while factor < MAX_RATE_FACTOR && (len - 1) * 2 * factor < MAX_RESOLVED_SAMPLES {
+        let finer = 2 * factor;
+        let uf: Vec<Vec<f64>> = u.iter().map(|c| refine(c, finer)).collect();
+        let ur: Vec<&[f64]> = uf.iter().map(Vec::as_slice).collect();
+        let fine = simulate(vehicle, dt / finer as f64, &ur, channels)?;
+        let on_record: Vec<Vec<f64>> = fine
+            .iter()
+            .map(|c| c.iter().step_by(finer).copied().collect())
+            .collect();
+        estimate = prev
+            .iter()
+            .zip(&on_record)
+            .map(|(a, b)| relative_rms(a, b))
+            .fold(0.0, f64::max);
+        if estimate <= RESOLVED_TOLERANCE {
+            return Ok((
+                prev,
+                Resolution {
+                    factor,
+                    estimated_error: estimate,
+                    resolved: true,
+                },
+            ));
+        }
+        prev = on_record;
+        factor = finer;
+    }
+    Ok((
+        prev,
+        Resolution {
+            factor,
+            estimated_error: estimate,
+            resolved: false,
+        },
+    ))
+}
+
+/// ‖a − b‖ / ‖b‖ (0 when b is zero).
+fn relative_rms(a: &[f64], b: &[f64]) -> f64 {
+    let (d, n) = a.iter().zip(b).fold((0.0, 0.0), |(d, n), (x, y)| {
+        (d + (x - y) * (x - y), n + y * y)
+    });
+    if n > 0.0 {
+        (d / n).sqrt()
+    } else {
+        0.0
+    }
+}
+
+/// `x` at `factor` times its rate: the samples of the 4-point cubic interpolant the
+/// discretisation assumes between samples (first, interior and last windows as
+/// [`crate::signal::lti`]); the original samples are kept exactly.
+fn refine(x: &[f64], factor: usize) -> Vec<f64> {
+    use crate::signal::lti::{
+        lagrange_coefficients, FIRST_OFFSETS, INTERIOR_OFFSETS, LAST_OFFSETS,
+    };
+    let len = x.len();
+    let kinds = [FIRST_OFFSETS, INTERIOR_OFFSETS, LAST_OFFSETS].map(lagrange_coefficients);
+    let mut out = Vec::with_capacity((len - 1) * factor + 1);
+    for k in 0..len - 1 {
+        let (kind, start) = if k == 0 {
+            (0, 0)
+        } else if k + 2 >= len {
+            (2, len - 4)
+        } else {
+            (1, k - 1)
+        };
+        // σ = (t − t_k)/h; the window's nodes sit at its offsets from k.
+        let l = &kinds[kind];
+        out.push(x[k]);
+        for j in 1..factor {
+            let s = j as f64 / factor as f64;
+            let v: f64 = (0..4)
+                .map(|i| {
+                    let li = l[i][0] + s * (l[i][1] + s * (l[i][2] + s * l[i][3]));
+                    li * x[start + i]
+                })
+                .sum();
+            out.push(v);
+        }
+    }
+    out.push(x[len - 1]);
+    out
+}
+
 /// Simulates the rig-mode model with non-linear corners (module docs) at interval `dt` (s)
 /// driven by `u[corner][k]` (m) from rest at static equilibrium; one vector per channel.
 /// For linear corners the result equals [`model::Simulator`]'s exactly.

@@ -64,6 +64,9 @@ use super::file::VehicleFile;
 use super::tire::{static_ground_loads, Tire, GRAVITY};
 use crate::io::Table;
 
+/// |λ h| at which classical RK4 loses stability on the negative real axis.
+const RK4_LIMIT: f64 = 2.78;
+
 /// Most RK4 sub-steps per output sample ([`TerrainSettings::max_step`]).
 const MAX_SUBSTEPS: f64 = 1e4;
 
@@ -133,6 +136,28 @@ pub enum TerrainError {
         rate: f64,
         /// The step used, s.
         max_step: f64,
+        /// A step with |λ h| = 2 for that rate, s.
+        stable: f64,
+    },
+    /// The integration step is beyond RK4's stability limit for the fastest unsprung mode:
+    /// the traverse would grow without bound (it wrote 27 m spindle motion before it
+    /// overflowed).
+    #[error(
+        "the integration step {step:.3e} s (--max-step {max_step} s at the output rate) is \
+         beyond the stability limit of corner {corner}'s wheel hop (|λ| ≈ {rate:.3e} 1/s, \
+         |λ h| = {product:.2} > 2.78); use a max_step (--max-step) below {stable:.3e} s"
+    )]
+    Unstable {
+        /// The RK4 sub-step the settings give, s.
+        step: f64,
+        /// The step asked for, s.
+        max_step: f64,
+        /// The corner with the fastest unsprung mode.
+        corner: String,
+        /// Its rate estimate, 1/s.
+        rate: f64,
+        /// |λ| times the step.
+        product: f64,
         /// A step with |λ h| = 2 for that rate, s.
         stable: f64,
     },
@@ -555,6 +580,19 @@ impl TerrainModel {
         self.corners.iter().map(|c| c.behind).collect()
     }
 
+    /// The corner with the fastest unsprung mode and |λ h| for it at the RK4 sub-step the
+    /// settings give (the mode's rate estimated as in the divergence error): above about 1
+    /// the step resolves the wheel hop coarsely (RK4's phase error grows like (λh)⁴/120 per
+    /// step), above 2.78 the traverse is refused.
+    pub fn step_resolution(&self, settings: &TerrainSettings) -> (String, f64) {
+        let h = 1.0 / settings.rate;
+        let hs = h / (h / settings.max_step).ceil().max(1.0);
+        match self.diverged(0.0, settings.max_step) {
+            TerrainError::Diverged { corner, rate, .. } => (corner, rate * hs),
+            _ => (String::new(), 0.0),
+        }
+    }
+
     /// The error of a traverse that blew up at `t`: names the corner with the fastest
     /// unsprung mode, its rate estimated as `c/m_u + √(k/m_u)` with the suspension and tire
     /// (and bump stop) rates in parallel, and a step with |λ h| = 2 for it (RK4's real
@@ -669,6 +707,26 @@ impl TerrainModel {
         let len = samples_f as usize;
         let sub = (h / settings.max_step).ceil().max(1.0) as usize;
         let hs = h / sub as f64;
+        // RK4's stability interval on the real axis ends at |λ h| = 2.785 (2.83 on the
+        // imaginary one): a longer step for the fastest mode can only diverge.
+        if let TerrainError::Diverged {
+            corner,
+            rate,
+            stable,
+            ..
+        } = self.diverged(0.0, settings.max_step)
+        {
+            if rate * hs > RK4_LIMIT {
+                return Err(TerrainError::Unstable {
+                    step: hs,
+                    max_step: settings.max_step,
+                    corner,
+                    rate,
+                    product: rate * hs,
+                    stable,
+                });
+            }
+        }
         let origin = TrackOrigin {
             x0,
             speed: settings.speed,
@@ -849,6 +907,46 @@ mod tests {
             })
             .collect();
         Profile::both("bump", x, z).unwrap()
+    }
+
+    /// A step past RK4's stability limit for the fastest wheel hop is refused before the
+    /// traverse (a 0.02 s step at 50 Hz wrote 27 m spindle motion); one under it runs, and
+    /// `step_resolution` gives |λ h| for the corner, λ from the file's own values.
+    #[test]
+    fn a_step_beyond_the_stability_limit_is_refused() {
+        let file = m151();
+        let (name, rate) = file
+            .corners
+            .iter()
+            .map(|c| {
+                let mu = c.unsprung_mass.unwrap();
+                let k = c.spring + c.tire_stiffness.unwrap();
+                let damping =
+                    c.damper.max(c.damper_rebound.unwrap_or(0.0)) + c.tire_damping.unwrap();
+                (c.name.clone(), damping / mu + (k / mu).sqrt())
+            })
+            .fold(
+                (String::new(), 0.0_f64),
+                |b, (n, r)| if r > b.1 { (n, r) } else { b },
+            );
+        let model = TerrainModel::new(&file).unwrap();
+        // One RK4 step per output sample of h = |λ h| / λ.
+        let at = |product: f64| {
+            let mut s = TerrainSettings::new(10.0, rate / product).unwrap();
+            s.max_step = product / rate;
+            s
+        };
+        let e = model.traverse(&flat(), &at(3.0)).unwrap_err();
+        assert!(
+            matches!(&e, TerrainError::Unstable { corner, product, .. }
+                if *corner == name && (product - 3.0).abs() < 1e-9),
+            "{e}"
+        );
+        assert!(e.to_string().contains("below"), "{e}");
+        assert!(model.traverse(&flat(), &at(1.5)).is_ok());
+        let (corner, product) = model.step_resolution(&at(1.5));
+        assert_eq!(corner, name);
+        assert!((product - 1.5).abs() < 1e-9, "{product}");
     }
 
     #[test]
