@@ -87,10 +87,63 @@ pub struct LimitHit {
     pub limit_value: f64,
     /// The largest magnitude reached (same unit).
     pub peak: f64,
-    /// Time of the first sample beyond the limit, s.
+    /// Time of the first sample beyond the limit, s (for a breach between samples only,
+    /// the time of the interpolated peak).
     pub first_time: f64,
     /// Number of samples beyond the limit.
     pub samples: usize,
+    /// Whether the band-limited signal between the samples goes beyond the limit where no
+    /// sample does ([`intersample_peak`]). An estimate: a 100 Hz record of 15–38 Hz content
+    /// stayed at 1.42 m/s at the samples under a 1.5 m/s limit; its interpolation peaks at
+    /// 1.51 m/s, the plant's continuous motion (an independent model) at 1.61.
+    pub between_samples: bool,
+}
+
+/// Half-width (samples) of the Lanczos kernel of [`intersample_peak`].
+const LANCZOS: usize = 32;
+
+/// Points per sample interval at which [`intersample_peak`] evaluates the interpolant.
+const SUBSAMPLES: usize = 8;
+
+/// The peak magnitude of `offset + x` between the samples, and where (in samples), from a
+/// band-limited (Lanczos, 32 lobes) interpolation around every local maximum of the
+/// magnitude at or above `gate`; `None` when there is none. Accurate to about 1 % for
+/// content up to 0.4 of the sample rate (the breach a sampled check misses there can be
+/// 10–20 % above the largest sample).
+pub fn intersample_peak(x: &[f64], offset: f64, gate: f64) -> Option<(f64, f64)> {
+    let n = x.len();
+    let mag = |k: usize| (x[k] + offset).abs();
+    let kernel = |d: f64| -> f64 {
+        if d == 0.0 {
+            1.0
+        } else if d.abs() >= LANCZOS as f64 {
+            0.0
+        } else {
+            let (p, q) = (
+                std::f64::consts::PI * d,
+                std::f64::consts::PI * d / LANCZOS as f64,
+            );
+            (p.sin() / p) * (q.sin() / q)
+        }
+    };
+    let mut best: Option<(f64, f64)> = None;
+    // Maxima within a kernel's half-width of the ends are left out (the interpolant there
+    // lacks the samples beyond the record; a rig record fades in and out there anyway).
+    for k in LANCZOS.max(1)..n.saturating_sub(LANCZOS.max(1)) {
+        let m = mag(k);
+        if m < gate || m < mag(k - 1) || m < mag(k + 1) {
+            continue;
+        }
+        let (lo, hi) = (k - LANCZOS, k + LANCZOS);
+        for j in 1..2 * SUBSAMPLES {
+            let s = (k - 1) as f64 + j as f64 / SUBSAMPLES as f64;
+            let v: f64 = (lo..=hi).map(|i| x[i] * kernel(s - i as f64)).sum::<f64>() + offset;
+            if best.is_none_or(|(b, _)| v.abs() > b) {
+                best = Some((v.abs(), s));
+            }
+        }
+    }
+    best
 }
 
 /// What the rig recorded while playing a drive.
@@ -470,14 +523,29 @@ impl RigPlant {
                         first.get_or_insert(k);
                     }
                 }
+                // Band-limited signals peak above their largest sample by 1/cos(π f/fs) at
+                // most for one tone: 43 % at 0.31 fs, so maxima under 0.7 of the limit are
+                // left out.
+                let between = intersample_peak(sig, offset, 0.7 * lim);
                 if let Some(k) = first {
                     limits.push(LimitHit {
                         corner: self.names[i].clone(),
                         limit: kind,
                         limit_value: lim,
-                        peak,
+                        peak: between.map_or(peak, |(b, _)| b.max(peak)),
                         first_time: t(k),
                         samples: count,
+                        between_samples: false,
+                    });
+                } else if let Some((b, at)) = between.filter(|(b, _)| *b > lim) {
+                    limits.push(LimitHit {
+                        corner: self.names[i].clone(),
+                        limit: kind,
+                        limit_value: lim,
+                        peak: b,
+                        first_time: at / self.rate,
+                        samples: 0,
+                        between_samples: true,
                     });
                 }
             }
@@ -540,6 +608,31 @@ fn play_nonlinear(
 
 #[cfg(test)]
 mod tests {
+    use super::intersample_peak;
+
+    /// A tone at 3/8 of the sample rate whose samples all miss its crests by π/8: the
+    /// sampled peak is cos(π/8) = 0.924 of the amplitude, the interpolated one within 1 % of
+    /// it (the analytic peak); with an offset the magnitude of offset + x is what counts.
+    #[test]
+    fn intersample_peak_finds_the_crest_between_samples() {
+        let (f, amp) = (0.375, 1.0);
+        let pi = std::f64::consts::PI;
+        let x: Vec<f64> = (0..2000)
+            .map(|k| amp * (2.0 * pi * f * k as f64 + pi / 8.0).sin())
+            .collect();
+        let sampled = x.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let (peak, at) = intersample_peak(&x, 0.0, 0.5).unwrap();
+        assert!(
+            (sampled - (pi / 8.0).cos() * amp).abs() < 1e-12,
+            "{sampled}"
+        );
+        assert!((peak / amp - 1.0).abs() < 0.01, "{peak}");
+        assert!(at > 0.0 && at < 2000.0);
+        let (shifted, _) = intersample_peak(&x, 2.0, 1.0).unwrap();
+        assert!((shifted / (2.0 + amp) - 1.0).abs() < 0.005, "{shifted}");
+        assert!(intersample_peak(&x, 0.0, 1.5).is_none());
+    }
+
     use super::*;
 
     fn m151() -> VehicleFile {
@@ -593,6 +686,76 @@ mod tests {
             .limits
             .iter()
             .any(|h| h.corner == "fr" && h.limit == LimitKind::Stroke));
+    }
+
+    /// A limit crossed only between the samples is flagged (`between_samples`, no sample
+    /// beyond it): a 37.5 Hz drive at 100 Hz, whose piston motion is a sampled tone of 3/8
+    /// the rate, with the stroke set between its largest sample and its amplitude (from a
+    /// least-squares fit of the tone to the steady samples, independent of the
+    /// interpolation); the reported peak is within 1 % of that amplitude.
+    #[test]
+    fn a_limit_crossed_between_samples_is_flagged() {
+        let v = m151();
+        let (rate, f) = (100.0, 37.5);
+        let w = 2.0 * std::f64::consts::PI * f / rate;
+        let len = 400;
+        let play = |phase: f64, act: &ActuatorParams| {
+            let plant = RigPlant::new(&v, act, rate).unwrap();
+            let fl: Vec<f64> = (0..len)
+                .map(|k| {
+                    // Faded in and out over half a second, as a rig drive is.
+                    let ramp = (k.min(len - 1 - k) as f64 / 50.0).min(1.0);
+                    0.01 * ramp * (w * k as f64 + phase).sin()
+                })
+                .collect();
+            let mut drive = vec![vec![0.0; len]; 4];
+            drive[0] = fl;
+            plant.play(&drive).unwrap()
+        };
+        // The tone's amplitude from the steady samples 200..360 (whole periods of 8).
+        let amplitude = |x: &[f64]| {
+            let (mut sc, mut ss) = (0.0, 0.0);
+            let range = 200..360;
+            let n = range.len() as f64;
+            for k in range {
+                sc += x[k] * (w * k as f64).cos();
+                ss += x[k] * (w * k as f64).sin();
+            }
+            2.0 * (sc * sc + ss * ss).sqrt() / n
+        };
+        let loose = ActuatorParams {
+            stroke: 1.0,
+            ..ActuatorParams::default()
+        };
+        let (phase, sampled, amp) = [0.0, std::f64::consts::PI / 8.0, std::f64::consts::PI / 16.0]
+            .into_iter()
+            .map(|phase| {
+                let r = play(phase, &loose);
+                let x = &r.displacement[0];
+                let sampled = x[200..360].iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+                (phase, sampled, amplitude(x))
+            })
+            .fold(
+                (0.0, 1.0, 1.0),
+                |b, c| if c.1 / c.2 < b.1 / b.2 { c } else { b },
+            );
+        assert!(
+            sampled < 0.97 * amp,
+            "samples within 3 % of the crest: {sampled} of {amp}"
+        );
+        let act = ActuatorParams {
+            stroke: 0.5 * (sampled + amp),
+            ..ActuatorParams::default()
+        };
+        let r = play(phase, &act);
+        let hit = r
+            .limits
+            .iter()
+            .find(|h| h.corner == "fl" && h.limit == LimitKind::Stroke)
+            .expect("the breach between samples is flagged");
+        assert!(hit.between_samples && hit.samples == 0, "{hit:?}");
+        assert!((hit.peak / amp - 1.0).abs() < 0.01, "{} vs {amp}", hit.peak);
+        assert!(r.limits.iter().all(|h| h.corner == "fl"), "{:?}", r.limits);
     }
 
     /// Column accessor of a committed numeric CSV (header skipped).
