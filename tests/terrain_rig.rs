@@ -669,6 +669,21 @@ fn cli_rig_runs_and_rejects_bad_targets() {
         );
     }
 
+    // --iterations 0 plays the initial drive only (it was refused, "must be at least 1"):
+    // its record is the first of the full run's.
+    let once = dir.path().join("rig_once");
+    let (code, _, err) = rig(
+        &fixture_path("rig_target.csv"),
+        &once,
+        &["--iterations", "0"],
+    );
+    assert_eq!(code, 0, "{err}");
+    let one: serde_json::Value = support::read_json(once.join("rig.json"));
+    let first = one["iterations"].as_array().unwrap();
+    assert_eq!(first.len(), 1, "{one}");
+    assert_eq!(first[0], its[0]);
+    assert_eq!(one["status"], "max_iterations");
+
     // A target without a_rr names the file and the column; nothing is written.
     let mut text = String::from("t,a_fl,a_fr,a_rl\n");
     for k in 0..100 {

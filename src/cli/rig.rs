@@ -22,7 +22,8 @@ pub struct Args {
     /// target_vs_achieved.svg.
     #[arg(long)]
     pub out: PathBuf,
-    /// Largest number of iterations after the initial drive.
+    /// Largest number of iterations after the initial drive (0: play the initial drive
+    /// only, the regularised inverse of the identified FRF applied to the target).
     #[arg(long, default_value_t = 10)]
     pub iterations: usize,
     /// Stop when every corner's ||achieved - target|| / ||target|| is at most this.
@@ -47,8 +48,8 @@ pub struct Args {
     pub band_limit_target: bool,
     /// Length of the fades at the start and end of the drive, s: the rig starts and ends at
     /// rest, so the drive cannot follow a target that does not fade in and out itself there
-    /// (shorter fades leave the drive too little time to get there: 0.5 s does best on an
-    /// unfaded 0.5-20 Hz target).
+    /// (shorter fades leave the drive too little time to get there; on unfaded 0.5-20 Hz
+    /// targets 0.5 to 1 s did best, depending on the target).
     #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     pub fade: f64,
 }

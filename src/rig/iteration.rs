@@ -38,7 +38,8 @@ use super::RigError;
 /// Settings of drive iteration (validated by [`IterationSettings::validate`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IterationSettings {
-    /// Largest number of drives played after the initial one (≥ 1).
+    /// Largest number of drives played after the initial one (0: the initial drive only,
+    /// the regularised inverse FRF applied to the target).
     pub max_iterations: usize,
     /// Stop when every corner's relative r.m.s. error is at most this (0 < tol < 1).
     pub tolerance: f64,
@@ -84,9 +85,6 @@ impl IterationSettings {
     /// Checks every field.
     pub fn validate(&self) -> Result<(), RigError> {
         let bad = |name: &'static str, msg: String| Err(RigError::Setting { name, msg });
-        if self.max_iterations == 0 {
-            return bad("iterations", "must be at least 1".into());
-        }
         if !(self.tolerance > 0.0 && self.tolerance < 1.0) {
             return bad(
                 "tolerance",
