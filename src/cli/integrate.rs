@@ -55,16 +55,13 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     }
     let error = g.sampling_error(accel, ts.dt)?;
     if error.abs() > roadsim::signal::sampling::WARN_FRACTION {
-        super::warn(&format!(
-            "{}: the displacement's r.m.s. reads about {:.1} % {} (estimated from the record's \
-             spectrum): at {} Hz the acceleration's content reaches near Nyquist, where the \
-             sampled G2 loses accuracy between samples (a sample rate of five times the highest \
-             frequency of interest keeps it under 1 %)",
-            args.data.display(),
-            100.0 * error.abs(),
-            if error < 0.0 { "low" } else { "high" },
-            roadsim::io::ten_digits(1.0 / ts.dt)
-        ));
+        let w = roadsim::signal::sampling::warning(
+            "the displacement's r.m.s.",
+            "G2",
+            error,
+            1.0 / ts.dt,
+        );
+        super::warn(&format!("{}: {w}", args.data.display()));
     }
     let svg = roadsim::report::signal::figure2(&ts.t, accel, &disp)?;
     let (dir, table, svg_name) = table_beside(&args.out)?;

@@ -86,10 +86,8 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     set.add_table(&name, &cols)?;
     set.add_text(name.with_extension("svg"), study.svg);
     set.commit(&dir)?;
-    let model =
-        roadsim::vehicle::terrain::TerrainModel::new(&vehicle).map_err(VehicleError::from)?;
-    let (corner, product) = model.step_resolution(&settings);
-    if product > 1.0 {
+    let (corner, product) = &study.step_resolution;
+    if *product > 1.0 {
         super::warn(&format!(
             "the integration step resolves corner {corner}'s wheel hop coarsely (|λ h| = \
              {product:.2}): spindle motion may be well off; a smaller --max-step (the default \

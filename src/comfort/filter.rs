@@ -213,10 +213,7 @@ impl DiscreteFilter {
         let hold = if sys.a.nrows() == 0 {
             None
         } else {
-            Some(
-                CubicHold::new(&sys.a, &sys.b, None, dt)
-                    .map_err(|e| ComfortError::Invalid(e.to_string()))?,
-            )
+            Some(CubicHold::new(&sys.a, &sys.b, None, dt)?)
         };
         Ok(Self {
             hold,
@@ -263,7 +260,7 @@ impl DiscreteFilter {
                     }
                     output[k] = y;
                 })
-                .map_err(|e| ComfortError::Invalid(e.to_string()))
+                .map_err(ComfortError::from)
             }
         }
     }

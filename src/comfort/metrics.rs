@@ -47,7 +47,7 @@ pub fn mtvv(a_w: &[f64], dt: f64, tau: f64) -> f64 {
         if k >= w {
             acc -= a_w[k - w] * a_w[k - w];
         }
-        let part = if frac > 0.0 && k >= w {
+        let part = if k >= w {
             frac * a_w[k - w] * a_w[k - w]
         } else {
             0.0
@@ -152,15 +152,9 @@ pub fn evaluate(a: &[f64], dt: f64, w: Weighting) -> Result<ComfortReport, Comfo
     let mut r = report_weighted(&aw, dt, w);
     let error = sampling_error(&filter, &unit, w)?;
     if error.abs() > crate::signal::sampling::WARN_FRACTION {
-        r.warnings.push(format!(
-            "a_w reads about {:.1} % {} (estimated from the record's spectrum): at {} Hz \
-             the weighted content reaches near Nyquist, where the sampled weighting loses \
-             accuracy between samples; VDV, MTVV and the crest factor share the error \
-             (a sample rate of five times the highest frequency of interest keeps it under 1 %)",
-            100.0 * error.abs(),
-            if error < 0.0 { "low" } else { "high" },
-            crate::io::ten_digits(1.0 / dt)
-        ));
+        let msg = crate::signal::sampling::warning("a_w", "weighting", error, 1.0 / dt);
+        r.warnings
+            .push(msg + "; VDV, MTVV and the crest factor share the error");
     }
     r.a_w *= scale;
     r.vdv *= scale;
@@ -201,15 +195,13 @@ pub fn sampling_error(
     } else {
         0.0
     };
-    let err = |e: ComfortError| crate::signal::SignalError::Invalid(e.to_string());
     crate::signal::sampling::rms_gain_error(
-        |u| filter.apply(u).map_err(err),
+        |u| filter.apply(u),
         |f| cascade.gain(f),
         settle,
         a,
         filter.dt(),
     )
-    .map_err(|e| ComfortError::Invalid(e.to_string()))
 }
 
 /// The evaluation values of an already weighted signal.

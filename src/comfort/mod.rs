@@ -39,3 +39,11 @@ pub enum ComfortError {
         index: usize,
     },
 }
+
+/// A signal-layer failure (a discretisation or spectrum of a weighting) as the comfort
+/// layer's one-line error.
+impl From<crate::signal::SignalError> for ComfortError {
+    fn from(e: crate::signal::SignalError) -> Self {
+        Self::Invalid(e.to_string())
+    }
+}

@@ -62,6 +62,9 @@ pub struct TerrainStudy {
     pub record: SpindleRecord,
     /// The figure (profile, spindle signals, lift-off).
     pub svg: String,
+    /// The corner with the fastest wheel hop and |λ h| for it at the traverse's step
+    /// ([`TerrainModel::step_resolution`]).
+    pub step_resolution: (String, f64),
 }
 
 /// Runs the terrain path of `vehicle` over `profile` and draws it.
@@ -75,7 +78,11 @@ pub fn terrain_study(
         .traverse(profile, settings)
         .map_err(crate::vehicle::VehicleError::from)?;
     let svg = terrain_svg(profile, &record)?;
-    Ok(TerrainStudy { record, svg })
+    Ok(TerrainStudy {
+        record,
+        svg,
+        step_resolution: model.step_resolution(settings),
+    })
 }
 
 /// Convergence of drive iteration: r.m.s. error and worst-corner correlation per iteration.

@@ -129,7 +129,7 @@ pub fn intersample_peak(x: &[f64], offset: f64, gate: f64) -> Option<(f64, f64)>
     let mut best: Option<(f64, f64)> = None;
     // Maxima within a kernel's half-width of the ends are left out (the interpolant there
     // lacks the samples beyond the record; a rig record fades in and out there anyway).
-    for k in LANCZOS.max(1)..n.saturating_sub(LANCZOS.max(1)) {
+    for k in LANCZOS..n.saturating_sub(LANCZOS) {
         let m = mag(k);
         if m < gate || m < mag(k - 1) || m < mag(k + 1) {
             continue;
@@ -523,9 +523,9 @@ impl RigPlant {
                         first.get_or_insert(k);
                     }
                 }
-                // Band-limited signals peak above their largest sample by 1/cos(π f/fs) at
-                // most for one tone: 43 % at 0.31 fs, so maxima under 0.7 of the limit are
-                // left out.
+                // A sampled tone peaks above its largest sample by 1/cos(π f/fs) at most:
+                // 43 % at a quarter of the rate, so maxima under 0.7 of the limit are left
+                // out (content above fs/4 could hide a breach under them).
                 let between = intersample_peak(sig, offset, 0.7 * lim);
                 if let Some(k) = first {
                     limits.push(LimitHit {

@@ -1577,30 +1577,21 @@ mod tests {
     /// happens to reach the tolerance), feasible to 1e-6, near the smooth optimum (1.5, 0.5).
     #[test]
     fn noisy_model_ends_noise_limited_and_feasible() {
-        struct Noisy(Vec<String>, Vec<String>);
-        impl DesignModel for Noisy {
-            fn names(&self) -> &[String] {
-                &self.0
-            }
-            fn corners(&self) -> &[String] {
-                &self.1
-            }
-            fn respond(&self, p: &[f64]) -> Result<DesignResponse, SensitivityError> {
-                let (x, y) = (p[0], p[1]);
-                // A hash of (x, y) (the common `fract(sin(·) · 43758.5453)`): uniform,
-                // zero mean, standard deviation 1e-5, uncorrelated between nearby points.
-                let u = ((12.9898e3 * x + 78.233e3 * y).sin() * 43758.5453).rem_euclid(1.0);
-                let noise = 1e-5 * 12.0_f64.sqrt() * (u - 0.5);
-                Ok(DesignResponse {
-                    index: (1.0 + (x - 2.0).powi(2) + (y - 1.0).powi(2)) * (1.0 + noise),
-                    travel_peak: vec![(x + y) * (1.0 - noise)],
-                    travel_rms: vec![0.5 * (x + y)],
-                    tire_load_ratio: vec![],
-                    travel_samples: Vec::new(),
-                })
+        fn noisy(p: &[f64]) -> DesignResponse {
+            let (x, y) = (p[0], p[1]);
+            // A hash of (x, y) (the common `fract(sin(·) · 43758.5453)`): uniform,
+            // zero mean, standard deviation 1e-5, uncorrelated between nearby points.
+            let u = ((12.9898e3 * x + 78.233e3 * y).sin() * 43758.5453).rem_euclid(1.0);
+            let noise = 1e-5 * 12.0_f64.sqrt() * (u - 0.5);
+            DesignResponse {
+                index: (1.0 + (x - 2.0).powi(2) + (y - 1.0).powi(2)) * (1.0 + noise),
+                travel_peak: vec![(x + y) * (1.0 - noise)],
+                travel_rms: vec![0.5 * (x + y)],
+                tire_load_ratio: vec![],
+                travel_samples: Vec::new(),
             }
         }
-        let m = Noisy(vec!["x".into(), "y".into()], vec!["c".into()]);
+        let m = Analytic::new(noisy);
         let bounds = Bounds::new(&m.0, vec![0.0, 0.0], vec![3.0, 3.0]).unwrap();
         let limits = DesignLimits {
             travel: 2.0,
@@ -1634,26 +1625,17 @@ mod tests {
     /// two-spacing test classes it smooth, the step stays small, the run converges.
     #[test]
     fn curved_smooth_model_is_not_noise() {
-        struct Wavy(Vec<String>, Vec<String>);
-        impl DesignModel for Wavy {
-            fn names(&self) -> &[String] {
-                &self.0
-            }
-            fn corners(&self) -> &[String] {
-                &self.1
-            }
-            fn respond(&self, p: &[f64]) -> Result<DesignResponse, SensitivityError> {
-                let (x, y) = (p[0], p[1]);
-                Ok(DesignResponse {
-                    index: 1.0 + (x - 2.0).powi(2) + (y - 1.0).powi(2) + 1e-3 * (300.0 * x).sin(),
-                    travel_peak: vec![x + y],
-                    travel_rms: vec![0.5 * (x + y)],
-                    tire_load_ratio: vec![],
-                    travel_samples: Vec::new(),
-                })
+        fn wavy(p: &[f64]) -> DesignResponse {
+            let (x, y) = (p[0], p[1]);
+            DesignResponse {
+                index: 1.0 + (x - 2.0).powi(2) + (y - 1.0).powi(2) + 1e-3 * (300.0 * x).sin(),
+                travel_peak: vec![x + y],
+                travel_rms: vec![0.5 * (x + y)],
+                tire_load_ratio: vec![],
+                travel_samples: Vec::new(),
             }
         }
-        let m = Wavy(vec!["x".into(), "y".into()], vec!["c".into()]);
+        let m = Analytic::new(wavy);
         let bounds = Bounds::new(&m.0, vec![0.0, 0.0], vec![3.0, 3.0]).unwrap();
         let limits = DesignLimits {
             travel: 2.0,
@@ -1668,27 +1650,18 @@ mod tests {
     }
 
     /// A long sampled record: d_k = x·sin(0.01 k) + y·cos(0.013 k) over 20 000 samples.
-    struct Record(Vec<String>, Vec<String>);
-    impl DesignModel for Record {
-        fn names(&self) -> &[String] {
-            &self.0
-        }
-        fn corners(&self) -> &[String] {
-            &self.1
-        }
-        fn respond(&self, p: &[f64]) -> Result<DesignResponse, SensitivityError> {
-            let (x, y) = (p[0], p[1]);
-            let rec: Vec<f64> = (0..20_000)
-                .map(|k| x * (0.01 * k as f64).sin() + y * (0.013 * k as f64).cos())
-                .collect();
-            let peak = rec.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
-            Ok(DesignResponse {
-                index: 1.0 + x * x + y * y,
-                travel_peak: vec![peak],
-                travel_rms: vec![0.5 * peak],
-                tire_load_ratio: vec![],
-                travel_samples: vec![rec],
-            })
+    fn record(p: &[f64]) -> DesignResponse {
+        let (x, y) = (p[0], p[1]);
+        let rec: Vec<f64> = (0..20_000)
+            .map(|k| x * (0.01 * k as f64).sin() + y * (0.013 * k as f64).cos())
+            .collect();
+        let peak = rec.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+        DesignResponse {
+            index: 1.0 + x * x + y * y,
+            travel_peak: vec![peak],
+            travel_rms: vec![0.5 * peak],
+            tire_load_ratio: vec![],
+            travel_samples: vec![rec],
         }
     }
 
@@ -1697,7 +1670,7 @@ mod tests {
     /// analytic ones: ∂d_k/∂z = (range)·(sin 0.01k, cos 0.013k).
     #[test]
     fn derivative_points_keep_only_the_samples_of_the_pieces() {
-        let m = Record(vec!["x".into(), "y".into()], vec!["c".into()]);
+        let m = Analytic::new(record);
         let bounds = Bounds::new(&m.0, vec![0.0, 0.0], vec![2.0, 4.0]).unwrap();
         let prob = Scaled {
             model: &m,

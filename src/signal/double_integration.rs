@@ -136,7 +136,6 @@ impl DoubleIntegrator {
     /// Hz or with K = 1e-320) is an error naming it.
     pub fn bode(&self, f: &[f64]) -> Result<Bode, SignalError> {
         let base = if self.k < 0.0 { 360.0 } else { 180.0 };
-        let ln_k = self.k.abs().ln();
         let mut b = Bode {
             f: f.to_vec(),
             magnitude: Vec::with_capacity(f.len()),
@@ -145,7 +144,7 @@ impl DoubleIntegrator {
         };
         for &fi in f {
             let w = 2.0 * PI * fi;
-            let ln_mag = ln_k + 2.0 * w.ln() - 4.0 * w.hypot(self.a).ln();
+            let ln_mag = self.ln_gain(w);
             b.magnitude.push(ln_mag.exp());
             b.magnitude_db.push(20.0 * ln_mag / std::f64::consts::LN_10);
             b.phase_deg.push(base - 4.0 * w.atan2(self.a).to_degrees());
@@ -163,19 +162,21 @@ impl DoubleIntegrator {
         Ok(b)
     }
 
+    /// ln |G2(jω)| = ln|K| + 2 ln ω − 4 ln |jω + a| (ω in rad/s), finite wherever ω > 0
+    /// even when |G2| itself is not representable.
+    fn ln_gain(&self, w: f64) -> f64 {
+        self.k.abs().ln() + 2.0 * w.ln() - 4.0 * w.hypot(self.a).ln()
+    }
+
     /// The relative error of the displacement's r.m.s. that sampling every `dt` s causes for
     /// the acceleration record `accel` ([`super::sampling::rms_gain_error`]; G2's quadruple
     /// pole at −a has died away after 30/a s).
     pub fn sampling_error(&self, accel: &[f64], dt: f64) -> Result<f64, SignalError> {
         let filt = self.transfer_function()?.discretize(dt)?;
-        let (k, a) = (self.k.abs(), self.a);
         super::sampling::rms_gain_error(
             |u| filt.filter_vec(u),
-            |f| {
-                let w = 2.0 * PI * f;
-                k * w * w / (w * w + a * a).powi(2)
-            },
-            30.0 / a,
+            |f| self.ln_gain(2.0 * PI * f).exp(),
+            30.0 / self.a,
             accel,
             dt,
         )

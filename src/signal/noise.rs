@@ -349,10 +349,9 @@ pub fn filtered_noise(
     if let Some(p) = tf.poles()?.iter().find(|p| p.re >= 0.0) {
         return Err(SignalError::Unstable { re: p.re, im: p.im });
     }
-    let warmup_s = match s.warmup_s {
-        Some(w) => w,
-        None => default_warmup(tf)?,
-    };
+    // The default warm-up: `default_warmup`, from the full one it is cut from.
+    let full = full_warmup(tf)?;
+    let warmup_s = s.warmup_s.unwrap_or(full.min(MAX_WARMUP_S));
     let skip = s.warmup_samples(len, warmup_s)?;
     let dt = 1.0 / s.rate_hz;
     let filter = tf.discretize(dt)?;
@@ -387,7 +386,6 @@ pub fn filtered_noise(
         })
         .into_iter()
         .collect();
-    let full = full_warmup(tf)?;
     if s.warmup_s.is_none() && full > warmup_s {
         // The slowest mode's share of the stationary variance still missing at the start.
         let deficit = (-20.0 * warmup_s / full).exp();

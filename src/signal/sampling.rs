@@ -38,17 +38,18 @@ const SEGMENT: usize = 4096;
 /// `filter` runs the sampled filter on a record from rest; `settle_s` is a time after which
 /// its response to a unit sample has died away (e.g. 30 / min |Re pole|). 0 when the record
 /// has no content away from DC.
-pub fn rms_gain_error(
-    filter: impl Fn(&[f64]) -> Result<Vec<f64>, SignalError>,
+pub fn rms_gain_error<E: From<SignalError>>(
+    filter: impl Fn(&[f64]) -> Result<Vec<f64>, E>,
     exact: impl Fn(f64) -> f64,
     settle_s: f64,
     x: &[f64],
     dt: f64,
-) -> Result<f64, SignalError> {
+) -> Result<f64, E> {
     if !(dt.is_finite() && dt > 0.0) {
         return Err(SignalError::Invalid(format!(
             "sample interval must be positive and finite, got {dt}"
-        )));
+        ))
+        .into());
     }
     if x.len() < 16 {
         return Ok(0.0);
@@ -85,4 +86,18 @@ pub fn rms_gain_error(
     } else {
         0.0
     })
+}
+
+/// The one-line warning of an r.m.s. `error` ([`rms_gain_error`]) of `what` (e.g. "a_w"),
+/// filtered by `filter` at `rate_hz`.
+pub fn warning(what: &str, filter: &str, error: f64, rate_hz: f64) -> String {
+    format!(
+        "{what} reads about {:.1} % {} (estimated from the record's spectrum): at {} Hz the \
+         record's content reaches near Nyquist, where the sampled {filter} loses accuracy \
+         between samples (a sample rate of five times the highest frequency of interest keeps \
+         it under 1 %)",
+        100.0 * error.abs(),
+        if error < 0.0 { "low" } else { "high" },
+        crate::io::ten_digits(rate_hz)
+    )
 }

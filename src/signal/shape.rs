@@ -602,9 +602,7 @@ pub fn fit_shape(
     let mut pts: Vec<(f64, f64)> = f
         .iter()
         .zip(magnitude)
-        .filter(|(fi, mi)| {
-            fi.is_finite() && mi.is_finite() && **fi >= lo && **fi <= hi && **mi > 0.0
-        })
+        .filter(|(fi, mi)| in_band(**fi) && mi.is_finite() && **mi > 0.0)
         .map(|(a, b)| (*a, *b))
         .collect();
     pts.sort_by(|a, b| a.0.total_cmp(&b.0));

@@ -519,7 +519,7 @@ pub(crate) fn tap_weights(
 
 /// Start sample of the 4-sample input window of interval k of a record of `len` samples.
 #[inline]
-fn window_start(k: usize, len: usize) -> (usize, usize) {
+pub(crate) fn window_start(k: usize, len: usize) -> (usize, usize) {
     if k == 0 {
         (0, 0)
     } else if k + 2 >= len {

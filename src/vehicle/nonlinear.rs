@@ -257,8 +257,8 @@ fn relative_rms(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// `x` at `factor` times its rate: the samples of the 4-point cubic interpolant the
-/// discretisation assumes between samples (first, interior and last windows as
-/// [`crate::signal::lti`]); the original samples are kept exactly.
+/// discretisation assumes between samples (the windows of [`model::window_start`]); the
+/// original samples are kept exactly.
 fn refine(x: &[f64], factor: usize) -> Vec<f64> {
     use crate::signal::lti::{
         lagrange_coefficients, FIRST_OFFSETS, INTERIOR_OFFSETS, LAST_OFFSETS,
@@ -267,14 +267,8 @@ fn refine(x: &[f64], factor: usize) -> Vec<f64> {
     let kinds = [FIRST_OFFSETS, INTERIOR_OFFSETS, LAST_OFFSETS].map(lagrange_coefficients);
     let mut out = Vec::with_capacity((len - 1) * factor + 1);
     for k in 0..len - 1 {
-        let (kind, start) = if k == 0 {
-            (0, 0)
-        } else if k + 2 >= len {
-            (2, len - 4)
-        } else {
-            (1, k - 1)
-        };
         // σ = (t − t_k)/h; the window's nodes sit at its offsets from k.
+        let (kind, start) = model::window_start(k, len);
         let l = &kinds[kind];
         out.push(x[k]);
         for j in 1..factor {

@@ -67,6 +67,18 @@ use crate::io::Table;
 /// |λ h| at which classical RK4 loses stability on the negative real axis.
 const RK4_LIMIT: f64 = 2.78;
 
+/// The RK4 sub-step (s) of `settings`: the output interval cut into
+/// `ceil(1 / (rate · max_step))` equal steps.
+fn sub_step(settings: &TerrainSettings) -> f64 {
+    let h = 1.0 / settings.rate;
+    h / (h / settings.max_step).ceil().max(1.0)
+}
+
+/// A step with |λ h| = 2 for a mode of rate `rate` (1/s), s.
+fn stable_step(rate: f64) -> f64 {
+    2.0 / rate.max(f64::MIN_POSITIVE)
+}
+
 /// Most RK4 sub-steps per output sample ([`TerrainSettings::max_step`]).
 const MAX_SUBSTEPS: f64 = 1e4;
 
@@ -581,25 +593,17 @@ impl TerrainModel {
     }
 
     /// The corner with the fastest unsprung mode and |λ h| for it at the RK4 sub-step the
-    /// settings give (the mode's rate estimated as in the divergence error): above about 1
-    /// the step resolves the wheel hop coarsely (RK4's phase error grows like (λh)⁴/120 per
-    /// step), above 2.78 the traverse is refused.
+    /// settings give: above about 1 the step resolves the wheel hop coarsely (RK4's phase
+    /// error grows like (λh)⁴/120 per step), above [`RK4_LIMIT`] the traverse is refused.
     pub fn step_resolution(&self, settings: &TerrainSettings) -> (String, f64) {
-        let h = 1.0 / settings.rate;
-        let hs = h / (h / settings.max_step).ceil().max(1.0);
-        match self.diverged(0.0, settings.max_step) {
-            TerrainError::Diverged { corner, rate, .. } => (corner, rate * hs),
-            _ => (String::new(), 0.0),
-        }
+        let (corner, rate) = self.fastest_wheel_hop();
+        (corner, rate * sub_step(settings))
     }
 
-    /// The error of a traverse that blew up at `t`: names the corner with the fastest
-    /// unsprung mode, its rate estimated as `c/m_u + √(k/m_u)` with the suspension and tire
-    /// (and bump stop) rates in parallel, and a step with |λ h| = 2 for it (RK4's real
-    /// stability limit is 2.78; the margin covers the coupling to the body).
-    fn diverged(&self, t: f64, max_step: f64) -> TerrainError {
-        let (corner, rate) = self
-            .corners
+    /// The corner with the fastest unsprung mode and that mode's rate (1/s), estimated as
+    /// `c/m_u + √(k/m_u)` with the suspension and tire (and bump stop) rates in parallel.
+    fn fastest_wheel_hop(&self) -> (String, f64) {
+        self.corners
             .iter()
             .zip(&self.names)
             .map(|(c, name)| {
@@ -613,13 +617,20 @@ impl TerrainModel {
                 } else {
                     best
                 }
-            });
+            })
+    }
+
+    /// The error of a traverse that blew up at `t`: names the corner with the fastest
+    /// unsprung mode ([`Self::fastest_wheel_hop`]) and a step with |λ h| = 2 for it (RK4's
+    /// real stability limit is 2.78; the margin covers the coupling to the body).
+    fn diverged(&self, t: f64, max_step: f64) -> TerrainError {
+        let (corner, rate) = self.fastest_wheel_hop();
         TerrainError::Diverged {
             t,
             corner,
             rate,
             max_step,
-            stable: 2.0 / rate.max(f64::MIN_POSITIVE),
+            stable: stable_step(rate),
         }
     }
 
@@ -709,23 +720,16 @@ impl TerrainModel {
         let hs = h / sub as f64;
         // RK4's stability interval on the real axis ends at |λ h| = 2.785 (2.83 on the
         // imaginary one): a longer step for the fastest mode can only diverge.
-        if let TerrainError::Diverged {
-            corner,
-            rate,
-            stable,
-            ..
-        } = self.diverged(0.0, settings.max_step)
-        {
-            if rate * hs > RK4_LIMIT {
-                return Err(TerrainError::Unstable {
-                    step: hs,
-                    max_step: settings.max_step,
-                    corner,
-                    rate,
-                    product: rate * hs,
-                    stable,
-                });
-            }
+        let (corner, rate) = self.fastest_wheel_hop();
+        if rate * hs > RK4_LIMIT {
+            return Err(TerrainError::Unstable {
+                step: hs,
+                max_step: settings.max_step,
+                corner,
+                rate,
+                product: rate * hs,
+                stable: stable_step(rate),
+            });
         }
         let origin = TrackOrigin {
             x0,

@@ -35,7 +35,7 @@ pub struct ParetoPoint {
 }
 
 /// Feasible beats infeasible; then the lower index (feasible) or the smaller violation.
-fn better(a: &DesignResult, b: &DesignResult, feasibility: f64) -> bool {
+pub(super) fn better(a: &DesignResult, b: &DesignResult, feasibility: f64) -> bool {
     let (fa, fb) = (
         a.max_violation <= feasibility,
         b.max_violation <= feasibility,

@@ -16,6 +16,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
+use super::pareto::better;
 use super::{optimize, DesignLimits, DesignModel, DesignResult, DesignStatus, SqpSettings};
 use crate::sensitivity::problem::Bounds;
 use crate::sensitivity::{Progress, SensitivityError};
@@ -102,24 +103,9 @@ pub fn start_points(
     Ok(out)
 }
 
-/// Whether `a` is a better end than `b`: feasible (violation ≤ `feasibility`) beats
-/// infeasible; then the lower index (feasible) or the smaller violation.
-fn better(a: &DesignResult, b: &DesignResult, feasibility: f64) -> bool {
-    match (
-        a.max_violation <= feasibility,
-        b.max_violation <= feasibility,
-    ) {
-        (true, false) => true,
-        (false, true) => false,
-        (true, true) => a.index < b.index,
-        (false, false) => a.max_violation < b.max_violation,
-    }
-}
-
 /// [`optimize`] from every start of [`start_points`], keeping the best end (module docs).
 /// A start other than the nominal one at which the model cannot be evaluated is recorded
 /// with its error; an error at the nominal start is returned.
-#[allow(clippy::too_many_arguments)]
 pub fn optimize_from_starts<M: DesignModel + ?Sized>(
     model: &M,
     p0: &[f64],
