@@ -594,7 +594,8 @@ impl TerrainModel {
 
     /// The corner with the fastest unsprung mode and |λ h| for it at the RK4 sub-step the
     /// settings give: above about 1 the step resolves the wheel hop coarsely (RK4's phase
-    /// error grows like (λh)⁴/120 per step), above 2.78 (RK4's stability limit) the traverse is refused.
+    /// error grows like (λh)⁴/120 per step), above 2.78 (RK4's stability limit) the
+    /// traverse is refused.
     pub fn step_resolution(&self, settings: &TerrainSettings) -> (String, f64) {
         let (corner, rate) = self.fastest_wheel_hop();
         (corner, rate * sub_step(settings))
