@@ -33,6 +33,11 @@ pub enum Error {
     /// A request that is well-formed on the command line but cannot be carried out.
     #[error("{0}")]
     Invalid(String),
+    /// A command line that is wrong by itself, whatever the files hold: an option value out
+    /// of its range, or options that contradict each other (the `roadsim` command exits 2
+    /// for it, as for its parser's own usage errors).
+    #[error("{0}")]
+    Usage(String),
 }
 
 /// Shorthand for `std::result::Result<T, roadsim::Error>`.

@@ -3,7 +3,7 @@
 //! (index linking every SVG, atomic, deterministic).
 
 mod support;
-use support::{assert_one_line_error, code, roadsim, stderr};
+use support::{assert_one_line_error, assert_usage_error, code, roadsim, stderr};
 
 use std::path::Path;
 
@@ -64,6 +64,276 @@ fn bad_usage_exits_2() {
         assert_eq!(code(&o), 2, "{args:?}: {}", stderr(&o));
         assert!(!stderr(&o).contains("panicked"));
     }
+}
+
+/// An option value out of its range, or options that contradict each other, is bad usage
+/// whatever the files hold: exit 2, an error naming the option, no output. (Range checks
+/// in the commands exited 1, those in the option parser 2.) A value only the data make
+/// wrong is a failure, exit 1.
+#[test]
+fn option_values_out_of_range_are_usage_errors() {
+    let d = tempfile::tempdir().unwrap();
+    let fx = fixtures(d.path());
+    let f = |n: &str| fx.join(n).to_string_lossy().into_owned();
+    let (veh, run, accel, psd, road, target) = (
+        f("m151.toml"),
+        f("m151_rig_run.csv"),
+        f("field_accel.csv"),
+        f("field_psd.csv"),
+        f("belgian_block.csv"),
+        f("rig_target.csv"),
+    );
+    let out_dir = d.path().join("out");
+    let out = out_dir.join("o.csv").to_string_lossy().into_owned();
+    let json = out_dir.join("o.json").to_string_lossy().into_owned();
+    let dir = out_dir.to_string_lossy().into_owned();
+    let sens = [
+        "sensitivity",
+        "--vehicle",
+        &veh,
+        "--excitation",
+        &run,
+        "--out",
+        &dir,
+    ];
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec![
+                "bode",
+                "--filter",
+                "double-integrator",
+                "--points",
+                "1",
+                "--out",
+                &out,
+            ],
+            "--points",
+        ),
+        (
+            vec![
+                "bode",
+                "--filter",
+                "double-integrator",
+                "--a",
+                "0",
+                "--out",
+                &out,
+            ],
+            "--a",
+        ),
+        (
+            vec![
+                "integrate",
+                "--data",
+                &accel,
+                "--column",
+                "a_fl",
+                "--k",
+                "0",
+                "--out",
+                &out,
+            ],
+            "--k",
+        ),
+        (
+            vec![
+                "psd",
+                "--data",
+                &accel,
+                "--column",
+                "a_fl",
+                "--segment",
+                "1",
+                "--out",
+                &out,
+            ],
+            "--segment",
+        ),
+        (
+            vec![
+                "noise",
+                "--filter",
+                &json,
+                "--duration",
+                "0",
+                "--rate",
+                "100",
+                "--seed",
+                "1",
+                "--out",
+                &out,
+            ],
+            "--duration",
+        ),
+        (
+            vec![
+                "noise",
+                "--filter",
+                &json,
+                "--duration",
+                "1",
+                "--rate",
+                "100",
+                "--seed",
+                "1",
+                "--channels",
+                "t",
+                "--out",
+                &out,
+            ],
+            "--channels",
+        ),
+        (
+            vec!["shape", "--psd", &psd, "--order", "0", "--out", &json],
+            "--order",
+        ),
+        (
+            vec!["shape", "--psd", &psd, "--band", "5,1", "--out", &json],
+            "--band",
+        ),
+        (
+            vec!["shape", "--psd", &psd, "--out", "filter.svg"],
+            "filter.svg: must be a .json file",
+        ),
+        (
+            vec![
+                "comfort",
+                "--data",
+                &accel,
+                "--column",
+                "a_fl",
+                "--out",
+                "c.parquet",
+            ],
+            "c.parquet: must be a .json file",
+        ),
+        (
+            vec![
+                "terrain",
+                "--vehicle",
+                &veh,
+                "--profile",
+                &road,
+                "--speed",
+                "0",
+                "--rate",
+                "500",
+                "--out",
+                &out,
+            ],
+            "--speed",
+        ),
+        (
+            vec![
+                "terrain",
+                "--vehicle",
+                &veh,
+                "--profile",
+                &road,
+                "--speed",
+                "10",
+                "--rate",
+                "500",
+                "--max-step",
+                "-1",
+                "--out",
+                &out,
+            ],
+            "--max-step",
+        ),
+        (
+            vec![
+                "rig",
+                "--vehicle",
+                &veh,
+                "--target",
+                &target,
+                "--out",
+                &dir,
+                "--gain",
+                "2",
+            ],
+            "--gain",
+        ),
+        (
+            vec![
+                "rig",
+                "--vehicle",
+                &veh,
+                "--target",
+                &target,
+                "--out",
+                &dir,
+                "--regularisation",
+                "-1",
+            ],
+            "--regularisation",
+        ),
+        (
+            vec![
+                "simulate",
+                "--vehicle",
+                &veh,
+                "--data",
+                &run,
+                "--out",
+                "plot.svg",
+            ],
+            "plot.svg",
+        ),
+        ([&sens[..], &["--limit", "0"]].concat(), "--limit"),
+        (
+            [&sens[..], &["--sweep-points", "2"]].concat(),
+            "--sweep-points",
+        ),
+        (
+            [&sens[..], &["--sobol-samples", "1"]].concat(),
+            "--sobol-samples",
+        ),
+        (
+            [&sens[..], &["--road-step", "0.01"]].concat(),
+            "--road-step",
+        ),
+        (
+            vec![
+                "optimize",
+                "--vehicle",
+                &veh,
+                "--excitation",
+                &run,
+                "--params",
+                "corner.fl.spring",
+                "--out",
+                &dir,
+                "--tire-load-fraction",
+                "0",
+            ],
+            "--tire-load-fraction",
+        ),
+    ];
+    for (args, option) in cases {
+        let o = roadsim(&args);
+        let err = stderr(&o);
+        assert_eq!(code(&o), 2, "{args:?}: {err}");
+        let first = err.lines().next().unwrap_or_default();
+        assert!(
+            first.starts_with("error: ") && first.contains(option),
+            "{args:?}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(!out_dir.exists(), "{args:?} left output");
+    }
+    // What the data make wrong is a failure: a segment longer than the record.
+    let o = roadsim(&[
+        "psd",
+        "--data",
+        &accel,
+        "--column",
+        "a_fl",
+        "--segment",
+        "100000",
+    ]);
+    assert_one_line_error(&o, "fewer than --segment 100000");
 }
 
 #[test]
@@ -139,7 +409,7 @@ fn a_wrong_table_extension_names_the_whole_path() {
     for mut a in cases {
         a.extend_from_slice(&["--out", o_str]);
         let o = roadsim(&a);
-        assert_one_line_error(
+        assert_usage_error(
             &o,
             &format!("{o_str}: cannot write: unsupported file type '.txt'"),
         );
@@ -186,6 +456,23 @@ fn outputs_never_replace_inputs() {
         rec_s,
     ]);
     assert_one_line_error(&o, "is an input of this run");
+    // Another hard link to the input is the same file (it was replaced).
+    #[cfg(unix)]
+    {
+        let link = d.path().join("link.csv");
+        std::fs::hard_link(&rec, &link).unwrap();
+        let o = roadsim(&[
+            "simulate",
+            "--vehicle",
+            veh,
+            "--data",
+            link.to_str().unwrap(),
+            "--out",
+            rec_s,
+        ]);
+        assert_one_line_error(&o, "is an input of this run");
+        std::fs::remove_file(&link).unwrap();
+    }
     let o = roadsim(&[
         "integrate",
         "--data",

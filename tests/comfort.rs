@@ -3,7 +3,7 @@
 //! output left behind.
 
 mod support;
-use support::{assert_one_line_error, roadsim, stderr};
+use support::{assert_one_line_error, assert_usage_error, roadsim, stderr};
 
 use std::f64::consts::PI;
 use std::fmt::Write as _;
@@ -354,8 +354,8 @@ fn sensitivity_errors_leave_nothing_behind() {
     };
     assert_one_line_error(&base(&["--sensor", "dashboard"]), "dashboard");
     assert_one_line_error(&base(&["--params", "corner.xx.spring"]), "corner.xx.spring");
-    assert_one_line_error(&base(&["--limit=-1"]), "--limit");
-    assert_one_line_error(
+    assert_usage_error(&base(&["--limit=-1"]), "--limit");
+    assert_usage_error(
         &base(&["--road-step", "0.01"]),
         "--road-step applies to road tests",
     );
@@ -365,7 +365,7 @@ fn sensitivity_errors_leave_nothing_behind() {
         &out,
         &[LOCAL_ONLY, &["--road-step=-1"]].concat(),
     );
-    assert_one_line_error(&o, "--road-step must be in (0, 0.5]");
+    assert_usage_error(&o, "--road-step must be in (0, 0.5]");
     assert!(!out.exists());
     // An excitation that does not move the rig: J = 0, no elasticity exists.
     let still = dir.path().join("still.csv");
@@ -484,7 +484,7 @@ fn optimize_reports_optimum_active_constraints_and_pareto_front() {
     );
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     assert!(tight.join("optimize.json").exists());
-    assert_one_line_error(
+    assert_usage_error(
         &optimize(
             &["--excitation", exc.to_str().unwrap()],
             &dir.path().join("x"),

@@ -864,7 +864,7 @@ fn cli_fit_profile_of_a_scaling_invariant_mass_ends_at_the_others_bounds() {
         .collect();
     let correlated: Vec<&&str> = warnings
         .iter()
-        .filter(|w| w.contains("correlated"))
+        .filter(|w| w.contains("strongly correlated"))
         .collect();
     assert_eq!(correlated.len(), 1, "{warnings:?}");
     assert!(correlated[0].starts_with("11 parameters are strongly correlated"));
@@ -1612,4 +1612,133 @@ fn readme_batch_manifest_is_valid() {
         assert!(job.vehicle.exists(), "{}", job.vehicle.display());
         assert!(job.data.iter().all(|d| d.exists()));
     }
+}
+
+/// A fit with non-linear corners on an independent record that its own step does not
+/// resolve (`tests/reference/ident_nonlinear.py`: scipy DOP853 of the README's corner law, a
+/// half car pushed up to 29 mm into bump stops twelve times the springs, 18–25 % of the
+/// time, recorded at 200 Hz). The fit integrates the model as finely as the start and the
+/// fitted parameters need (here 4 times the record's rate) and recovers all ten corner
+/// parameters — springs, cubic terms, bump and rebound damping, stop rates — from 10–15 %
+/// off to 2e-4; integrated at the record's rate it stopped 3.1e-3 off (helper h27 saw 0.5–3 %
+/// on its records), with standard errors far too small to cover that.
+#[test]
+fn nonlinear_fit_integrates_as_finely_as_the_stops_need() {
+    let truth_path = data_path("ident_nonlinear_truth.toml");
+    let truth = std::fs::read_to_string(&truth_path).unwrap();
+    let mut start = truth.clone();
+    for (from, to) in [
+        ("spring = 26000.0", "spring = 28600.0"),
+        ("damper = 1400.0", "damper = 1250.0"),
+        ("bumpstop_rate = 3.0e5", "bumpstop_rate = 2.6e5"),
+        ("damper_rebound = 2600.0", "damper_rebound = 2300.0"),
+        ("spring_cubic = 3.0e7", "spring_cubic = 2.5e7"),
+        ("spring = 29000.0", "spring = 27000.0"),
+        ("damper = 1600.0", "damper = 1750.0"),
+        ("bumpstop_rate = 3.5e5", "bumpstop_rate = 3.9e5"),
+        ("damper_rebound = 2900.0", "damper_rebound = 3200.0"),
+        ("spring_cubic = 2.0e7", "spring_cubic = 2.3e7"),
+    ] {
+        assert!(start.contains(from), "{from}");
+        start = start.replacen(from, to, 1);
+    }
+    start.push_str(
+        "\n[fit]\nfree = [\"corner.*.spring\", \"corner.*.damper\", \"corner.*.damper_rebound\", \
+         \"corner.*.bumpstop_rate\", \"corner.*.spring_cubic\"]\n",
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let start_path = dir.path().join("start.toml");
+    std::fs::write(&start_path, start).unwrap();
+    let out = fit_files(
+        &start_path,
+        &[data_path("ident_nonlinear.csv")],
+        &FitRequest::default(),
+    )
+    .unwrap();
+    let json = &out.json;
+    assert_eq!(json.status, roadsim::ident::lm::LmStatus::Converged);
+    assert_eq!(json.jacobian, "differences");
+    let factors = json
+        .rate_factors
+        .clone()
+        .expect("a non-linear fit reports its rate");
+    assert!(factors[0] >= 2, "{factors:?}");
+    let truth = Vehicle::from_toml(&truth, &truth_path).unwrap();
+    assert_eq!(json.parameters.len(), 10);
+    for p in &json.parameters {
+        let id = truth.param(&p.name).unwrap();
+        let t = truth.get(id);
+        let rel = (p.value / t - 1.0).abs();
+        assert!(
+            rel < 1e-3,
+            "{}: {} against {t} ({rel:.2e})",
+            p.name,
+            p.value
+        );
+    }
+    // Noise-free data: the residual is the remaining integration error, smooth in time, which
+    // the whiteness check names (the intervals assume independent residuals).
+    assert!(
+        json.warnings
+            .iter()
+            .all(|w| w.starts_with("the residuals are correlated in time")),
+        "{:?}",
+        json.warnings
+    );
+}
+
+/// Coloured noise: AR(1) noise (φ = 0.8) on the clean M151 record of
+/// `tests/reference/ident_data.py`. The white-noise `std_error` then understates the
+/// estimates' spread by about √((1 + φ)/(1 − φ)) = 3 (a helper's Monte Carlo of 100 fits with
+/// 10 Hz low-passed sensor noise, of τ ≈ 9.5 samples, found sd / std_error 2.6 to 3.3 for
+/// every parameter and ci95 covering the truth 38–57 % of the time, with no warning).
+/// `se_inflation` estimates the factor from the residuals, and a warning says so; on white
+/// noise it stays near 1 without one.
+#[test]
+fn correlated_residuals_are_told_and_their_interval_factor_estimated() {
+    use rand::SeedableRng;
+    use rand_distr::Distribution;
+    let rec = load_record("m151_disp");
+    let phi: f64 = 0.8;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(88);
+    let mut coloured = rec.noisy.clone();
+    for (y, yc) in coloured.measured.iter_mut().zip(&rec.clean) {
+        // Stationary AR(1) of r.m.s. 1 % of the channel's: e_k = φ e_{k−1} + √(1 − φ²) w_k.
+        let nd = rand_distr::Normal::new(0.0, 0.01 * rms0(yc)).unwrap();
+        let mut e = nd.sample(&mut rng);
+        for (v, vc) in y.iter_mut().zip(yc) {
+            e = phi * e + (1.0 - phi * phi).sqrt() * nd.sample(&mut rng);
+            *v = vc + e;
+        }
+    }
+    let expected = ((1.0 + phi) / (1.0 - phi)).sqrt();
+    let outcome = fit_vehicle(&rec.start, vec![coloured], &FitRequest::default()).unwrap();
+    let j = &outcome.json;
+    assert!(
+        (j.se_inflation / expected - 1.0).abs() < 0.15,
+        "se_inflation {} against {expected}",
+        j.se_inflation
+    );
+    for c in &j.channels {
+        let r1 = c.residual_lag1.unwrap();
+        assert!((r1 - phi).abs() < 0.05, "{}: lag-1 {r1}", c.name);
+    }
+    assert!(
+        j.warnings
+            .iter()
+            .any(|w| w.contains("the residuals are correlated in time")
+                && w.contains("se_inflation")),
+        "{:?}",
+        j.warnings
+    );
+    // White noise of the same level: near 1, no warning.
+    let white = renoised(&rec, &vec![0.01; rec.clean.len()], 88);
+    let outcome = fit_vehicle(&rec.start, vec![white], &FitRequest::default()).unwrap();
+    let j = &outcome.json;
+    assert!((j.se_inflation - 1.0).abs() < 0.1, "{}", j.se_inflation);
+    assert!(
+        !j.warnings.iter().any(|w| w.contains("correlated in time")),
+        "{:?}",
+        j.warnings
+    );
 }

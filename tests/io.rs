@@ -136,9 +136,10 @@ fn text_numbers_with_spaces_are_parsed_exactly() {
 // ---------------------------------------------------------------- bad input
 
 /// A Parquet file written by pyarrow (`tests/reference/parquet_types.py`) with extra columns
-/// of types that cannot be numbers (timestamp, date, decimal, float16, struct, list): they
-/// are ignored like any other column, and naming one as required is an error naming it.
-/// (Reading such a file used to fail as a whole, and a decimal column as an internal error.)
+/// of types that cannot be numbers (timestamp, date, decimal, float16, struct, list) or are
+/// not read (8- and 16-bit integers): they are ignored like any other column, and naming one
+/// as required is an error naming it. (Reading such a file used to fail as a whole, and a
+/// decimal column as an internal error; an int8 column "not a valid Parquet file".)
 #[test]
 fn parquet_columns_of_other_types_are_ignored() {
     let path = support::data_path("parquet_types.parquet");
@@ -154,6 +155,15 @@ fn parquet_columns_of_other_types_are_ignored() {
         assert!(table.column(other).is_none(), "{other}");
         let e = io::read_table(&path, &["t", other]).unwrap_err();
         check(e, &path, &[other, "not numeric"]);
+    }
+    for small in ["gear", "status", "flags", "counts16"] {
+        assert!(table.column(small).is_none(), "{small}");
+        let e = io::read_table(&path, &["t", small]).unwrap_err();
+        check(
+            e,
+            &path,
+            &[small, "8- and 16-bit integer columns are not read"],
+        );
     }
 }
 
@@ -179,7 +189,15 @@ fn nan_and_infinite_values_name_column_and_row() {
             &format!("nan{i}.csv"),
             &edit(&good_csv(30), 7, 2, bad),
         );
-        check(ts_err(&p, &["u_fl"]), &p, &["column 'u_fr'", "row 7"]);
+        check(
+            ts_err(&p, &["u_fl", "u_fr"]),
+            &p,
+            &["column 'u_fr'", "row 7"],
+        );
+        // A column the reader does not ask for is ignored, whatever it holds (it failed
+        // every command, though a text cell there was ignored).
+        let ts = io::read_timeseries(&p, &["u_fl"]).unwrap();
+        assert!(ts.column("u_fr").is_none() && ts.column("u_fl").is_some());
     }
 }
 
@@ -301,7 +319,18 @@ fn blank_line_between_rows_is_an_error() {
 fn missing_value_names_column_and_row() {
     let d = tmp();
     let p = write(d.path(), "hole.csv", &edit(&good_csv(30), 11, 1, ""));
-    check(ts_err(&p, &[]), &p, &["column 'u_fl'", "row 11", "missing"]);
+    check(
+        ts_err(&p, &["u_fl"]),
+        &p,
+        &["column 'u_fl'", "row 11", "missing"],
+    );
+    let e = io::read_timeseries_with(&p, &[], &["u_fl"]).unwrap_err();
+    check(e, &p, &["column 'u_fl'", "row 11", "missing"]);
+    // Not asked for: ignored, like a column with text.
+    assert!(io::read_timeseries(&p, &[])
+        .unwrap()
+        .column("u_fl")
+        .is_none());
 }
 
 #[test]
@@ -381,6 +410,11 @@ fn binary_garbage_is_a_one_line_error() {
     let p = d.path().join("bin.toml");
     std::fs::write(&p, b"\xff\xfe\x00").unwrap();
     check(io::read_text(&p).unwrap_err(), &p, &["UTF-8"]);
+    // A UTF-8 byte-order mark before a text file's content is dropped (a filter JSON saved
+    // by a Windows editor failed as "expected value at line 1 column 1").
+    let p = d.path().join("bom.json");
+    std::fs::write(&p, b"\xEF\xBB\xBF{\"num\": [1.0]}").unwrap();
+    assert_eq!(io::read_text(&p).unwrap(), "{\"num\": [1.0]}");
 }
 
 /// A spreadsheet export with a Latin-1 comment column (not UTF-8) reads: the column is
@@ -505,7 +539,8 @@ fn parquet_bad_values_name_column_and_row() {
         &p,
         vec![Column::new("t".into(), &t), Column::new("a".into(), &a)],
     );
-    check(ts_err(&p, &[]), &p, &["column 'a'", "row 14", "NaN"]);
+    check(ts_err(&p, &["a"]), &p, &["column 'a'", "row 14", "NaN"]);
+    assert!(io::read_timeseries(&p, &[]).unwrap().column("a").is_none());
 
     let b: Vec<Option<f64>> = (0..20).map(|i| (i != 4).then_some(1.0)).collect();
     let p = d.path().join("null.parquet");
@@ -513,7 +548,8 @@ fn parquet_bad_values_name_column_and_row() {
         &p,
         vec![Column::new("t".into(), &t), Column::new("b".into(), &b)],
     );
-    check(ts_err(&p, &[]), &p, &["column 'b'", "row 5", "missing"]);
+    check(ts_err(&p, &["b"]), &p, &["column 'b'", "row 5", "missing"]);
+    assert!(io::read_timeseries(&p, &[]).unwrap().column("b").is_none());
 
     let s: Vec<String> = (0..20).map(|i| format!("v{i}")).collect();
     let i32s: Vec<i32> = (0..20).collect();

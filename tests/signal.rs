@@ -3,7 +3,7 @@
 //! paths for bode, integrate, psd, shape and noise.
 
 mod support;
-use support::{assert_one_line_error, no_files_but, roadsim, stderr, write};
+use support::{assert_one_line_error, assert_usage_error, no_files_but, roadsim, stderr, write};
 
 use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
@@ -375,7 +375,8 @@ fn cli_commands_run_and_reject_bad_input() {
     let text = std::fs::read_to_string(dir.join("g2.csv")).unwrap();
     assert!(text.starts_with("f,magnitude,magnitude_db,phase_deg"));
     assert_eq!(text.lines().count(), 51);
-    assert_one_line_error(
+    // Option values out of range are usage errors (exit 2), naming the options.
+    assert_usage_error(
         &roadsim(&[
             "bode",
             "--filter",
@@ -385,9 +386,9 @@ fn cli_commands_run_and_reject_bad_input() {
             "--out",
             &out("b.csv"),
         ]),
-        "corner a",
+        "options --k/--a: double integrator corner a",
     );
-    assert_one_line_error(
+    assert_usage_error(
         &roadsim(&[
             "bode",
             "--filter",
@@ -399,7 +400,7 @@ fn cli_commands_run_and_reject_bad_input() {
         ]),
         "2 to 1000000 frequency points",
     );
-    assert_one_line_error(
+    assert_usage_error(
         &roadsim(&[
             "bode",
             "--filter",
@@ -424,6 +425,28 @@ fn cli_commands_run_and_reject_bad_input() {
         let b = out("b.csv");
         a.extend_from_slice(&["--out", &b]);
         assert_one_line_error(&roadsim(&a), "is not representable");
+    }
+    // Every |G2| finite, only the plot's K/s² reference overflowing at low frequency, or the
+    // plot's padding beyond f64: written (they failed in the figure code).
+    for extra in [
+        ["--k", "1e300", "--fmin", "1e-5"],
+        ["--k", "1e308", "--points", "50"],
+    ] {
+        let mut a = vec!["bode", "--filter", "double-integrator"];
+        a.extend_from_slice(&extra);
+        let b = out("big.csv");
+        a.extend_from_slice(&["--out", &b]);
+        let o = roadsim(&a);
+        assert!(o.status.success(), "{extra:?}: {}", stderr(&o));
+        let text = std::fs::read_to_string(dir.join("big.csv")).unwrap();
+        let mags: Vec<f64> = text
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+            .collect();
+        assert!(mags.iter().all(|m| m.is_finite() && *m > 0.0));
+        std::fs::remove_file(dir.join("big.csv")).unwrap();
+        std::fs::remove_file(dir.join("big.svg")).unwrap();
     }
     assert_eq!(
         roadsim(&["bode", "--filter", "nope", "--out", &out("b.csv")])
@@ -452,7 +475,7 @@ fn cli_commands_run_and_reject_bad_input() {
         roadsim(&args)
     };
     assert_one_line_error(&integrate("a_rr", &[]), "a_rr");
-    assert_one_line_error(&integrate("a_fl", &["--k", "0"]), "gain K");
+    assert_usage_error(&integrate("a_fl", &["--k", "0"]), "gain K");
     // A pole far beyond the sample rate: refused (it gave wrong output silently).
     assert_one_line_error(
         &integrate("a_fl", &["--a", "1e12"]),
@@ -495,15 +518,20 @@ fn cli_commands_run_and_reject_bad_input() {
     assert!(String::from_utf8_lossy(&o.stdout).starts_with("f,psd"));
     assert_one_line_error(&psd("a_fl", "5000", "p2.csv"), "segment");
     // A segment far longer than the record is the same error at once, and one beyond any
-    // allocation is refused before the data are read (they allocated first: 5.5 GB for
-    // 1e8, an abort with a backtrace for 1e9, "capacity overflow" for usize::MAX).
-    for (segment, says) in [
-        ("10000000", "fewer than --segment 10000000"),
-        ("100000000", "at most 16777216"),
-        ("18446744073709551615", "at most 16777216"),
+    // allocation is refused before the data are read, as bad usage (they allocated first:
+    // 5.5 GB for 1e8, an abort with a backtrace for 1e9, "capacity overflow" for usize::MAX).
+    for (segment, says, usage) in [
+        ("10000000", "fewer than --segment 10000000", false),
+        ("100000000", "at most 16777216", true),
+        ("18446744073709551615", "at most 16777216", true),
+        ("1", "at least 2", true),
     ] {
         let o = psd("a_fl", segment, "p2.csv");
-        assert_one_line_error(&o, "--segment");
+        if usage {
+            assert_usage_error(&o, "option --segment");
+        } else {
+            assert_one_line_error(&o, "--segment");
+        }
         assert!(String::from_utf8_lossy(&o.stderr).contains(says), "{o:?}");
     }
     assert_one_line_error(&psd("zz", "256", "p2.csv"), "zz");
@@ -716,7 +744,7 @@ fn cli_commands_run_and_reject_bad_input() {
         ]),
         "psd",
     );
-    assert_one_line_error(
+    assert_usage_error(
         &roadsim(&[
             "shape",
             "--psd",
@@ -807,6 +835,17 @@ fn cli_commands_run_and_reject_bad_input() {
             "unstable",
         ),
         ("noden.json", "{\"num\": [1.0]}", "den"),
+        // A gain at the ends of f64: named, not a failure deep in the histogram code.
+        (
+            "huge.json",
+            "{\"num\": [1e160], \"den\": [1.0, 10.0]}",
+            "huge.json: key num: the filtered noise peaks at",
+        ),
+        (
+            "tiny.json",
+            "{\"num\": [1e-300], \"den\": [1.0, 10.0]}",
+            "whose square underflows f64",
+        ),
     ] {
         let p = write(dir, name, text);
         assert_one_line_error(&noise_with(p.to_str().unwrap(), &[]), needle);
@@ -833,10 +872,10 @@ fn cli_commands_run_and_reject_bad_input() {
         ),
     ] {
         let o = noise_with(&f, &[opt, val]);
-        assert_one_line_error(&o, needle);
+        assert_usage_error(&o, needle);
         assert!(!stderr(&o).contains("filter.json"), "{opt} {val}");
     }
-    assert_one_line_error(&noise_with(&f, &["--channels", "a,a"]), "duplicate");
+    assert_usage_error(&noise_with(&f, &["--channels", "a,a"]), "duplicate");
     assert_one_line_error(&noise_with(&out("missing.json"), &[]), "missing.json");
 
     no_files_but(
@@ -870,6 +909,8 @@ fn cli_commands_run_and_reject_bad_input() {
             "improper.json",
             "unstable.json",
             "noden.json",
+            "huge.json",
+            "tiny.json",
         ],
     );
 }

@@ -340,7 +340,14 @@ fn cli_terrain_error_paths() {
         args.append(&mut rest);
         let refs: Vec<&str> = args.iter().map(String::as_str).collect();
         let (code, _, err) = roadsim(&refs);
-        assert_eq!(code, 1, "{what}: {err}");
+        // An option value out of range is bad usage (exit 2); a bad file is a failure.
+        let option = [
+            "negative speed",
+            "zero rate",
+            "a step that would never finish",
+        ]
+        .contains(&what.as_str());
+        assert_eq!(code, if option { 2 } else { 1 }, "{what}: {err}");
         assert!(err.contains(needle), "{what}: {err}");
         assert_eq!(err.trim().lines().count(), 1, "{what}: {err}");
         assert!(!out.exists(), "{what}: partial output");
@@ -497,7 +504,7 @@ fn cli_rig_band_limits_targets_with_content_beyond_the_rig() {
     // A reversed band is a one-line error and leaves no output.
     let never = dir.path().join("never");
     let (code, _, err) = rig(&noisy, &never, &["--band", "30,1"]);
-    assert_eq!(code, 1);
+    assert_eq!(code, 2, "bad usage: {err}");
     assert!(err.contains("--band 30,1"), "{err}");
     assert!(!never.exists());
 }
@@ -555,8 +562,8 @@ fn cli_rig_names_the_fades_when_the_target_does_not_start_at_rest() {
         &dir.path().join("bad"),
         &["--fade", "0"],
     );
-    assert_eq!(code, 1);
-    assert!(err.contains("fade") && err.contains("positive"), "{err}");
+    assert_eq!(code, 2, "bad usage: {err}");
+    assert!(err.contains("--fade: must be positive"), "{err}");
     // Longer than half the 10 s record, or shorter than a sample: was accepted and reported
     // as given although the window was cut to the record.
     for f in ["6", "1e-9"] {
@@ -725,8 +732,8 @@ fn cli_rig_runs_and_rejects_bad_targets() {
         &out2,
         &["--tolerance", "-1"],
     );
-    assert_eq!(code, 1);
-    assert!(err.contains("tolerance"), "{err}");
+    assert_eq!(code, 2, "bad usage: {err}");
+    assert!(err.contains("--tolerance: must be in (0, 1)"), "{err}");
     assert!(!out2.exists());
 }
 

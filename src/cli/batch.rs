@@ -187,7 +187,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
-        .map_err(|e| roadsim::Error::Invalid(format!("--jobs: {e}")))?;
+        .map_err(|e| roadsim::Error::Invalid(format!("--jobs {threads}: {e}")))?;
     let next = AtomicUsize::new(0);
     let slots: Vec<Mutex<Option<SummaryRow>>> = jobs.iter().map(|_| Mutex::new(None)).collect();
     std::thread::scope(|scope| {

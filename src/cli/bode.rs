@@ -3,6 +3,8 @@
 use std::path::{Path, PathBuf};
 
 use roadsim::io::OutputSet;
+
+use super::usage;
 use roadsim::signal::double_integration::{log_grid, DoubleIntegrator};
 
 /// Which filter to analyse.
@@ -42,12 +44,12 @@ pub struct Args {
 /// Runs `roadsim bode`.
 pub fn run(args: Args) -> roadsim::Result<()> {
     let Filter::DoubleIntegrator = args.filter;
-    let g = DoubleIntegrator::new(args.k, args.a)?;
+    let g = DoubleIntegrator::new(args.k, args.a).map_err(usage("options --k/--a"))?;
     let f = log_grid(args.fmin, args.fmax, args.points)
-        .map_err(|e| roadsim::Error::Invalid(format!("options --fmin/--fmax/--points: {e}")))?;
+        .map_err(usage("options --fmin/--fmax/--points"))?;
+    let (dir, table, svg_name) = table_beside(&args.out)?;
     let bode = g.bode(&f)?;
     let svg = roadsim::report::signal::bode_figure(&bode, &g)?;
-    let (dir, table, svg_name) = table_beside(&args.out)?;
     let mut set = OutputSet::new();
     set.add_table(
         &table,
@@ -63,25 +65,47 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     Ok(())
 }
 
-/// [`output_beside`] of a table's `--out`, checked to be `.csv` or `.parquet` (an error
+/// [`output_beside`] of a table's `--out`, checked to be `.csv` or `.parquet` (a usage error
 /// naming the path as given).
 pub(crate) fn table_beside(out: &Path) -> roadsim::Result<(PathBuf, PathBuf, PathBuf)> {
-    roadsim::io::check_table_path(out)?;
+    check_table_out(out)?;
     output_beside(out)
 }
 
+/// Checks that a JSON `--out` (`comfort`, `shape`) ends in `.json` (a usage error naming
+/// the path as given: `--out x.parquet` wrote JSON text into a file named as Parquet).
+pub(crate) fn check_json_out(out: &Path) -> roadsim::Result<()> {
+    let json = out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("json"));
+    if json {
+        Ok(())
+    } else {
+        Err(roadsim::Error::Usage(format!(
+            "--out {}: must be a .json file",
+            out.display()
+        )))
+    }
+}
+
+/// [`roadsim::io::check_table_path`] of an `--out` option, as a usage error.
+pub(crate) fn check_table_out(out: &Path) -> roadsim::Result<()> {
+    roadsim::io::check_table_path(out).map_err(|e| roadsim::Error::Usage(e.to_string()))
+}
+
 /// Splits an output path into its folder (`.` if none), its file name, and the name of the
-/// SVG beside it (same stem, `.svg`).
+/// SVG beside it (same stem, `.svg`); a path without a file name, or an SVG, is a usage
+/// error.
 pub(crate) fn output_beside(out: &Path) -> roadsim::Result<(PathBuf, PathBuf, PathBuf)> {
     let name = out.file_name().ok_or_else(|| {
-        roadsim::Error::Invalid(format!("--out {}: not a file path", out.display()))
+        roadsim::Error::Usage(format!("--out {}: not a file path", out.display()))
     })?;
     let name = PathBuf::from(name);
     if name
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("svg"))
     {
-        return Err(roadsim::Error::Invalid(format!(
+        return Err(roadsim::Error::Usage(format!(
             "--out {}: must be a .csv or .parquet table (the SVG is written beside it)",
             out.display()
         )));

@@ -36,6 +36,9 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     } else {
         Some(args.weighting.parse::<Weighting>()?)
     };
+    if let Some(out) = &args.out {
+        super::bode::check_json_out(out)?;
+    }
     let ts = super::read_signal(&args.data, &args.column)?;
     let a = super::signal_column(&ts, &args.data, &args.column)?;
     let context = |e: comfort::ComfortError| {

@@ -30,7 +30,8 @@ pub struct Args {
 
 /// Runs `roadsim integrate`.
 pub fn run(args: Args) -> roadsim::Result<()> {
-    let g = DoubleIntegrator::new(args.k, args.a)?;
+    let g = DoubleIntegrator::new(args.k, args.a).map_err(super::usage("options --k/--a"))?;
+    let (dir, table, svg_name) = table_beside(&args.out)?;
     let ts = super::read_signal(&args.data, &args.column)?;
     let accel = super::signal_column(&ts, &args.data, &args.column)?;
     let disp = g.integrate(accel, ts.dt).map_err(|e| {
@@ -64,7 +65,6 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         super::warn(&format!("{}: {w}", args.data.display()));
     }
     let svg = roadsim::report::signal::figure2(&ts.t, accel, &disp)?;
-    let (dir, table, svg_name) = table_beside(&args.out)?;
     let name = format!("{}_disp", args.column);
     let mut set = OutputSet::new();
     set.add_table(&table, &[("t", &ts.t), (name.as_str(), &disp)])?;

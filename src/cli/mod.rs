@@ -1,6 +1,8 @@
 //! Command-line parsing and dispatch. Each sub-command lives in its own module with an
 //! `Args` struct (clap) and a `run` function; errors become one line on stderr and exit 1,
-//! bad usage exits 2 (clap's convention).
+//! bad usage exits 2 (clap's convention): a command line that is wrong by itself (an option
+//! value out of its range, contradicting options — [`usage`]) exits 2, a failure that
+//! depends on what the files hold exits 1.
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -96,7 +98,11 @@ pub fn main() -> ExitCode {
         Ok(Ok(())) => ExitCode::SUCCESS,
         Ok(Err(e)) => {
             eprintln!("error: {}", one_line(&e.to_string()));
-            ExitCode::from(1)
+            ExitCode::from(if matches!(e, roadsim::Error::Usage(_)) {
+                2
+            } else {
+                1
+            })
         }
         Err(_) => ExitCode::from(1),
     }
@@ -210,6 +216,21 @@ fn run(command: Command) -> roadsim::Result<()> {
         Command::Batch(a) => batch::run(a),
         Command::BatchMerge(a) => batch::merge(a),
         Command::Demo(a) => demo::run(a),
+    }
+}
+
+/// Makes an error of checking option values before any file is read a usage error (exit
+/// 2), prefixed with the options it is about: `map_err(usage("option --segment"))`.
+pub(crate) fn usage<E: std::fmt::Display>(options: &str) -> impl FnOnce(E) -> roadsim::Error + '_ {
+    move |e| roadsim::Error::Usage(format!("{options}: {e}"))
+}
+
+/// Option value parser: a whole number from `LO` to `HI` (a bad value is a usage error).
+pub(crate) fn whole_in<const LO: usize, const HI: usize>(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) if (LO..=HI).contains(&n) => Ok(n),
+        Ok(n) => Err(format!("must be {LO} to {HI}, got {n}")),
+        Err(_) => Err(format!("`{s}` is not a whole number")),
     }
 }
 

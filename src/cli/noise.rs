@@ -42,18 +42,18 @@ fn channel_names(list: &str) -> roadsim::Result<Vec<String>> {
     let names: Vec<String> = list.split(',').map(|s| s.trim().to_string()).collect();
     for (i, n) in names.iter().enumerate() {
         if n.is_empty() || !n.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
-            return Err(roadsim::Error::Invalid(format!(
+            return Err(roadsim::Error::Usage(format!(
                 "--channels: name {:?} must be non-empty letters, digits or _",
                 n
             )));
         }
         if n == "t" {
-            return Err(roadsim::Error::Invalid(
+            return Err(roadsim::Error::Usage(
                 "--channels: t is the time column".into(),
             ));
         }
         if names[..i].contains(n) {
-            return Err(roadsim::Error::Invalid(format!(
+            return Err(roadsim::Error::Usage(format!(
                 "--channels: duplicate name {n}"
             )));
         }
@@ -74,7 +74,8 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     // The options are checked (and named) before the filter file is read.
     settings
         .validate()
-        .map_err(|e| roadsim::Error::Invalid(format!("options --duration/--rate/--warmup: {e}")))?;
+        .map_err(super::usage("options --duration/--rate/--warmup"))?;
+    let (dir, table, svg_name) = table_beside(&args.out)?;
     let path = args.filter.display().to_string();
     let text = read_text(&args.filter)?;
     let file: FilterFile = serde_json::from_str(&text)
@@ -89,7 +90,6 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     }
     let fig5 = roadsim::report::signal::figure5(&record, &names, 20.0)?;
     let validation = roadsim::report::signal::noise_validation(&record, &tf, args.rate)?;
-    let (dir, table, svg_name) = table_beside(&args.out)?;
     let mut cols: Vec<(&str, &[f64])> = vec![("t", &record.t)];
     for (n, c) in names.iter().zip(&record.channels) {
         cols.push((n.as_str(), c));

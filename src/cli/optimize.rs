@@ -72,14 +72,14 @@ pub struct Args {
 pub fn run(args: Args) -> roadsim::Result<()> {
     if let Some(t) = args.travel_limit {
         if !(t.is_finite() && t > 0.0) {
-            return Err(roadsim::Error::Invalid(format!(
+            return Err(roadsim::Error::Usage(format!(
                 "--travel-limit must be positive (m), got {t}"
             )));
         }
     }
     let tire_load_fraction = args.tire_load_fraction.unwrap_or(0.3);
     if !(tire_load_fraction.is_finite() && tire_load_fraction > 0.0) {
-        return Err(roadsim::Error::Invalid(format!(
+        return Err(roadsim::Error::Usage(format!(
             "--tire-load-fraction must be positive, got {tire_load_fraction}"
         )));
     }

@@ -29,9 +29,8 @@ pub struct Args {
 pub fn run(args: Args) -> roadsim::Result<()> {
     // The option is checked (and named) before the data file is read, and against the
     // record before anything the size of a segment is allocated.
-    let option =
-        |e: roadsim::signal::SignalError| roadsim::Error::Invalid(format!("option --segment: {e}"));
-    Welch::check_segment(args.segment).map_err(option)?;
+    Welch::check_segment(args.segment).map_err(super::usage("option --segment"))?;
+    let out = args.out.as_deref().map(table_beside).transpose()?;
     let ts = super::read_signal(&args.data, &args.column)?;
     let x = super::signal_column(&ts, &args.data, &args.column)?;
     if x.len() < args.segment {
@@ -44,13 +43,12 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         )));
     }
     let psd = Welch::new(args.segment)
-        .map_err(option)?
+        .map_err(|e| roadsim::Error::Invalid(format!("option --segment: {e}")))?
         .psd(x, ts.rate())?;
     let cols: [(&str, &[f64]); 2] = [("f", &psd.f), ("psd", &psd.psd)];
-    match &args.out {
-        Some(out) => {
+    match out {
+        Some((dir, table, svg_name)) => {
             let svg = roadsim::report::signal::figure3(&psd, None)?;
-            let (dir, table, svg_name) = table_beside(out)?;
             let mut set = OutputSet::new();
             set.add_table(&table, &cols)?;
             set.add_text(svg_name, svg);

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use roadsim::io::{read_timeseries, OutputSet};
 use roadsim::report::rig::rig_study_with;
-use roadsim::rig::{ActuatorParams, IterationSettings};
+use roadsim::rig::{ActuatorParams, IterationSettings, RigError};
 
 use super::terrain::load_vehicle;
 
@@ -70,7 +70,11 @@ pub fn run(args: Args) -> roadsim::Result<()> {
             .transpose()?,
         ..IterationSettings::default()
     };
-    settings.validate()?;
+    // Each setting is an option of the same name (the others keep their defaults).
+    settings.validate().map_err(|e| match e {
+        RigError::Setting { name, msg } => roadsim::Error::Usage(format!("--{name}: {msg}")),
+        e => e.into(),
+    })?;
     let vehicle = load_vehicle(&args.vehicle)?;
     let names: Vec<String> = vehicle
         .corners

@@ -40,18 +40,18 @@ pub struct Args {
     /// "uncomfortable"), or 1.25 × the nominal a_w above 2.236.
     #[arg(long, value_name = "A_W")]
     limit: Option<f64>,
-    /// Points per one-at-a-time sweep.
-    #[arg(long, default_value_t = 21, value_name = "N")]
+    /// Points per one-at-a-time sweep (3 to 10000).
+    #[arg(long, default_value_t = 21, value_name = "N", value_parser = super::whole_in::<3, 10_000>)]
     sweep_points: usize,
     /// Sobol base sample size N, 2 to 65535 (N (d + 2) model runs; a power of two keeps the
     /// Sobol sequence balanced).
-    #[arg(long, default_value_t = 256, value_name = "N")]
+    #[arg(long, default_value_t = 256, value_name = "N", value_parser = super::whole_in::<2, 65_535>)]
     sobol_samples: usize,
     /// Bootstrap resamples for the Sobol intervals (10 to 100000).
-    #[arg(long, default_value_t = 500, value_name = "B")]
+    #[arg(long, default_value_t = 500, value_name = "B", value_parser = super::whole_in::<10, 100_000>)]
     bootstrap: usize,
-    /// Morris trajectories (r (d + 1) model runs).
-    #[arg(long, default_value_t = 20, value_name = "R")]
+    /// Morris trajectories, 2 to 100000 (r (d + 1) model runs).
+    #[arg(long, default_value_t = 20, value_name = "R", value_parser = super::whole_in::<2, 100_000>)]
     morris_trajectories: usize,
     /// Seed of the Sobol scrambling, bootstrap and Morris trajectories.
     #[arg(long, default_value_t = 1, value_name = "SEED")]
@@ -131,7 +131,8 @@ impl SourceArgs {
         }
         // The terrain path drives the tires and unsprung masses.
         vehicle.check_terrain_keys()?;
-        let settings = TerrainSettings::new(self.speed, self.rate).map_err(VehicleError::from)?;
+        let settings = TerrainSettings::new(self.speed, self.rate)
+            .map_err(super::usage("options --speed/--rate"))?;
         let profile = if let Some(path) = &self.profile {
             let table = roadsim::io::read_table_with(
                 path,
@@ -304,7 +305,7 @@ pub(crate) fn add_tables(
 pub fn run(args: Args) -> roadsim::Result<()> {
     if let Some(l) = args.limit {
         if !(l.is_finite() && l > 0.0) {
-            return Err(roadsim::Error::Invalid(format!(
+            return Err(roadsim::Error::Usage(format!(
                 "--limit must be a positive a_w in m/s², got {l}"
             )));
         }
@@ -331,14 +332,14 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     };
     if let Some(h) = args.road_step {
         if matches!(source, Source::Rig(_)) {
-            return Err(roadsim::Error::Invalid(
+            return Err(roadsim::Error::Usage(
                 "--road-step applies to road tests (--profile or --road-class); a rig test's \
                  elasticities are exact"
                     .into(),
             ));
         }
         if !(h.is_finite() && h > 0.0 && h <= 0.5) {
-            return Err(roadsim::Error::Invalid(format!(
+            return Err(roadsim::Error::Usage(format!(
                 "--road-step must be in (0, 0.5], got {h}"
             )));
         }

@@ -30,12 +30,12 @@ pub struct Args {
 
 /// Parses `FMIN,FMAX`.
 pub(crate) fn parse_band(s: &str) -> roadsim::Result<(f64, f64)> {
-    let bad = || roadsim::Error::Invalid(format!("--band {s}: expected FMIN,FMAX in Hz"));
+    let bad = || roadsim::Error::Usage(format!("--band {s}: expected FMIN,FMAX in Hz"));
     let (a, b) = s.split_once(',').ok_or_else(bad)?;
     let lo: f64 = a.trim().parse().map_err(|_| bad())?;
     let hi: f64 = b.trim().parse().map_err(|_| bad())?;
     if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo) {
-        return Err(roadsim::Error::Invalid(format!(
+        return Err(roadsim::Error::Usage(format!(
             "--band {s}: need 0 < FMIN < FMAX"
         )));
     }
@@ -54,7 +54,9 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     // The options are checked (and named) before the PSD file is read.
     settings
         .validate()
-        .map_err(|e| roadsim::Error::Invalid(format!("options --order/--num-order/--band: {e}")))?;
+        .map_err(super::usage("options --order/--num-order/--band"))?;
+    super::bode::check_json_out(&args.out)?;
+    let (dir, name, svg_name) = output_beside(&args.out)?;
     let table = read_table(&args.psd, &["f", "psd"])?;
     let missing =
         |c: &str| roadsim::Error::Invalid(format!("{}: missing column {c}", args.psd.display()));
@@ -77,7 +79,6 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         ));
     }
     let svg = roadsim::report::signal::figure4(&fit, None)?;
-    let (dir, name, svg_name) = output_beside(&args.out)?;
     let mut set = OutputSet::new();
     set.add_json(&name, &FilterFile::from_fit(&fit))?;
     set.add_text(svg_name, svg);

@@ -28,7 +28,7 @@ pub struct Args {
 
 /// Runs `roadsim simulate`.
 pub fn run(args: Args) -> roadsim::Result<()> {
-    io::check_table_path(&args.out)?;
+    super::bode::check_table_out(&args.out)?;
     let text = io::read_text(&args.vehicle)?;
     let vehicle = Vehicle::from_toml(&text, &args.vehicle)?;
     let channels = match &args.channels {
@@ -42,7 +42,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     let study = roadsim::report::vehicle::simulate_study(&vehicle, &data, &channels)?;
 
     let file = args.out.file_name().ok_or_else(|| {
-        roadsim::Error::Invalid(format!("--out {}: not a file name", args.out.display()))
+        roadsim::Error::Usage(format!("--out {}: not a file name", args.out.display()))
     })?;
     let dir = match args.out.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),

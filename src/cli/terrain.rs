@@ -55,7 +55,7 @@ pub fn load_terrain_vehicle(path: &Path) -> roadsim::Result<VehicleFile> {
 pub fn split_out(out: &Path) -> roadsim::Result<(PathBuf, PathBuf)> {
     let name = out
         .file_name()
-        .ok_or_else(|| roadsim::Error::Invalid(format!("{}: not a file name", out.display())))?;
+        .ok_or_else(|| roadsim::Error::Usage(format!("{}: not a file name", out.display())))?;
     let dir = match out.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
@@ -65,10 +65,14 @@ pub fn split_out(out: &Path) -> roadsim::Result<(PathBuf, PathBuf)> {
 
 /// Runs `roadsim terrain`.
 pub fn run(args: Args) -> roadsim::Result<()> {
-    roadsim::io::check_table_path(&args.out)?;
-    let mut settings = TerrainSettings::new(args.speed, args.rate).map_err(VehicleError::from)?;
-    settings.max_step = args.max_step;
-    settings.validate().map_err(VehicleError::from)?;
+    super::bode::check_table_out(&args.out)?;
+    let (dir, name) = split_out(&args.out)?;
+    let option = super::usage("options --speed/--rate/--max-step");
+    let settings = TerrainSettings::new(args.speed, args.rate).and_then(|mut s| {
+        s.max_step = args.max_step;
+        s.validate().map(|()| s)
+    });
+    let settings = settings.map_err(option)?;
     let vehicle = load_terrain_vehicle(&args.vehicle)?;
     let table = read_table_with(&args.profile, &["x"], Profile::COLUMNS)?;
     let profile = Profile::from_table(&table).map_err(VehicleError::from)?;
@@ -81,7 +85,6 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         }
     }
     let cols: Vec<(&str, &[f64])> = cols.iter().map(|(n, c)| (n.as_str(), *c)).collect();
-    let (dir, name) = split_out(&args.out)?;
     let mut set = OutputSet::new();
     set.add_table(&name, &cols)?;
     set.add_text(name.with_extension("svg"), study.svg);

@@ -60,6 +60,38 @@ pub struct FitStatistics {
 /// Relative distance to a bound below which a parameter counts as at the bound.
 const BOUND_TOL: f64 = 1e-9;
 
+/// The residual whiteness of one channel: `(τ, ρ₁)`, its integrated autocorrelation time
+/// τ = 1 + 2 Σ_{l≥1} ρ(l) (in samples) and its lag-1 autocorrelation ρ₁, or `None` for a
+/// constant or too short series.
+///
+/// τ is the factor by which correlation in time inflates the variance of a least-squares
+/// estimate whose sensitivity varies slowly over the correlation time (for a mean of an AR(1)
+/// series, (1 + φ)/(1 − φ)); 1 for white residuals, where the white-noise covariance
+/// `s² (JᵀJ)⁻¹` of [`fit_statistics`] holds. The sum is Geyer's initial positive sequence
+/// (pairs ρ(2m) + ρ(2m + 1) summed while positive, each at most the previous), which
+/// stops before the noisy tail of the estimated ρ; the autocorrelation is by FFT.
+pub fn residual_whiteness(r: &[f64]) -> Option<(f64, f64)> {
+    let n = r.len();
+    if n < 4 {
+        return None;
+    }
+    let rho = crate::signal::stats::autocorrelation(r, n - 1).ok()?;
+    let mut sum = 0.0;
+    let mut last = f64::INFINITY;
+    let mut m = 0;
+    while 2 * m + 1 < n {
+        let pair = (rho[2 * m] + rho[2 * m + 1]).min(last);
+        if pair <= 0.0 {
+            break;
+        }
+        sum += pair;
+        last = pair;
+        m += 1;
+    }
+    let tau = (2.0 * sum - 1.0).clamp(1.0 / n as f64, n as f64);
+    Some((tau, rho[1]))
+}
+
 /// Computes the statistics (see the module documentation). `lin` is the reduction at the
 /// solution (prefer [`super::linearization::Reduction::Qr`]) in parameters scaled by
 /// `scale`; `values`, `lower`, `upper` are physical; `names` label warnings.
@@ -313,6 +345,33 @@ fn correlation_warnings(
 #[cfg(test)]
 #[allow(clippy::needless_range_loop)]
 mod tests {
+
+    /// τ of an AR(1) series against (1 + φ)/(1 − φ), and of white noise against 1.
+    #[test]
+    fn residual_whiteness_matches_the_ar1_autocorrelation_time() {
+        use rand::SeedableRng;
+        use rand_distr::Distribution;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let nd = rand_distr::Normal::new(0.0, 1.0).unwrap();
+        for phi in [0.0, 0.5, 0.9] {
+            let mut e = 0.0;
+            let x: Vec<f64> = (0..400_000)
+                .map(|_| {
+                    e = phi * e + nd.sample(&mut rng);
+                    e
+                })
+                .collect();
+            let (tau, r1) = super::residual_whiteness(&x).unwrap();
+            let exact = (1.0 + phi) / (1.0 - phi);
+            assert!(
+                (tau / exact - 1.0).abs() < 0.05,
+                "φ {phi}: τ {tau} against {exact}"
+            );
+            assert!((r1 - phi).abs() < 0.01, "φ {phi}: ρ₁ {r1}");
+        }
+        assert_eq!(super::residual_whiteness(&[1.0, 2.0]), None);
+        assert_eq!(super::residual_whiteness(&[3.0; 10]), None);
+    }
     use super::*;
     use crate::ident::linearization::{Accumulator, Reduction};
     use crate::ident::problem::JacobianSink;

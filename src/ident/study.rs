@@ -127,6 +127,12 @@ pub struct ChannelResult {
     /// estimated noise level (r.m.s. residual of the first fit). An addition to the contract's
     /// keys.
     pub sigma: f64,
+    /// Lag-1 autocorrelation of the channel's residual `y − ŷ` (about 0 for white noise; near
+    /// 1 for low-passed sensor noise or a model error). An addition to the contract's keys.
+    pub residual_lag1: Option<f64>,
+    /// Integrated autocorrelation time of the residual, in samples
+    /// ([`super::stats::residual_whiteness`]; 1 for white noise). An addition.
+    pub residual_tau: Option<f64>,
 }
 
 /// The correlation matrix block of `fit.json`.
@@ -163,11 +169,23 @@ pub struct FitJson {
     pub correlation: Correlation,
     /// Plain-language warnings.
     pub warnings: Vec<String>,
+    /// By about how much `std_error`, `ci95` and `profile_ci95` understate the estimates'
+    /// real spread because the residuals are correlated in time: √(Σ w τ / Σ w) over the
+    /// channels, each channel's residual autocorrelation time τ weighted by its share w of
+    /// the cost (1 for white residuals; the intervals assume independent residuals). A
+    /// warning says so above [`SE_INFLATION_WARNING`]. An addition to the contract's keys.
+    pub se_inflation: f64,
     /// For a `roadsim batch` job: the fingerprint of its inputs and settings
     /// ([`super::batch::job_fingerprint`]); a resumed batch refits a job whose fingerprint
     /// changed. Absent otherwise.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub batch_job: Option<String>,
+    /// A fit with non-linear corners: per experiment, the factor on the record's rate the
+    /// model was integrated at (the coarsest that agrees with its refinement to
+    /// [`crate::vehicle::nonlinear::RESOLVED_TOLERANCE`] at the start and at the fitted
+    /// parameters). Absent for a linear model, which is exact at the record's rate.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rate_factors: Option<Vec<usize>>,
 }
 
 /// Everything a fit produces: the JSON, the fitted vehicle and the data for reports.
@@ -335,6 +353,11 @@ pub fn fit_vehicle(
     }
     let mut evaluations = 0;
     let mut warnings = rate_warnings(problem.base(), problem.experiments());
+    // Non-linear corners: integrated as finely as the start needs (checked again at the end).
+    if let Some(res) = problem.needed_resolution(&p_start)? {
+        let factors: Vec<usize> = res.iter().map(|r| r.factor).collect();
+        problem.set_rate_factors(&factors)?;
+    }
     let mut p0 = p_start.clone();
     if request.starts > 1 {
         // The basin search runs on the first 1500 samples of every record.
@@ -378,7 +401,9 @@ pub fn fit_vehicle(
             let experiments = problem.experiments().to_vec();
             let base = problem.base().clone();
             let free = problem.free().clone();
+            let factors = problem.rate_factors();
             problem = VehicleFitProblem::new(&base, free, experiments, &noise)?;
+            problem.set_rate_factors(&factors)?;
             sigma = noise;
             let polish = minimize(&problem, &out.params, &request.settings)?;
             evaluations += polish.evaluations;
@@ -390,6 +415,46 @@ pub fn fit_vehicle(
             }
         }
     }
+    // Non-linear corners: the fitted parameters may engage the stops harder than the start
+    // did; refit from them as finely as they need (a few times at most).
+    for _ in 0..MAX_RATE_REFITS {
+        let Some(res) = problem.needed_resolution(&out.params)? else {
+            break;
+        };
+        let used = problem.rate_factors();
+        if res.iter().zip(&used).all(|(r, &f)| r.factor <= f) {
+            break;
+        }
+        let factors: Vec<usize> = res
+            .iter()
+            .zip(&used)
+            .map(|(r, &f)| r.factor.max(f))
+            .collect();
+        problem.set_rate_factors(&factors)?;
+        let refit = minimize(&problem, &out.params, &request.settings)?;
+        evaluations += refit.evaluations;
+        iterations += refit.iterations;
+        history.extend(refit.history.iter().copied());
+        out = refit;
+    }
+    let rate_factors = match problem.needed_resolution(&out.params)? {
+        Some(res) => {
+            let used = problem.rate_factors();
+            for ((exp, r), &f) in problem.experiments().iter().zip(&res).zip(&used) {
+                if !r.resolved && r.factor >= f {
+                    warnings.push(format!(
+                        "{}: the non-linear corners are not resolved even at {} times the \
+                         record's rate (the solution still differs from its refinement by \
+                         {:.2e} relative r.m.s.): the fitted parameters carry that \
+                         integration error; a faster record helps",
+                        exp.label, r.factor, r.estimated_error
+                    ));
+                }
+            }
+            Some(used)
+        }
+        None => None,
+    };
     if out.status == LmStatus::MaxIterations {
         warnings.push(format!(
             "the solver stopped at the iteration limit ({}) before converging",
@@ -532,17 +597,32 @@ pub fn fit_vehicle(
     let mut channels = Vec::new();
     let mut traces = Vec::new();
     let mut initial_cost = 0.0;
+    // Σ w τ and Σ w over the channels (the residual autocorrelation, cost-weighted).
+    let mut inflation = (0.0, 0.0);
     for (e, exp) in problem.experiments().iter().enumerate() {
         for (c, ch) in exp.channels.iter().enumerate() {
             let w = sigma[e][c];
             let y = &exp.measured[c];
             let nr = nrmse(y, &fitted_pred[e][c]);
+            let resid: Vec<f64> = y
+                .iter()
+                .zip(&fitted_pred[e][c])
+                .map(|(a, b)| a - b)
+                .collect();
+            let white = super::stats::residual_whiteness(&resid);
+            if let (Some((tau, _)), true) = (white, w > 0.0) {
+                let share = resid.iter().map(|r| (r / w).powi(2)).sum::<f64>();
+                inflation.0 += share * tau;
+                inflation.1 += share;
+            }
             channels.push(ChannelResult {
                 name: ch.name(vehicle),
                 experiment: e,
                 nrmse: nr,
                 fit_percent: 100.0 * (1.0 - nr),
                 sigma: w,
+                residual_lag1: white.map(|(_, r1)| r1),
+                residual_tau: white.map(|(tau, _)| tau),
             });
             if w > 0.0 {
                 initial_cost += 0.5
@@ -567,6 +647,14 @@ pub fn fit_vehicle(
         problem.experiments(),
         &fitted_pred,
     ));
+    let se_inflation = if inflation.1 > 0.0 {
+        (inflation.0 / inflation.1).sqrt()
+    } else {
+        1.0
+    };
+    if se_inflation > SE_INFLATION_WARNING {
+        warnings.push(whiteness_warning(&channels, se_inflation));
+    }
     let fitted = problem.vehicle_at(&out.params)?;
     let json = FitJson {
         status: out.status,
@@ -587,6 +675,8 @@ pub fn fit_vehicle(
         },
         warnings,
         batch_job: None,
+        rate_factors,
+        se_inflation,
     };
     Ok(FitOutcome {
         json,
@@ -597,6 +687,46 @@ pub fn fit_vehicle(
         singular_values: st.singular_values,
         sigma,
     })
+}
+
+/// Most refits of a non-linear fit at a finer integration rate than it started with.
+const MAX_RATE_REFITS: usize = 3;
+
+/// `se_inflation` above which `fit.json` warns that the intervals are too narrow.
+pub const SE_INFLATION_WARNING: f64 = 1.25;
+
+/// The warning that the residuals are correlated in time, naming the channels with the
+/// longest correlation.
+fn whiteness_warning(channels: &[ChannelResult], factor: f64) -> String {
+    let mut worst: Vec<&ChannelResult> = channels
+        .iter()
+        .filter(|c| c.residual_tau.is_some())
+        .collect();
+    worst.sort_by(|a, b| {
+        b.residual_tau
+            .partial_cmp(&a.residual_tau)
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let named: Vec<String> = worst
+        .iter()
+        .take(3)
+        .map(|c| {
+            format!(
+                "{} (experiment {}: lag-1 autocorrelation {:.2}, τ {:.1} samples)",
+                c.name,
+                c.experiment,
+                c.residual_lag1.unwrap_or(f64::NAN),
+                c.residual_tau.unwrap_or(f64::NAN)
+            )
+        })
+        .collect();
+    format!(
+        "the residuals are correlated in time, most in {}: std_error, ci95 and profile_ci95 \
+         assume independent residuals and understate the estimates' spread, by a factor of \
+         about {factor:.2} here (se_inflation; widen them by it). Low-passed or filtered \
+         sensor noise does this, and so does a model error (dynamics the model lacks)",
+        named.join(", ")
+    )
 }
 
 /// Channels whose `fit_percent` is below this get a warning.
@@ -801,6 +931,8 @@ mod tests {
                 nrmse: nr,
                 fit_percent: 100.0 * (1.0 - nr),
                 sigma: 1.0,
+                residual_lag1: None,
+                residual_tau: None,
             }
         };
         let channels = vec![

@@ -122,6 +122,10 @@ pub struct VehicleFitProblem {
     work: Vec<Mutex<Workspace>>,
     /// Whether the non-linear integrator (and a difference Jacobian) is used.
     nonlinear: bool,
+    /// Non-linear model: per experiment, the factor on the record's rate it is integrated
+    /// at, and the record's inputs at that rate (empty for factor 1). See
+    /// [`VehicleFitProblem::set_rate_factors`].
+    rates: Vec<(usize, Vec<Vec<f64>>)>,
 }
 
 impl std::fmt::Debug for VehicleFitProblem {
@@ -233,6 +237,7 @@ impl VehicleFitProblem {
             };
             scale.push(s);
         }
+        let n_exp = experiments.len();
         Ok(Self {
             base: vehicle.clone(),
             free,
@@ -242,9 +247,70 @@ impl VehicleFitProblem {
             upper,
             scale,
             n_res,
+            rates: vec![(1, Vec::new()); n_exp],
             work,
             nonlinear,
         })
+    }
+
+    /// The factors on each record's rate the non-linear model is integrated at (all 1 for a
+    /// linear model, which is exact at the record's rate).
+    pub fn rate_factors(&self) -> Vec<usize> {
+        self.rates.iter().map(|(f, _)| *f).collect()
+    }
+
+    /// Integrates the non-linear model of experiment `e` at `factors[e]` times its record's
+    /// rate, its inputs from the record's cubic interpolant
+    /// ([`crate::vehicle::nonlinear::simulate_refined`]): the fixed step is first order
+    /// where a bump stop engages, and a fit at too coarse a step soaks the integration
+    /// error up into the parameters (0.5–3 % at 200 Hz). No effect on a linear model.
+    pub fn set_rate_factors(&mut self, factors: &[usize]) -> Result<(), IdentError> {
+        if factors.len() != self.experiments.len() {
+            return Err(IdentError::Invalid(format!(
+                "expected {} rate factors, got {}",
+                self.experiments.len(),
+                factors.len()
+            )));
+        }
+        if !self.nonlinear {
+            return Ok(());
+        }
+        for ((rate, exp), &f) in self.rates.iter_mut().zip(&self.experiments).zip(factors) {
+            let f = f.max(1);
+            if rate.0 != f {
+                let u: Vec<&[f64]> = exp.u.iter().map(Vec::as_slice).collect();
+                let fine = if f > 1 {
+                    crate::vehicle::nonlinear::refined_inputs(&u, f)
+                } else {
+                    Vec::new()
+                };
+                *rate = (f, fine);
+            }
+        }
+        Ok(())
+    }
+
+    /// How finely the non-linear model must be integrated at `p` for each experiment
+    /// ([`crate::vehicle::nonlinear::simulate_resolved`]: the coarsest factor on the record's
+    /// rate whose solution agrees with its refinement); `None` for a linear model.
+    pub fn needed_resolution(
+        &self,
+        p: &[f64],
+    ) -> Result<Option<Vec<crate::vehicle::nonlinear::Resolution>>, IdentError> {
+        if !self.nonlinear {
+            return Ok(None);
+        }
+        let v = self.vehicle_at(p)?;
+        self.experiments
+            .par_iter()
+            .map(|exp| {
+                let u: Vec<&[f64]> = exp.u.iter().map(Vec::as_slice).collect();
+                crate::vehicle::nonlinear::simulate_resolved(&v, exp.dt, &u, &exp.channels)
+                    .map(|(_, r)| r)
+                    .map_err(|e| IdentError::ModelFailure(e.to_string()))
+            })
+            .collect::<Result<Vec<_>, _>>()
+            .map(Some)
     }
 
     /// Whether the fit uses the non-linear integrator and a difference Jacobian (module
@@ -264,8 +330,20 @@ impl VehicleFitProblem {
         let exp = &self.experiments[e];
         let u: Vec<&[f64]> = exp.u.iter().map(Vec::as_slice).collect();
         if self.nonlinear {
-            let out = crate::vehicle::nonlinear::simulate(v, exp.dt, &u, &exp.channels)
-                .map_err(|e| IdentError::ModelFailure(e.to_string()))?;
+            let (factor, fine) = &self.rates[e];
+            let out = if *factor > 1 {
+                let fine: Vec<&[f64]> = fine.iter().map(Vec::as_slice).collect();
+                crate::vehicle::nonlinear::simulate_refined(
+                    v,
+                    exp.dt,
+                    &fine,
+                    *factor,
+                    &exp.channels,
+                )
+            } else {
+                crate::vehicle::nonlinear::simulate(v, exp.dt, &u, &exp.channels)
+            }
+            .map_err(|e| IdentError::ModelFailure(e.to_string()))?;
             for (c, y) in out.iter().enumerate() {
                 f(c, y)?;
             }

@@ -72,9 +72,9 @@ pub(crate) fn read_csv(bytes: Vec<u8>, columns: usize) -> Result<DataFrame, Stri
 }
 
 /// Parses Parquet bytes into a data frame of the columns that can hold numbers (integer,
-/// float, text, null), and lists the others (`name`, arrow type) — timestamps, dates,
-/// decimals, nested types, ... — which are left unread: a table's other columns are ignored,
-/// and these cannot be numbers.
+/// float, text, null), and lists the others (`name`, why it is not read) — timestamps,
+/// dates, decimals, nested types, 8- and 16-bit integers, ... — which are left unread: a
+/// table's other columns are ignored, and these are not read as numbers.
 pub(crate) fn read_parquet(bytes: Vec<u8>) -> Result<(DataFrame, Vec<(String, String)>), String> {
     let bad = |e: PolarsError| format!("not a valid Parquet file ({})", one_line(&e.to_string()));
     let mut reader = ParquetReader::new(Cursor::new(bytes));
@@ -84,13 +84,19 @@ pub(crate) fn read_parquet(bytes: Vec<u8>) -> Result<(DataFrame, Vec<(String, St
     for (i, (name, field)) in schema.iter().enumerate() {
         use ArrowDataType as A;
         match field.dtype() {
+            // 8- and 16-bit integers have no polars series type in this build (its
+            // `dtype-i8`… features would rebuild polars): listed with their own reason.
+            A::Int8 | A::Int16 | A::UInt8 | A::UInt16 => skipped.push((
+                name.to_string(),
+                format!(
+                    "8- and 16-bit integer columns are not read (type {:?}); store it as 32- \
+                     or 64-bit integers or as floats",
+                    field.dtype()
+                ),
+            )),
             A::Null
-            | A::Int8
-            | A::Int16
             | A::Int32
             | A::Int64
-            | A::UInt8
-            | A::UInt16
             | A::UInt32
             | A::UInt64
             | A::Float32
@@ -98,7 +104,7 @@ pub(crate) fn read_parquet(bytes: Vec<u8>) -> Result<(DataFrame, Vec<(String, St
             | A::Utf8
             | A::LargeUtf8
             | A::Utf8View => keep.push(i),
-            other => skipped.push((name.to_string(), format!("{other:?}"))),
+            other => skipped.push((name.to_string(), format!("not numeric (type {other:?})"))),
         }
     }
     let df = reader.with_projection(Some(keep)).finish().map_err(bad)?;

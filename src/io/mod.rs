@@ -229,13 +229,49 @@ fn missing_column(path: &Path, name: &str, names: &[String]) -> IoError {
     )
 }
 
-/// The files read so far, when [`protect_inputs`] is on (canonical paths).
-static INPUTS: std::sync::Mutex<Option<Vec<PathBuf>>> = std::sync::Mutex::new(None);
+/// The files read so far, when [`protect_inputs`] is on: canonical paths and file ids.
+static INPUTS: std::sync::Mutex<Option<Vec<InputFile>>> = std::sync::Mutex::new(None);
+
+/// A file read: its canonical path, and (on Unix) its device and inode, which hard links
+/// to it share.
+#[derive(Debug, PartialEq)]
+struct InputFile {
+    path: PathBuf,
+    id: Option<(u64, u64)>,
+}
+
+impl InputFile {
+    /// The file at `path`, if it exists.
+    fn of(path: &Path) -> Option<Self> {
+        let path = std::fs::canonicalize(path).ok()?;
+        let id = file_id(&path);
+        Some(Self { path, id })
+    }
+
+    /// Whether `other` is the same file (the same path, or another hard link to it).
+    fn same(&self, other: &InputFile) -> bool {
+        self.path == other.path || (self.id.is_some() && self.id == other.id)
+    }
+}
+
+/// The device and inode of a file (Unix), which identify it whatever its name.
+#[cfg(unix)]
+fn file_id(path: &Path) -> Option<(u64, u64)> {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::metadata(path).ok().map(|m| (m.dev(), m.ino()))
+}
+
+/// Files are told apart by their canonical path alone here.
+#[cfg(not(unix))]
+fn file_id(_path: &Path) -> Option<(u64, u64)> {
+    None
+}
 
 /// From now on, every write of this module ([`OutputSet::commit`], [`write_atomic`]) refuses
 /// to replace a file that was read through it (an output path that names an input, e.g.
-/// `simulate --data rec.csv --out rec.csv`, would destroy the input). The command line turns
-/// this on; a library user who means to rewrite what it read leaves it off.
+/// `simulate --data rec.csv --out rec.csv`, would destroy the input; so would another hard
+/// link to it). The command line turns this on; a library user who means to rewrite what it
+/// read leaves it off.
 pub fn protect_inputs() {
     if let Ok(mut g) = INPUTS.lock() {
         g.get_or_insert_with(Vec::new);
@@ -245,18 +281,18 @@ pub fn protect_inputs() {
 /// Takes `path` off the protected inputs (a file read only to decide whether to replace it,
 /// e.g. an earlier run's summary).
 pub fn release_input(path: &Path) {
-    if let (Ok(mut g), Ok(c)) = (INPUTS.lock(), std::fs::canonicalize(path)) {
+    if let (Ok(mut g), Some(f)) = (INPUTS.lock(), InputFile::of(path)) {
         if let Some(v) = g.as_mut() {
-            v.retain(|p| *p != c);
+            v.retain(|p| !p.same(&f));
         }
     }
 }
 
 fn note_input(path: &Path) {
-    if let (Ok(mut g), Ok(c)) = (INPUTS.lock(), std::fs::canonicalize(path)) {
+    if let (Ok(mut g), Some(f)) = (INPUTS.lock(), InputFile::of(path)) {
         if let Some(v) = g.as_mut() {
-            if !v.contains(&c) {
-                v.push(c);
+            if !v.contains(&f) {
+                v.push(f);
             }
         }
     }
@@ -264,11 +300,11 @@ fn note_input(path: &Path) {
 
 /// Errors when `target` is a protected input (see [`protect_inputs`]).
 fn check_not_input(target: &Path) -> Result<(), IoError> {
-    let Ok(c) = std::fs::canonicalize(target) else {
+    let Some(f) = InputFile::of(target) else {
         return Ok(()); // not there yet, so not an input
     };
     match INPUTS.lock() {
-        Ok(g) if g.as_ref().is_some_and(|v| v.contains(&c)) => Err(IoError::write(
+        Ok(g) if g.as_ref().is_some_and(|v| v.iter().any(|p| p.same(&f))) => Err(IoError::write(
             target,
             "is an input of this run; refusing to overwrite it (choose another output path)",
         )),
@@ -325,10 +361,10 @@ pub fn read_bytes(path: &Path) -> Result<Vec<u8>, IoError> {
 }
 
 /// Reads a numeric table (CSV or Parquet by extension) and checks that every column in
-/// `required` is present and finite. Other columns are kept if numeric and ignored otherwise.
-///
-/// Every numeric column that is kept must be complete and finite; a file with a header but
-/// no data rows is an error.
+/// `required` is present and finite. Other columns are kept if they hold finite numbers
+/// throughout and ignored otherwise (text, a gap, NaN or an infinity there does not matter
+/// to a command that does not read them); a file with a header but no data rows is an
+/// error.
 pub fn read_table(path: &Path, required: &[&str]) -> Result<Table, IoError> {
     read_table_with(path, required, &[])
 }
@@ -401,15 +437,11 @@ pub fn read_table_with(
         }
         Format::Parquet => {
             let (df, skipped) = frame::read_parquet(bytes).map_err(|m| IoError::format(path, m))?;
-            if let Some((name, dtype)) = skipped
+            if let Some((name, why)) = skipped
                 .iter()
                 .find(|(n, _)| required.contains(&n.as_str()) || recognised.contains(&n.as_str()))
             {
-                return Err(IoError::column(
-                    path,
-                    name,
-                    format!("not numeric (type {dtype})"),
-                ));
+                return Err(IoError::column(path, name, why.clone()));
             }
             if df.height() == 0 {
                 return Err(IoError::format(path, "no data rows"));
@@ -425,7 +457,8 @@ pub fn read_table_with(
         let checked = required.contains(&name.as_str()) || recognised.contains(&name.as_str());
         match frame::to_f64(col) {
             Numeric::Values(v) => {
-                if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+                let bad = v.iter().enumerate().find(|(_, x)| !x.is_finite());
+                if let (Some((i, x)), true) = (bad, checked) {
                     let what = if x.is_nan() { "NaN" } else { "infinite" };
                     return Err(IoError::value(
                         path,
@@ -434,10 +467,14 @@ pub fn read_table_with(
                         format!("value is {what} (every value must be finite)"),
                     ));
                 }
-                names.push(name);
-                columns.push(v);
+                // An unchecked column with a NaN, an infinity or a gap is ignored, as one
+                // with text is: it is not one of the columns this command reads.
+                if bad.is_none() {
+                    names.push(name);
+                    columns.push(v);
+                }
             }
-            Numeric::BadValue(i, text) if checked || text.is_none() => {
+            Numeric::BadValue(i, text) if checked => {
                 let msg = match text {
                     Some(s) if lossy && s.contains('\u{FFFD}') => format!(
                         "'{}' is not a number (bytes that are not UTF-8 text; save the file \
@@ -681,8 +718,12 @@ pub fn write_table(path: &Path, columns: &[(&str, &[f64])]) -> Result<(), IoErro
 }
 
 /// Reads a whole text file (vehicle files, manifests, filter JSON), naming the path on error.
+/// A leading UTF-8 byte-order mark (Windows editors write one) is dropped.
 pub fn read_text(path: &Path) -> Result<String, IoError> {
-    let bytes = read_bytes(path)?;
+    let mut bytes = read_bytes(path)?;
+    if bytes.starts_with(b"\xEF\xBB\xBF") {
+        bytes.drain(..3);
+    }
     String::from_utf8(bytes).map_err(|e| {
         IoError::format(
             path,

@@ -190,8 +190,12 @@ fn axis_range(
         Scale::Log => {
             let (a, b) = (lo.log10(), hi.log10());
             if b > a {
+                // The padding stops at the ends of f64 (data up to 1.8e308 can be drawn).
                 let p = (b - a) * pad;
-                Ok((10f64.powf(a - p), 10f64.powf(b + p)))
+                let (lo_p, hi_p) = (10f64.powf(a - p), 10f64.powf(b + p));
+                let lo_p = if lo_p > 0.0 { lo_p } else { lo };
+                let hi_p = if hi_p.is_finite() { hi_p } else { f64::MAX };
+                Ok((lo_p, hi_p))
             } else {
                 Ok((lo / 10f64.sqrt(), hi * 10f64.sqrt()))
             }

@@ -24,7 +24,14 @@ const PANEL_H: u32 = 360;
 /// Bode plot of a double integrator (magnitude with the ideal `K/s²` and the asymptotes'
 /// crossing marked, and phase) — the SVG of `roadsim bode`.
 pub fn bode_figure(bode: &Bode, g: &DoubleIntegrator) -> Result<String, ReportError> {
-    let ideal: Vec<f64> = bode.f.iter().map(|&f| g.high_asymptote(f)).collect();
+    // The reference K/s² is drawn where it is a finite number (it grows as 1/f² below the
+    // corner and overflows long before |G2| does, e.g. K = 1e300 at 1e-5 Hz).
+    let (fi, ideal): (Vec<f64>, Vec<f64>) = bode
+        .f
+        .iter()
+        .map(|&f| (f, g.high_asymptote(f)))
+        .filter(|(_, m)| m.is_finite() && *m > 0.0)
+        .unzip();
     let fc = g.asymptote_crossing_hz();
     let mut mag = Chart::new(
         format!("G2(s) = {} s²/(s + {})⁴", g.k, g.a),
@@ -33,7 +40,7 @@ pub fn bode_figure(bode: &Bode, g: &DoubleIntegrator) -> Result<String, ReportEr
     )
     .scales(Scale::Log, Scale::Log)
     .with(Series::line("G2", &bode.f, &bode.magnitude))
-    .with(Series::line("ideal K/s²", &bode.f, &ideal).with_style(Style::Dashed));
+    .with(Series::line("ideal K/s²", &fi, &ideal).with_style(Style::Dashed));
     mag.vlines.push((fc, format!("a/2π = {fc:.3} Hz")));
     let phase = Chart::new("phase", "frequency (Hz)", "phase (deg)")
         .scales(Scale::Log, Scale::Linear)

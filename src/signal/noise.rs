@@ -335,6 +335,38 @@ const MAX_SAMPLES: usize = 500_000_000;
 /// until it is written (about 150 bytes per value with the CSV encoding).
 const MAX_VALUES: usize = 50_000_000;
 
+/// Checks that the record and its squares (variance, PSD, histograms) are finite normal
+/// numbers: a filter gain near the ends of `f64` (`num` of 1e160 or 1e-300) overflows them,
+/// or underflows the variance to zero.
+fn check_representable(channels: &[Vec<f64>]) -> Result<(), SignalError> {
+    let mut peak = 0.0f64;
+    for v in channels.iter().flatten() {
+        if !v.is_finite() {
+            return Err(SignalError::Invalid(
+                "key num: the filtered noise overflows f64: the filter's gain is too large \
+                 (scale num down and the output up afterwards)"
+                    .into(),
+            ));
+        }
+        peak = peak.max(v.abs());
+    }
+    let square = peak * peak;
+    if !square.is_finite() || square < f64::MIN_POSITIVE {
+        return Err(SignalError::Invalid(format!(
+            "key num: the filtered noise peaks at {peak:e}, whose square {} f64: the filter's \
+             gain is too {} (scale num {} and the output back afterwards)",
+            if square.is_finite() {
+                "underflows"
+            } else {
+                "overflows"
+            },
+            if square.is_finite() { "small" } else { "large" },
+            if square.is_finite() { "up" } else { "down" },
+        )));
+    }
+    Ok(())
+}
+
 /// Seeded white noise through `tf` (see the module documentation). `tf` must be stable.
 pub fn filtered_noise(
     tf: &TransferFunction,
@@ -374,6 +406,7 @@ pub fn filtered_noise(
             Ok(y)
         })
         .collect::<Result<Vec<_>, SignalError>>()?;
+    check_representable(&channels)?;
     let mut warnings: Vec<String> = equalisation_shortfall(tf, dt, &eq)
         .map(|(from, db, at)| {
             format!(

@@ -209,13 +209,9 @@ pub fn simulate_resolved(
     }
     while factor < MAX_RATE_FACTOR && (len - 1) * 2 * factor < MAX_RESOLVED_SAMPLES {
         let finer = 2 * factor;
-        let uf: Vec<Vec<f64>> = u.iter().map(|c| refine(c, finer)).collect();
+        let uf = refined_inputs(u, finer);
         let ur: Vec<&[f64]> = uf.iter().map(Vec::as_slice).collect();
-        let fine = simulate(vehicle, dt / finer as f64, &ur, channels)?;
-        let on_record: Vec<Vec<f64>> = fine
-            .iter()
-            .map(|c| c.iter().step_by(finer).copied().collect())
-            .collect();
+        let on_record = simulate_refined(vehicle, dt, &ur, finer, channels)?;
         estimate = prev
             .iter()
             .zip(&on_record)
@@ -242,6 +238,34 @@ pub fn simulate_resolved(
             resolved: false,
         },
     ))
+}
+
+/// The record's inputs at `factor` times its rate (the samples of the cubic interpolant the
+/// discretisation assumes between samples, the record's own kept exactly), for
+/// [`simulate_refined`].
+pub fn refined_inputs(u: &[&[f64]], factor: usize) -> Vec<Vec<f64>> {
+    u.iter().map(|c| refine(c, factor.max(1))).collect()
+}
+
+/// [`simulate`] at `factor` times the rate of a record of interval `dt` (s), driven by its
+/// [`refined_inputs`] `fine`; the result on the record's samples. `factor` 1 is
+/// [`simulate`] itself.
+pub fn simulate_refined(
+    vehicle: &Vehicle,
+    dt: f64,
+    fine: &[&[f64]],
+    factor: usize,
+    channels: &[Channel],
+) -> Result<Vec<Vec<f64>>, VehicleError> {
+    let factor = factor.max(1);
+    let out = simulate(vehicle, dt / factor as f64, fine, channels)?;
+    if factor == 1 {
+        return Ok(out);
+    }
+    Ok(out
+        .iter()
+        .map(|c| c.iter().step_by(factor).copied().collect())
+        .collect())
 }
 
 /// ‖a − b‖ / ‖b‖ (0 when b is zero).

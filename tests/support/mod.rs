@@ -28,8 +28,21 @@ pub fn stderr(o: &Output) -> String {
 /// Asserts the failure contract: exit status 1 and exactly one line `error: …` on stderr
 /// that contains `needle`, without panic or backtrace text.
 pub fn assert_one_line_error(o: &Output, needle: &str) {
+    assert_one_line_exit(o, 1, needle);
+}
+
+/// Asserts the usage-error contract of a command line that is wrong by itself (an option
+/// value out of its range, contradicting options): exit status 2 and exactly one line
+/// `error: …` on stderr that contains `needle`.
+pub fn assert_usage_error(o: &Output, needle: &str) {
+    assert_one_line_exit(o, 2, needle);
+}
+
+/// Exit status `status` and exactly one line `error: …` on stderr that contains `needle`,
+/// without panic or backtrace text.
+fn assert_one_line_exit(o: &Output, status: i32, needle: &str) {
     let err = stderr(o);
-    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
+    assert_eq!(o.status.code(), Some(status), "stderr: {err}");
     assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err:?}");
     assert!(err.starts_with("error: "), "{err}");
     assert!(
