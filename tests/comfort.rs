@@ -1666,3 +1666,45 @@ fn limits_met_nowhere_or_everywhere_are_reported() {
         }
     }
 }
+
+/// The comfort index of a rig test with non-linear corners on an independent record its
+/// own step does not resolve (`tests/reference/ident_nonlinear.py`: scipy DOP853 of a half
+/// car in its bump stops 18–25 % of the time, at 200 Hz). The index runs the model as finely
+/// as the nominal design needs (here 4 times the rate), so its a_w matches the a_w of the
+/// record's exact seat acceleration through the same weighting filter to 7e-5; at the
+/// record's rate it was 2.3e-3 low (0.5 % on a helper's harder record).
+#[test]
+fn nonlinear_comfort_index_runs_as_finely_as_the_stops_need() {
+    use roadsim::sensitivity::problem::Index;
+    use roadsim::sensitivity::vehicle::{ComfortIndex, Excitation};
+    let truth_path = support::data_path("ident_nonlinear_truth.toml");
+    let text = std::fs::read_to_string(&truth_path).unwrap();
+    let vehicle = roadsim::vehicle::Vehicle::from_toml(&text, &truth_path).unwrap();
+    let ts = roadsim::io::read_timeseries(
+        &support::data_path("ident_nonlinear.csv"),
+        &["u_front", "u_rear", "seat_az"],
+    )
+    .unwrap();
+    let excitation = Excitation {
+        dt: ts.dt,
+        u: vec![
+            ts.column("u_front").unwrap().to_vec(),
+            ts.column("u_rear").unwrap().to_vec(),
+        ],
+    };
+    let spring = vehicle.param("corner.front.spring").unwrap();
+    let index = ComfortIndex::new(&vehicle, &[spring], "seat", &excitation).unwrap();
+    assert!(index.rate_factor() >= 2, "{}", index.rate_factor());
+    let a_w = index.evaluate(&index.nominal()).unwrap();
+    let exact = roadsim::comfort::evaluate(
+        ts.column("seat_az").unwrap(),
+        ts.dt,
+        roadsim::comfort::Weighting::Wk,
+    )
+    .unwrap()
+    .a_w;
+    assert!(
+        (a_w / exact - 1.0).abs() < 3e-4,
+        "a_w {a_w} against {exact} from the exact record"
+    );
+}

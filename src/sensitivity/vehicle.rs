@@ -100,6 +100,10 @@ pub struct ComfortIndex {
     raw: Vec<Vec<f64>>,
     /// The weighting, applied to the simulated acceleration when the vehicle is non-linear.
     post: Option<DiscreteFilter>,
+    /// Non-linear corners: the factor on the excitation's rate the model is integrated at
+    /// (as finely as the nominal design needs, [`crate::vehicle::nonlinear::simulate_resolved`])
+    /// and the excitation at that rate; `None` at the excitation's own rate.
+    fine: Option<(usize, Vec<Vec<f64>>)>,
     /// Reusable simulators (explicit workspaces: one per concurrent evaluation, so the hot
     /// loop of a study allocates nothing per model run).
     pool: SimulatorPool,
@@ -145,6 +149,26 @@ impl ComfortIndex {
         } else {
             (excitation.u.clone(), Some(w))
         };
+        // Non-linear corners: the fixed step is first order where a stop engages, so the
+        // model runs as finely as the nominal design needs (a_w 0.3 % off at 200 Hz before).
+        let fine = if vehicle.has_nonlinear_keys() {
+            let u: Vec<&[f64]> = excitation.u.iter().map(Vec::as_slice).collect();
+            let sensor = [Channel::SensorAz(idx)];
+            let (_, res) =
+                crate::vehicle::nonlinear::simulate_resolved(vehicle, excitation.dt, &u, &sensor)
+                    .map_err(|e| SensitivityError::Evaluation {
+                    at: "the nominal design".into(),
+                    msg: e.to_string(),
+                })?;
+            (res.factor > 1).then(|| {
+                (
+                    res.factor,
+                    crate::vehicle::nonlinear::refined_inputs(&u, res.factor),
+                )
+            })
+        } else {
+            None
+        };
         Ok(Self {
             vehicle: vehicle.clone(),
             params: params.to_vec(),
@@ -155,6 +179,7 @@ impl ComfortIndex {
             drive,
             raw: excitation.u.clone(),
             post,
+            fine,
             pool: Arc::new(Mutex::new(Vec::new())),
         })
     }
@@ -229,14 +254,38 @@ impl ComfortIndex {
     /// The (unweighted) sensor acceleration at `p` under the raw excitation, m/s².
     pub fn acceleration(&self, p: &[f64]) -> Result<Vec<f64>, SensitivityError> {
         let v = self.vehicle_at(p)?;
-        let u: Vec<&[f64]> = self.raw.iter().map(Vec::as_slice).collect();
-        let mut out = model::simulate(&v, self.dt, &u, &[self.sensor]).map_err(|e| {
-            SensitivityError::Evaluation {
-                at: describe(&self.names, p),
-                msg: e.to_string(),
-            }
-        })?;
+        let mut out = self.simulate_raw(&v, p, &[self.sensor])?;
         Ok(out.pop().unwrap_or_default())
+    }
+
+    /// The factor on the excitation's rate the model is integrated at (1 but for a vehicle
+    /// with non-linear corners whose nominal design the excitation's rate does not resolve).
+    pub fn rate_factor(&self) -> usize {
+        self.fine.as_ref().map_or(1, |(f, _)| *f)
+    }
+
+    /// `channels` of vehicle `v` (at parameters `p`, for errors) under the raw excitation,
+    /// at [`ComfortIndex::rate_factor`] times its rate.
+    fn simulate_raw(
+        &self,
+        v: &Vehicle,
+        p: &[f64],
+        channels: &[Channel],
+    ) -> Result<Vec<Vec<f64>>, SensitivityError> {
+        let out = match &self.fine {
+            Some((factor, fine)) => {
+                let fine: Vec<&[f64]> = fine.iter().map(Vec::as_slice).collect();
+                crate::vehicle::nonlinear::simulate_refined(v, self.dt, &fine, *factor, channels)
+            }
+            None => {
+                let u: Vec<&[f64]> = self.raw.iter().map(Vec::as_slice).collect();
+                model::simulate(v, self.dt, &u, channels)
+            }
+        };
+        out.map_err(|e| SensitivityError::Evaluation {
+            at: describe(&self.names, p),
+            msg: e.to_string(),
+        })
     }
 
     /// The sample interval of the excitation, s.
@@ -247,17 +296,22 @@ impl ComfortIndex {
     /// The Wk-weighted sensor acceleration at `p`, m/s².
     pub fn weighted_acceleration(&self, p: &[f64]) -> Result<Vec<f64>, SensitivityError> {
         let v = self.vehicle_at(p)?;
-        let u: Vec<&[f64]> = self.drive.iter().map(Vec::as_slice).collect();
-        let mut out = model::simulate(&v, self.dt, &u, &[self.sensor]).map_err(|e| {
-            SensitivityError::Evaluation {
-                at: describe(&self.names, p),
-                msg: e.to_string(),
-            }
-        })?;
-        let a = out.pop().unwrap_or_default();
         match &self.post {
-            None => Ok(a),
-            Some(w) => Ok(w.apply(&a)?),
+            // Linear: the model driven by the weighted excitation.
+            None => {
+                let u: Vec<&[f64]> = self.drive.iter().map(Vec::as_slice).collect();
+                let mut out = model::simulate(&v, self.dt, &u, &[self.sensor]).map_err(|e| {
+                    SensitivityError::Evaluation {
+                        at: describe(&self.names, p),
+                        msg: e.to_string(),
+                    }
+                })?;
+                Ok(out.pop().unwrap_or_default())
+            }
+            Some(w) => {
+                let mut out = self.simulate_raw(&v, p, &[self.sensor])?;
+                Ok(w.apply(&out.pop().unwrap_or_default())?)
+            }
         }
     }
 }
@@ -452,19 +506,13 @@ impl super::design::DesignModel for RigDesign {
     }
     fn respond(&self, p: &[f64]) -> Result<super::design::DesignResponse, SensitivityError> {
         let v = self.index.vehicle_at(p)?;
-        let u: Vec<&[f64]> = self.raw.iter().map(Vec::as_slice).collect();
         let ch = [
             Channel::Bounce,
             Channel::Pitch,
             Channel::Roll,
             self.index.sensor,
         ];
-        let out = model::simulate(&v, self.index.dt, &u, &ch).map_err(|e| {
-            SensitivityError::Evaluation {
-                at: describe(self.index.names(), p),
-                msg: e.to_string(),
-            }
-        })?;
+        let out = self.index.simulate_raw(&v, p, &ch)?;
         let (bounce, pitch, roll, az) = match out.as_slice() {
             [b, pi, r, a] => (b, pi, r, a),
             _ => {
