@@ -3,7 +3,7 @@
 //! forward sensitivities against central differences, non-linear corners, `roadsim simulate`.
 
 mod support;
-use support::{data_path, roadsim};
+use support::{data_path, fixture_path, roadsim};
 
 use std::path::{Path, PathBuf};
 
@@ -1649,4 +1649,44 @@ fn cli_rig_only_vehicle_simulates_and_fits_but_terrain_needs_the_tires() {
     ]);
     support::assert_one_line_error(&o, "fit.toml: key `corner.fl.unsprung_mass`: missing");
     assert!(!out.exists());
+}
+
+/// A body whose fastest mode lies beyond the record's Nyquist frequency (a mass of 1e-3 kg:
+/// a unit mistake) is simulated with a warning naming the mode and the units to check: its
+/// accelerations carry the input reconstruction's error times k/m (11 000 m/s² from the
+/// M151's 4 cm inputs, written silently before). The fixture itself gets no warning.
+#[test]
+fn a_body_mode_beyond_nyquist_is_warned_of() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(fixture_path("m151.toml")).unwrap();
+    assert!(text.contains("mass = 1050.0"));
+    let light = dir.path().join("light.toml");
+    std::fs::write(&light, text.replacen("mass = 1050.0", "mass = 1e-3", 1)).unwrap();
+    let data = fixture_path("m151_rig_run.csv");
+    let out = dir.path().join("sim.csv");
+    let run = |veh: &std::path::Path| {
+        roadsim(&[
+            "simulate",
+            "--vehicle",
+            veh.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    let o = run(&light);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.starts_with("warning: ")
+            && err.contains("lies above the Nyquist frequency")
+            && err.contains("250 Hz")
+            && err.contains("kg"),
+        "{err}"
+    );
+    assert!(out.exists());
+    let o = run(&fixture_path("m151.toml"));
+    assert!(o.status.success() && o.stderr.is_empty(), "{o:?}");
 }

@@ -49,6 +49,20 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         _ => PathBuf::from("."),
     };
     let r = &study.response;
+    // A body mode beyond Nyquist: nothing in the record resolves it, and the accelerations
+    // carry the input reconstruction's error times k/m (a mass of 1e-3 kg read 11 000 m/s²
+    // from the M151's 0.04 m inputs, silently): most often a unit mistake.
+    let top = roadsim::vehicle::model::RigModel::new(&vehicle).highest_mode_hz();
+    if top.is_finite() && top > 0.5 / data.dt {
+        super::warn(&format!(
+            "{}: the body's fastest mode ({top:.4e} Hz) lies above the Nyquist frequency of {} \
+             ({} Hz), so the record cannot resolve it and the accelerations are unreliable: \
+             are the body's mass and inertias in kg and kg m²?",
+            args.vehicle.display(),
+            args.data.display(),
+            roadsim::io::ten_digits(0.5 / data.dt)
+        ));
+    }
     if let Some(res) = r.resolution {
         let rate = roadsim::io::ten_digits(res.factor as f64 / data.dt);
         if !res.resolved {
