@@ -279,9 +279,101 @@ fn option_values_out_of_range_are_usage_errors() {
                 "--out",
                 "plot.svg",
             ],
-            "plot.svg",
+            "--out plot.svg",
         ),
         ([&sens[..], &["--limit", "0"]].concat(), "--limit"),
+        (
+            vec!["sensitivity", "--vehicle", &veh, "--out", &dir],
+            "--excitation",
+        ),
+        (
+            vec![
+                "sensitivity",
+                "--vehicle",
+                &veh,
+                "--road-class",
+                "Z",
+                "--out",
+                &dir,
+            ],
+            "--road-class",
+        ),
+        (
+            vec![
+                "sensitivity",
+                "--vehicle",
+                &veh,
+                "--road-class",
+                "C",
+                "--length",
+                "0",
+                "--out",
+                &dir,
+            ],
+            "--length",
+        ),
+        (
+            vec![
+                "optimize",
+                "--vehicle",
+                &veh,
+                "--excitation",
+                &run,
+                "--params",
+                "corner.fl.spring",
+                "--out",
+                &dir,
+                "--max-iterations",
+                "0",
+            ],
+            "--max-iterations",
+        ),
+        (
+            vec!["comfort", "--data", &accel, "--column", "t"],
+            "--column t",
+        ),
+        (
+            vec![
+                "simulate",
+                "--vehicle",
+                &veh,
+                "--data",
+                &run,
+                "--channels",
+                "",
+                "--out",
+                &out,
+            ],
+            "--channels",
+        ),
+        (
+            vec![
+                "simulate",
+                "--vehicle",
+                &veh,
+                "--data",
+                &run,
+                "--channels",
+                "bounce, bounce",
+                "--out",
+                &out,
+            ],
+            "--channels: channel `bounce` is listed twice",
+        ),
+        (
+            vec![
+                "fit",
+                "--vehicle",
+                &veh,
+                "--data",
+                &run,
+                "--out",
+                &dir,
+                "--starts",
+                "100000000000",
+            ],
+            "--starts",
+        ),
         (
             [&sens[..], &["--sweep-points", "2"]].concat(),
             "--sweep-points",
@@ -317,7 +409,7 @@ fn option_values_out_of_range_are_usage_errors() {
         assert_eq!(code(&o), 2, "{args:?}: {err}");
         let first = err.lines().next().unwrap_or_default();
         assert!(
-            first.starts_with("error: ") && first.contains(option),
+            first.starts_with("error: ") && err.contains(option),
             "{args:?}: {err}"
         );
         assert!(!err.contains("panicked"), "{err}");

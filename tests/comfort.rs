@@ -179,7 +179,7 @@ fn comfort_errors_are_one_line_with_status_1() {
         &["psd", "--data", d, "--column", "t", "--segment", "16"],
         &["integrate", "--data", d, "--column", "t", "--out", d],
     ] {
-        assert_one_line_error(&roadsim(cmd), "--column t is the time column");
+        assert_usage_error(&roadsim(cmd), "--column t is the time column");
     }
     // A weighting that does not exist is a usage error (exit 2, as every option value
     // clap checks), naming the option and the value.
@@ -493,13 +493,13 @@ fn optimize_reports_optimum_active_constraints_and_pareto_front() {
         "--travel-limit",
     );
     assert!(!dir.path().join("x").exists());
-    assert_one_line_error(
+    assert_usage_error(
         &optimize(
             &["--excitation", exc.to_str().unwrap()],
             &dir.path().join("y"),
             &["--fd-step", "0.5"],
         ),
-        "fd_step",
+        "--fd-step: SQP setting fd_step",
     );
     assert!(!dir.path().join("y").exists());
 }
@@ -570,9 +570,9 @@ fn terrain_path_sources_drive_sensitivity_and_road_holding_design() {
         &[],
     );
     assert_eq!(o.status.code(), Some(2));
-    assert_one_line_error(
+    assert_usage_error(
         &sensitivity(&["--road-class", "Q"], &dir.path().join("z"), &[]),
-        "Q",
+        "options --road-class/--length: invalid setting road class",
     );
 }
 

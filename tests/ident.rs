@@ -1235,13 +1235,33 @@ fn batch_resume_does_not_depend_on_the_manifest_path_spelling() {
 }
 
 /// A column one or two edits from a response channel the file lacks is most likely a typo:
-/// still ignored (the contract), but `fit.json` says so (it was dropped without a word).
+/// still ignored (the contract), but `fit.json` says so (it was dropped without a word) —
+/// also when that column holds a dropout (a NaN: ignored for it, without the warning).
 #[test]
 fn fit_warns_of_a_misspelt_response_column() {
+    for dropout in [false, true] {
+        misspelt_response_column(dropout);
+    }
+}
+
+fn misspelt_response_column(dropout: bool) {
     let dir = tempfile::tempdir().unwrap();
     let text = std::fs::read_to_string(support::fixture_path("m151_rig_run.csv")).unwrap();
     let (header, rest) = text.split_once('\n').unwrap();
+    let names: Vec<&str> = header.split(',').collect();
+    let seat = names.iter().position(|n| *n == "seat_az").unwrap();
     let header = header.replace("seat_az", "seat_acc");
+    let rest: String = rest
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            let mut cells: Vec<&str> = l.split(',').collect();
+            if dropout && i == 11 {
+                cells[seat] = "NaN";
+            }
+            cells.join(",") + "\n"
+        })
+        .collect();
     let data = support::write(dir.path(), "typo.csv", &format!("{header}\n{rest}"));
     let out = dir.path().join("fit");
     let o = fit(
@@ -1674,6 +1694,22 @@ fn nonlinear_fit_integrates_as_finely_as_the_stops_need() {
             "{}: {} against {t} ({rel:.2e})",
             p.name,
             p.value
+        );
+    }
+    // The refits at a finer rate share the iteration limit (they added up to 4 times it).
+    for limit in [1, 3] {
+        let request = FitRequest {
+            settings: roadsim::ident::lm::LmSettings {
+                max_iterations: limit,
+                ..Default::default()
+            },
+            ..FitRequest::default()
+        };
+        let short = fit_files(&start_path, &[data_path("ident_nonlinear.csv")], &request).unwrap();
+        assert!(
+            short.json.iterations <= limit,
+            "{} > {limit}",
+            short.json.iterations
         );
     }
     // Noise-free data: the residual is the remaining integration error, smooth in time, which

@@ -156,6 +156,13 @@ fn parquet_columns_of_other_types_are_ignored() {
         let e = io::read_table(&path, &["t", other]).unwrap_err();
         check(e, &path, &[other, "not numeric"]);
     }
+    for other in ["wall_clock", "gear", "counts16"] {
+        assert!(
+            table.ignored.iter().any(|n| n == other),
+            "{other}: {:?}",
+            table.ignored
+        );
+    }
     for small in ["gear", "status", "flags", "counts16"] {
         assert!(table.column(small).is_none(), "{small}");
         let e = io::read_table(&path, &["t", small]).unwrap_err();
@@ -198,6 +205,7 @@ fn nan_and_infinite_values_name_column_and_row() {
         // every command, though a text cell there was ignored).
         let ts = io::read_timeseries(&p, &["u_fl"]).unwrap();
         assert!(ts.column("u_fr").is_none() && ts.column("u_fl").is_some());
+        assert_eq!(ts.ignored, vec!["u_fr"]);
     }
 }
 

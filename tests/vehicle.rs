@@ -1690,3 +1690,68 @@ fn a_body_mode_beyond_nyquist_is_warned_of() {
     let o = run(&fixture_path("m151.toml"));
     assert!(o.status.success() && o.stderr.is_empty(), "{o:?}");
 }
+
+/// The estimate of the error the inputs' reconstruction between samples leaves
+/// (`model::interpolation_error`: the response against the one driven by the record's
+/// not-a-knot spline at 4 times the rate) against the actual error on the DOP853 record of
+/// `tests/reference/vehicle_rk.py` (nine sines to 19.7 Hz), at its 500 Hz and, taking every
+/// third sample of the same exact record, at 166.7 Hz. The estimate is a lower one (the
+/// spline is not exact either): measured 55–90 % of the actual error on every channel. At
+/// 166.7 Hz the accelerations are off by 1.5e-3 to 4.5e-3, and `simulate` says so in one
+/// warning.
+#[test]
+fn interpolation_error_estimate_tracks_the_actual_error() {
+    let v = load("vehicle_rk.toml");
+    let (names, cols) = read_csv("vehicle_rk_linear.csv");
+    let channels = Channel::all(&v);
+    let dir = tempfile::tempdir().unwrap();
+    for step in [1usize, 3] {
+        let cols: Vec<Vec<f64>> = cols
+            .iter()
+            .map(|c| c.iter().step_by(step).copied().collect())
+            .collect();
+        let (u, dt) = record_inputs(&v, &names, &cols);
+        let est = model::interpolation_error(&v, dt, &u, &channels)
+            .unwrap()
+            .unwrap();
+        let y = model::simulate(&v, dt, &u, &channels).unwrap();
+        for ((ch, yi), e) in channels.iter().zip(&y).zip(&est) {
+            let name = ch.name(&v);
+            let actual = rel_rms(yi, col(&names, &cols, &name));
+            assert!(
+                *e > 0.5 * actual && *e < 1.0 * actual,
+                "every {step}: {name}: estimate {e:.3e}, actual {actual:.3e}"
+            );
+        }
+        // The CLI's warning, on the decimated record only.
+        let mut text = names.join(",");
+        text.push('\n');
+        for k in 0..cols[0].len() {
+            let row: Vec<String> = cols.iter().map(|c| format!("{:?}", c[k])).collect();
+            text.push_str(&row.join(","));
+            text.push('\n');
+        }
+        let data = dir.path().join(format!("rk_{step}.csv"));
+        std::fs::write(&data, text).unwrap();
+        let o = roadsim(&[
+            "simulate",
+            "--vehicle",
+            data_path("vehicle_rk.toml").to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--out",
+            dir.path().join("sim.csv").to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{err}");
+        if step == 1 {
+            assert!(err.is_empty(), "{err}");
+        } else {
+            assert_eq!(err.lines().count(), 1, "{err}");
+            assert!(
+                err.contains("content near the Nyquist frequency leaves the response about"),
+                "{err}"
+            );
+        }
+    }
+}

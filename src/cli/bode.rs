@@ -90,7 +90,7 @@ pub(crate) fn check_json_out(out: &Path) -> roadsim::Result<()> {
 
 /// [`roadsim::io::check_table_path`] of an `--out` option, as a usage error.
 pub(crate) fn check_table_out(out: &Path) -> roadsim::Result<()> {
-    roadsim::io::check_table_path(out).map_err(|e| roadsim::Error::Usage(e.to_string()))
+    roadsim::io::check_table_path(out).map_err(|e| roadsim::Error::Usage(format!("--out {e}")))
 }
 
 /// Splits an output path into its folder (`.` if none), its file name, and the name of the

@@ -39,8 +39,8 @@ pub struct Args {
     #[arg(long, value_enum, default_value = "rms")]
     pub weighting: WeightingArg,
     /// Global start: number of seeded candidates (with a Nelder–Mead refinement on the first
-    /// 1500 samples) before the polish; 0 or 1 starts from the file's values.
-    #[arg(long, default_value_t = 0)]
+    /// 1500 samples) before the polish; 0 or 1 starts from the file's values (at most 10000).
+    #[arg(long, default_value_t = 0, value_parser = super::whole_in::<0, 10_000>)]
     pub starts: usize,
     /// Seed of the global start.
     #[arg(long, default_value_t = 1)]

@@ -112,7 +112,7 @@ pub fn main() -> ExitCode {
 /// `psd` and `integrate`), which may not be the time column.
 fn read_signal(path: &std::path::Path, column: &str) -> roadsim::Result<roadsim::io::TimeSeries> {
     if column == "t" {
-        return Err(roadsim::Error::Invalid(format!(
+        return Err(roadsim::Error::Usage(format!(
             "{}: --column t is the time column; name a signal column",
             path.display()
         )));

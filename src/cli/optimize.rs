@@ -11,6 +11,7 @@ use super::sensitivity::{read_vehicle, resolve_params, BarProgress, Source, Sour
 
 /// Options of `roadsim optimize`.
 #[derive(Debug, clap::Args)]
+#[command(group(clap::ArgGroup::new("source").required(true).multiple(false)))]
 pub struct Args {
     /// Vehicle file (TOML).
     #[arg(long, value_name = "V.toml")]
@@ -70,6 +71,18 @@ pub struct Args {
 
 /// Runs `roadsim optimize`.
 pub fn run(args: Args) -> roadsim::Result<()> {
+    // The solver's options are checked (and named) before any file is read.
+    SqpSettings {
+        max_iterations: args.max_iterations,
+        tolerance: args.tolerance,
+        feasibility: args.feasibility,
+        fd_step: args.fd_step,
+        ..SqpSettings::default()
+    }
+    .validate()
+    .map_err(super::usage(
+        "options --max-iterations/--tolerance/--feasibility/--fd-step",
+    ))?;
     if let Some(t) = args.travel_limit {
         if !(t.is_finite() && t > 0.0) {
             return Err(roadsim::Error::Usage(format!(

@@ -16,6 +16,7 @@ use roadsim::vehicle::{Vehicle, VehicleError};
 
 /// Options of `roadsim sensitivity`.
 #[derive(Debug, clap::Args)]
+#[command(group(clap::ArgGroup::new("source").required(true).multiple(false)))]
 pub struct Args {
     /// Vehicle file (TOML).
     #[arg(long, value_name = "V.toml")]
@@ -147,7 +148,8 @@ impl SourceArgs {
                 )
             })?;
             let dx = (self.speed / self.rate).min(0.05);
-            iso8608_profile(class, self.length, dx, self.road_seed)?
+            iso8608_profile(class, self.length, dx, self.road_seed)
+                .map_err(super::usage("options --road-class/--length"))?
         };
         Ok(Source::Terrain(profile, settings))
     }

@@ -26,14 +26,42 @@ pub struct Args {
     pub channels: Option<String>,
 }
 
+/// An empty `--channels` list, or a name given twice, is wrong whatever the vehicle: bad
+/// usage (a name the vehicle lacks is its file's matter).
+fn check_channel_list(list: &str) -> roadsim::Result<()> {
+    let items: Vec<&str> = list
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .collect();
+    if items.is_empty() {
+        return Err(roadsim::Error::Usage(
+            "--channels: the channel list is empty".into(),
+        ));
+    }
+    if let Some(item) = items
+        .iter()
+        .enumerate()
+        .find_map(|(i, it)| items[..i].contains(it).then_some(it))
+    {
+        return Err(roadsim::Error::Usage(format!(
+            "--channels: channel `{item}` is listed twice"
+        )));
+    }
+    Ok(())
+}
+
 /// Runs `roadsim simulate`.
 pub fn run(args: Args) -> roadsim::Result<()> {
     super::bode::check_table_out(&args.out)?;
     let text = io::read_text(&args.vehicle)?;
     let vehicle = Vehicle::from_toml(&text, &args.vehicle)?;
     let channels = match &args.channels {
-        Some(list) => Channel::parse_list(list, &vehicle)
-            .map_err(|e| roadsim::Error::Invalid(format!("--channels: {e}")))?,
+        Some(list) => {
+            check_channel_list(list)?;
+            Channel::parse_list(list, &vehicle)
+                .map_err(|e| roadsim::Error::Invalid(format!("--channels: {e}")))?
+        }
         None => Channel::all(&vehicle),
     };
     let inputs = vehicle.input_columns();
@@ -53,7 +81,8 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     // carry the input reconstruction's error times k/m (a mass of 1e-3 kg read 11 000 m/s²
     // from the M151's 0.04 m inputs, silently): most often a unit mistake.
     let top = roadsim::vehicle::model::RigModel::new(&vehicle).highest_mode_hz();
-    if top.is_finite() && top > 0.5 / data.dt {
+    let unresolved_mode = top.is_finite() && top > 0.5 / data.dt;
+    if unresolved_mode {
         super::warn(&format!(
             "{}: the body's fastest mode ({top:.4e} Hz) lies above the Nyquist frequency of {} \
              ({} Hz), so the record cannot resolve it and the accelerations are unreliable: \
@@ -61,6 +90,20 @@ pub fn run(args: Args) -> roadsim::Result<()> {
             args.vehicle.display(),
             args.data.display(),
             roadsim::io::ten_digits(0.5 / data.dt)
+        ));
+    }
+    // (A mode beyond Nyquist is the cause of any large reconstruction error: said once.)
+    if let Some((name, e)) = study
+        .interpolation_error
+        .as_ref()
+        .filter(|_| !unresolved_mode)
+    {
+        super::warn(&format!(
+            "{}: its content near the Nyquist frequency leaves the response about {e:.1e} off \
+             (relative r.m.s., {name}; a lower estimate) through the reconstruction of the \
+             inputs between samples (a local cubic: the error falls as the rate to the fourth \
+             power), the damper forces and accelerations most; a faster record helps",
+            args.data.display()
         ));
     }
     if let Some(res) = r.resolution {

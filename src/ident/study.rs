@@ -353,6 +353,10 @@ pub fn fit_vehicle(
     }
     let mut evaluations = 0;
     let mut warnings = rate_warnings(problem.base(), problem.experiments());
+    warnings.extend(interpolation_warnings(
+        problem.base(),
+        problem.experiments(),
+    )?);
     // Non-linear corners: integrated as finely as the start needs (checked again at the end).
     if let Some(res) = problem.needed_resolution(&p_start)? {
         let factors: Vec<usize> = res.iter().map(|r| r.factor).collect();
@@ -431,7 +435,16 @@ pub fn fit_vehicle(
             .map(|(r, &f)| r.factor.max(f))
             .collect();
         problem.set_rate_factors(&factors)?;
-        let refit = minimize(&problem, &out.params, &request.settings)?;
+        // The refits share the iteration limit with the first fit.
+        let left = request.settings.max_iterations.saturating_sub(iterations);
+        if left == 0 {
+            break;
+        }
+        let settings = LmSettings {
+            max_iterations: left,
+            ..request.settings.clone()
+        };
+        let refit = minimize(&problem, &out.params, &settings)?;
         evaluations += refit.evaluations;
         iterations += refit.iterations;
         history.extend(refit.history.iter().copied());
@@ -443,10 +456,12 @@ pub fn fit_vehicle(
             for ((exp, r), &f) in problem.experiments().iter().zip(&res).zip(&used) {
                 if !r.resolved && r.factor >= f {
                     warnings.push(format!(
-                        "{}: the non-linear corners are not resolved even at {} times the \
-                         record's rate (the solution still differs from its refinement by \
-                         {:.2e} relative r.m.s.): the fitted parameters carry that \
-                         integration error; a faster record helps",
+                        "{}: the non-linear corners are not resolved at {} times the record's \
+                         rate, the most a fit integrates at (the solution still differs from \
+                         its refinement by {:.2e} relative r.m.s.): the fitted parameters \
+                         carry that integration error, and stops this stiff are limited by \
+                         the reconstruction of the inputs between samples too; a faster \
+                         record helps",
                         exp.label, r.factor, r.estimated_error
                     ));
                 }
@@ -821,6 +836,43 @@ fn rate_warnings(vehicle: &Vehicle, experiments: &[Experiment]) -> Vec<String> {
         .collect()
 }
 
+/// Warnings for records whose content near Nyquist leaves the start vehicle's response off
+/// through the reconstruction of the inputs between samples by more than
+/// [`crate::vehicle::model::INTERPOLATION_WARNING`]
+/// ([`crate::vehicle::model::interpolation_error`]): a bias of that order in the fitted
+/// parameters, which `std_error` does not hold (a helper found the dampers 5e-4 to 7e-4 high
+/// on 20 Hz content at 200 Hz, 1.2 to 6 standard errors).
+fn interpolation_warnings(
+    vehicle: &Vehicle,
+    experiments: &[Experiment],
+) -> Result<Vec<String>, IdentError> {
+    let mut out = Vec::new();
+    for e in experiments {
+        let u: Vec<&[f64]> = e.u.iter().map(Vec::as_slice).collect();
+        let errors = crate::vehicle::model::interpolation_error(vehicle, e.dt, &u, &e.channels)
+            .map_err(|err| IdentError::ModelFailure(err.to_string()))?;
+        let worst = errors.and_then(|v| {
+            v.iter()
+                .zip(&e.channels)
+                .map(|(&x, c)| (x, *c))
+                .max_by(|a, b| a.0.total_cmp(&b.0))
+        });
+        if let Some((x, c)) =
+            worst.filter(|(x, _)| *x > crate::vehicle::model::INTERPOLATION_WARNING)
+        {
+            out.push(format!(
+                "{}: its content near the Nyquist frequency leaves the model's response about \
+                 {x:.1e} off ({}; a lower estimate) through the reconstruction of the inputs \
+                 between samples, so the fitted parameters carry a bias of about that order \
+                 (the dampers most) that std_error does not hold; a faster record helps",
+                e.label,
+                c.name(vehicle)
+            ));
+        }
+    }
+    Ok(out)
+}
+
 /// The first free parameter whose Jacobian column vanishes at `p`, if any.
 fn invisible(problem: &VehicleFitProblem, p: &[f64]) -> Result<Option<usize>, IdentError> {
     let vis = problem.visibility(p)?;
@@ -879,7 +931,8 @@ pub fn fit_files(
 /// ignored, as the contract says of other columns, but most likely a typo.
 fn near_misses(ts: &crate::io::TimeSeries, inputs: &[String], responses: &[String]) -> Vec<String> {
     let mut out = Vec::new();
-    for name in &ts.names {
+    // Read columns and those ignored for what they hold (a misspelt channel with a dropout).
+    for name in ts.names.iter().chain(&ts.ignored) {
         if inputs.contains(name) || responses.contains(name) {
             continue;
         }

@@ -91,6 +91,13 @@ impl Experiment {
     }
 }
 
+/// Largest factor on a record's rate a fit integrates the non-linear model at: every
+/// evaluation costs that many times the record's, and a record whose stops need more is
+/// one the local cubic reconstruction of its inputs limits anyway (a helper's 200 Hz
+/// record of stops 60 times the springs, resolved at 32 times, stayed 5 % off its exact
+/// response; its fit took 454 s at 64 times and was no better).
+pub const MAX_FIT_RATE_FACTOR: usize = 16;
+
 /// Receives one channel's model response: `(channel index, values)`.
 type ChannelVisitor<'a> = dyn FnMut(usize, &[f64]) -> Result<(), IdentError> + 'a;
 
@@ -292,7 +299,8 @@ impl VehicleFitProblem {
 
     /// How finely the non-linear model must be integrated at `p` for each experiment
     /// ([`crate::vehicle::nonlinear::simulate_resolved`]: the coarsest factor on the record's
-    /// rate whose solution agrees with its refinement); `None` for a linear model.
+    /// rate whose solution agrees with its refinement, at most [`MAX_FIT_RATE_FACTOR`]);
+    /// `None` for a linear model.
     pub fn needed_resolution(
         &self,
         p: &[f64],
@@ -305,9 +313,15 @@ impl VehicleFitProblem {
             .par_iter()
             .map(|exp| {
                 let u: Vec<&[f64]> = exp.u.iter().map(Vec::as_slice).collect();
-                crate::vehicle::nonlinear::simulate_resolved(&v, exp.dt, &u, &exp.channels)
-                    .map(|(_, r)| r)
-                    .map_err(|e| IdentError::ModelFailure(e.to_string()))
+                crate::vehicle::nonlinear::simulate_resolved_within(
+                    &v,
+                    exp.dt,
+                    &u,
+                    &exp.channels,
+                    MAX_FIT_RATE_FACTOR,
+                )
+                .map(|(_, r)| r)
+                .map_err(|e| IdentError::ModelFailure(e.to_string()))
             })
             .collect::<Result<Vec<_>, _>>()
             .map(Some)

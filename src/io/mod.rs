@@ -133,6 +133,10 @@ pub struct Table {
     pub names: Vec<String>,
     /// Column data, parallel to `names`.
     pub columns: Vec<Vec<f64>>,
+    /// The file's other columns, not read (text, gaps, NaN or infinities, types that are not
+    /// read as numbers), in file order: e.g. for a warning that one looks like a misspelt
+    /// channel.
+    pub ignored: Vec<String>,
 }
 
 impl Table {
@@ -172,6 +176,8 @@ pub struct TimeSeries {
     pub names: Vec<String>,
     /// Column data, parallel to `names`.
     pub columns: Vec<Vec<f64>>,
+    /// The file's columns that were not read ([`Table::ignored`]).
+    pub ignored: Vec<String>,
 }
 
 impl TimeSeries {
@@ -382,6 +388,8 @@ pub fn read_table_with(
     if bytes.is_empty() {
         return Err(IoError::format(path, "empty file"));
     }
+    // Parquet columns of types that are not read (named in `ignored`).
+    let mut skipped_names: Vec<String> = Vec::new();
     let (df, lossy) = match format {
         Format::Csv => {
             // Classic Mac OS line ends (CR only, no LF anywhere) are line ends too.
@@ -446,11 +454,13 @@ pub fn read_table_with(
             if df.height() == 0 {
                 return Err(IoError::format(path, "no data rows"));
             }
+            skipped_names = skipped.into_iter().map(|(n, _)| n).collect();
             (df, false)
         }
     };
     let mut names = Vec::new();
     let mut columns = Vec::new();
+    let mut ignored: Vec<String> = Vec::new();
     for col in df.columns() {
         let name = col.name().trim().to_string();
         // Required and recognised columns are checked; others are kept only if numeric.
@@ -472,6 +482,8 @@ pub fn read_table_with(
                 if bad.is_none() {
                     names.push(name);
                     columns.push(v);
+                } else {
+                    ignored.push(name);
                 }
             }
             Numeric::BadValue(i, text) if checked => {
@@ -493,7 +505,7 @@ pub fn read_table_with(
                     format!("not numeric (type {dtype})"),
                 ));
             }
-            Numeric::BadValue(..) | Numeric::WrongType(_) => {}
+            Numeric::BadValue(..) | Numeric::WrongType(_) => ignored.push(name),
         }
     }
     for req in required {
@@ -501,10 +513,12 @@ pub fn read_table_with(
             return Err(missing_column(path, req, &names));
         }
     }
+    ignored.extend(skipped_names);
     Ok(Table {
         path: path.to_path_buf(),
         names,
         columns,
+        ignored,
     })
 }
 
@@ -566,6 +580,7 @@ impl TimeSeries {
             dt,
             names,
             columns,
+            ignored: table.ignored,
         })
     }
 }

@@ -12,6 +12,10 @@ pub struct SimulateStudy {
     pub response: Response,
     /// Panels: spindle inputs, then one chart per channel (SVG document).
     pub svg: String,
+    /// The worst channel and its estimated error from the reconstruction of the inputs
+    /// between samples ([`crate::vehicle::model::interpolation_error`]), when above
+    /// [`crate::vehicle::model::INTERPOLATION_WARNING`].
+    pub interpolation_error: Option<(String, f64)>,
 }
 
 /// Runs the `simulate` study: drives `vehicle` with `data`'s `u_<corner>` columns and renders
@@ -23,7 +27,22 @@ pub fn simulate_study(
 ) -> crate::Result<SimulateStudy> {
     let response = simulate_series(vehicle, data, channels)?;
     let svg = responses_svg(vehicle.name(), &response)?;
-    Ok(SimulateStudy { response, svg })
+    let u: Vec<&[f64]> = response.inputs.iter().map(|(_, c)| c.as_slice()).collect();
+    let interpolation_error =
+        crate::vehicle::model::interpolation_error(vehicle, data.dt, &u, channels)?
+            .and_then(|errors| {
+                errors
+                    .iter()
+                    .zip(&response.names)
+                    .map(|(&e, n)| (n.clone(), e))
+                    .max_by(|a, b| a.1.total_cmp(&b.1))
+            })
+            .filter(|(_, e)| *e > crate::vehicle::model::INTERPOLATION_WARNING);
+    Ok(SimulateStudy {
+        response,
+        svg,
+        interpolation_error,
+    })
 }
 
 /// Panels of the spindle inputs and every response channel against time.

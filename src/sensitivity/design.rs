@@ -163,7 +163,8 @@ impl Default for SqpSettings {
 }
 
 impl SqpSettings {
-    fn validate(&self) -> Result<(), SensitivityError> {
+    /// Checks every field against its range (an error naming the setting).
+    pub fn validate(&self) -> Result<(), SensitivityError> {
         let bad = |what: &str, v: f64, range: &str| {
             Err(SensitivityError::Invalid(format!(
                 "SQP setting {what} = {v} is out of range {range}"

@@ -9,6 +9,7 @@ pub mod lti;
 pub mod noise;
 pub mod sampling;
 pub mod shape;
+pub mod spline;
 pub mod stats;
 pub mod tf;
 pub mod welch;

@@ -2046,6 +2046,55 @@ pub fn simulate(
     Ok(out.chunks(len).map(<[f64]>::to_vec).collect())
 }
 
+/// [`interpolation_error`] above which the commands warn (relative r.m.s., worst channel).
+pub const INTERPOLATION_WARNING: f64 = 1e-3;
+
+/// Rate factor of the reference run of [`interpolation_error`].
+const REFERENCE_FACTOR: usize = 4;
+
+/// Most samples per channel of the reference run of [`interpolation_error`].
+const MAX_REFERENCE_SAMPLES: usize = 20_000_000;
+
+/// An estimate of the error the reconstruction of the inputs between samples leaves in each
+/// channel of a linear vehicle's response (relative r.m.s.), `None` for a vehicle with
+/// non-linear corners or a record too long to check.
+///
+/// [`simulate`] is exact for the record's local cubic interpolant (4-point Lagrange windows)
+/// between samples; a band-limited record is not piecewise cubic, and content near Nyquist
+/// leaves the damper forces (u̇) and so the accelerations off by about
+/// `0.023 (2π f/fs)⁴` (1.4e-3 to 1.8e-3 on 20 Hz content at 200 Hz against a helper's DOP853
+/// reference). The estimate compares the response with the one driven by the record's
+/// not-a-knot cubic spline ([`crate::signal::spline::refine`], several times more accurate
+/// for such content) at four times the rate, on the record's samples.
+pub fn interpolation_error(
+    vehicle: &Vehicle,
+    dt: f64,
+    u: &[&[f64]],
+    channels: &[Channel],
+) -> Result<Option<Vec<f64>>, VehicleError> {
+    let len = u.first().map_or(0, |c| c.len());
+    if !vehicle.is_linear() || (len.saturating_sub(1)) * REFERENCE_FACTOR >= MAX_REFERENCE_SAMPLES {
+        return Ok(None);
+    }
+    let coarse = simulate(vehicle, dt, u, channels)?;
+    let fine_u = u
+        .iter()
+        .map(|c| crate::signal::spline::refine(c, REFERENCE_FACTOR))
+        .collect::<Result<Vec<_>, _>>()?;
+    let fine_u: Vec<&[f64]> = fine_u.iter().map(Vec::as_slice).collect();
+    let fine = simulate(vehicle, dt / REFERENCE_FACTOR as f64, &fine_u, channels)?;
+    Ok(Some(
+        coarse
+            .iter()
+            .zip(&fine)
+            .map(|(c, f)| {
+                let on_record: Vec<f64> = f.iter().step_by(REFERENCE_FACTOR).copied().collect();
+                super::nonlinear::relative_rms(c, &on_record)
+            })
+            .collect(),
+    ))
+}
+
 /// Outputs and their parameter sensitivities from [`simulate_with_sensitivities`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sensitivities {

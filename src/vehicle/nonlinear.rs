@@ -193,6 +193,19 @@ pub fn simulate_resolved(
     u: &[&[f64]],
     channels: &[Channel],
 ) -> Result<(Vec<Vec<f64>>, Resolution), VehicleError> {
+    simulate_resolved_within(vehicle, dt, u, channels, MAX_RATE_FACTOR)
+}
+
+/// [`simulate_resolved`] trying factors up to `max_factor` (a power of two, at most
+/// [`MAX_RATE_FACTOR`]; e.g. a fit, which runs the model hundreds of times, caps it lower).
+pub fn simulate_resolved_within(
+    vehicle: &Vehicle,
+    dt: f64,
+    u: &[&[f64]],
+    channels: &[Channel],
+    max_factor: usize,
+) -> Result<(Vec<Vec<f64>>, Resolution), VehicleError> {
+    let max_factor = max_factor.clamp(1, MAX_RATE_FACTOR);
     let mut prev = simulate(vehicle, dt, u, channels)?;
     let len = u.first().map_or(0, |c| c.len());
     let mut factor = 1;
@@ -207,7 +220,7 @@ pub fn simulate_resolved(
             },
         ));
     }
-    while factor < MAX_RATE_FACTOR && (len - 1) * 2 * factor < MAX_RESOLVED_SAMPLES {
+    while 2 * factor <= max_factor && (len - 1) * 2 * factor < MAX_RESOLVED_SAMPLES {
         let finer = 2 * factor;
         let uf = refined_inputs(u, finer);
         let ur: Vec<&[f64]> = uf.iter().map(Vec::as_slice).collect();
@@ -269,7 +282,7 @@ pub fn simulate_refined(
 }
 
 /// ‖a − b‖ / ‖b‖ (0 when b is zero).
-fn relative_rms(a: &[f64], b: &[f64]) -> f64 {
+pub(crate) fn relative_rms(a: &[f64], b: &[f64]) -> f64 {
     let (d, n) = a.iter().zip(b).fold((0.0, 0.0), |(d, n), (x, y)| {
         (d + (x - y) * (x - y), n + y * y)
     });
