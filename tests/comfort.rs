@@ -1695,6 +1695,22 @@ fn nonlinear_comfort_index_runs_as_finely_as_the_stops_need() {
     let spring = vehicle.param("corner.front.spring").unwrap();
     let index = ComfortIndex::new(&vehicle, &[spring], "seat", &excitation).unwrap();
     assert!(index.rate_factor() >= 2, "{}", index.rate_factor());
+    // `sensitivity.json` says so.
+    let report = roadsim::sensitivity::vehicle::vehicle_study(
+        &vehicle,
+        &[spring],
+        "seat",
+        &excitation,
+        &roadsim::sensitivity::study::StudySettings {
+            sobol: None,
+            morris: None,
+            sweep_points: 3,
+            ..Default::default()
+        },
+        &roadsim::sensitivity::NoProgress,
+    )
+    .unwrap();
+    assert_eq!(report.rate_factor, Some(index.rate_factor()));
     let a_w = index.evaluate(&index.nominal()).unwrap();
     let exact = roadsim::comfort::evaluate(
         ts.column("seat_az").unwrap(),

@@ -574,7 +574,7 @@ fn cli_rig_names_the_fades_when_the_target_does_not_start_at_rest() {
         );
         assert_eq!(code, 1, "{err}");
         assert!(
-            err.contains("rig fade: must be between one sample and half the record"),
+            err.contains("faded.csv: --fade: must be between one sample and half the record"),
             "{err}"
         );
         assert!(!dir.path().join("bad").exists());

@@ -98,6 +98,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
             args.target.display()
         )));
     }
+    // A setting the target's rate or length makes wrong names its option too.
     let mut study = rig_study_with(
         &vehicle,
         ts.rate(),
@@ -105,7 +106,13 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         &ActuatorParams::default(),
         &settings,
         args.band_limit_target,
-    )?;
+    )
+    .map_err(|e| match e {
+        roadsim::Error::Rig(RigError::Setting { name, msg }) => {
+            roadsim::Error::Invalid(format!("{}: --{name}: {msg}", args.target.display()))
+        }
+        e => e,
+    })?;
     // Time as in the target file.
     study.t = ts.t.clone();
     let mut set = OutputSet::new();

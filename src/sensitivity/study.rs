@@ -113,6 +113,10 @@ pub struct StudyReport {
     /// sized from it; 0 for a J smooth to rounding.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub index_noise: Option<f64>,
+    /// A rig test of a vehicle with non-linear corners: the factor on the excitation's rate
+    /// the model was integrated at ([`super::vehicle::ComfortIndex::rate_factor`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rate_factor: Option<usize>,
 }
 
 /// One column of a result table: numbers, or text (parameter names).
@@ -350,6 +354,7 @@ pub fn run_study<I: IndexWithGradient + ?Sized>(
         evaluations: counted.count.load(Ordering::Relaxed),
         gradient_step: None,
         index_noise: None,
+        rate_factor: None,
     })
 }
 

@@ -545,14 +545,16 @@ pub fn vehicle_study(
     progress: &dyn super::Progress,
 ) -> Result<super::study::StudyReport, SensitivityError> {
     let index = ComfortIndex::new(vehicle, params, sensor, excitation)?;
-    super::study::run_study(
+    let mut report = super::study::run_study(
         &index,
         &index.nominal(),
         &index.ranges()?,
         sensor,
         settings,
         progress,
-    )
+    )?;
+    report.rate_factor = vehicle.has_nonlinear_keys().then(|| index.rate_factor());
+    Ok(report)
 }
 
 /// The result of [`design_study`] (`optimize.json`).
