@@ -1664,18 +1664,7 @@ fn a_body_mode_beyond_nyquist_is_warned_of() {
     std::fs::write(&light, text.replacen("mass = 1050.0", "mass = 1e-3", 1)).unwrap();
     let data = fixture_path("m151_rig_run.csv");
     let out = dir.path().join("sim.csv");
-    let run = |veh: &std::path::Path| {
-        roadsim(&[
-            "simulate",
-            "--vehicle",
-            veh.to_str().unwrap(),
-            "--data",
-            data.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-    };
-    let o = run(&light);
+    let o = support::simulate(&light, &data, &out);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     assert_eq!(err.lines().count(), 1, "{err}");
@@ -1687,7 +1676,7 @@ fn a_body_mode_beyond_nyquist_is_warned_of() {
         "{err}"
     );
     assert!(out.exists());
-    let o = run(&fixture_path("m151.toml"));
+    let o = support::simulate(&fixture_path("m151.toml"), &data, &out);
     assert!(o.status.success() && o.stderr.is_empty(), "{o:?}");
 }
 
@@ -1711,10 +1700,10 @@ fn interpolation_error_estimate_tracks_the_actual_error() {
             .map(|c| c.iter().step_by(step).copied().collect())
             .collect();
         let (u, dt) = record_inputs(&v, &names, &cols);
-        let est = model::interpolation_error(&v, dt, &u, &channels)
+        let y = model::simulate(&v, dt, &u, &channels).unwrap();
+        let est = model::interpolation_error(&v, dt, &u, &channels, &y)
             .unwrap()
             .unwrap();
-        let y = model::simulate(&v, dt, &u, &channels).unwrap();
         for ((ch, yi), e) in channels.iter().zip(&y).zip(&est) {
             let name = ch.name(&v);
             let actual = rel_rms(yi, col(&names, &cols, &name));
@@ -1733,15 +1722,11 @@ fn interpolation_error_estimate_tracks_the_actual_error() {
         }
         let data = dir.path().join(format!("rk_{step}.csv"));
         std::fs::write(&data, text).unwrap();
-        let o = roadsim(&[
-            "simulate",
-            "--vehicle",
-            data_path("vehicle_rk.toml").to_str().unwrap(),
-            "--data",
-            data.to_str().unwrap(),
-            "--out",
-            dir.path().join("sim.csv").to_str().unwrap(),
-        ]);
+        let o = support::simulate(
+            &data_path("vehicle_rk.toml"),
+            &data,
+            &dir.path().join("sim.csv"),
+        );
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(o.status.success(), "{err}");
         if step == 1 {

@@ -420,13 +420,16 @@ pub fn fit_vehicle(
         }
     }
     // Non-linear corners: the fitted parameters may engage the stops harder than the start
-    // did; refit from them as finely as they need (a few times at most).
+    // did; refit from them as finely as they need (a few times at most, within the same
+    // iteration limit).
+    let mut needed = problem.needed_resolution(&out.params)?;
     for _ in 0..MAX_RATE_REFITS {
-        let Some(res) = problem.needed_resolution(&out.params)? else {
+        let Some(res) = &needed else {
             break;
         };
         let used = problem.rate_factors();
-        if res.iter().zip(&used).all(|(r, &f)| r.factor <= f) {
+        let left = request.settings.max_iterations.saturating_sub(iterations);
+        if left == 0 || res.iter().zip(&used).all(|(r, &f)| r.factor <= f) {
             break;
         }
         let factors: Vec<usize> = res
@@ -435,11 +438,6 @@ pub fn fit_vehicle(
             .map(|(r, &f)| r.factor.max(f))
             .collect();
         problem.set_rate_factors(&factors)?;
-        // The refits share the iteration limit with the first fit.
-        let left = request.settings.max_iterations.saturating_sub(iterations);
-        if left == 0 {
-            break;
-        }
         let settings = LmSettings {
             max_iterations: left,
             ..request.settings.clone()
@@ -449,27 +447,32 @@ pub fn fit_vehicle(
         iterations += refit.iterations;
         history.extend(refit.history.iter().copied());
         out = refit;
+        needed = problem.needed_resolution(&out.params)?;
     }
-    let rate_factors = match problem.needed_resolution(&out.params)? {
-        Some(res) => {
-            let used = problem.rate_factors();
-            for ((exp, r), &f) in problem.experiments().iter().zip(&res).zip(&used) {
-                if !r.resolved && r.factor >= f {
-                    warnings.push(format!(
-                        "{}: the non-linear corners are not resolved at {} times the record's \
-                         rate, the most a fit integrates at (the solution still differs from \
-                         its refinement by {:.2e} relative r.m.s.): the fitted parameters \
-                         carry that integration error, and stops this stiff are limited by \
-                         the reconstruction of the inputs between samples too; a faster \
-                         record helps",
-                        exp.label, r.factor, r.estimated_error
-                    ));
-                }
+    let rate_factors = needed.map(|res| {
+        let used = problem.rate_factors();
+        for ((exp, r), &f) in problem.experiments().iter().zip(&res).zip(&used) {
+            if r.factor > f {
+                warnings.push(format!(
+                    "{}: the fitted parameters need {} times the record's rate to resolve the \
+                     non-linear corners, but the iteration limit ended the fit at {f} times: \
+                     a larger --max-iterations refits at the finer rate",
+                    exp.label, r.factor
+                ));
+            } else if !r.resolved {
+                warnings.push(format!(
+                    "{}: the non-linear corners are not resolved at {} times the record's \
+                     rate, the most a fit integrates at (the solution still differs from \
+                     its refinement by {:.2e} relative r.m.s.): the fitted parameters \
+                     carry that integration error, and stops this stiff are limited by \
+                     the reconstruction of the inputs between samples too; a faster \
+                     record helps",
+                    exp.label, r.factor, r.estimated_error
+                ));
             }
-            Some(used)
         }
-        None => None,
-    };
+        used
+    });
     if out.status == LmStatus::MaxIterations {
         warnings.push(format!(
             "the solver stopped at the iteration limit ({}) before converging",
@@ -713,25 +716,18 @@ pub const SE_INFLATION_WARNING: f64 = 1.25;
 /// The warning that the residuals are correlated in time, naming the channels with the
 /// longest correlation.
 fn whiteness_warning(channels: &[ChannelResult], factor: f64) -> String {
-    let mut worst: Vec<&ChannelResult> = channels
+    let mut worst: Vec<(&ChannelResult, f64, f64)> = channels
         .iter()
-        .filter(|c| c.residual_tau.is_some())
+        .filter_map(|c| Some((c, c.residual_tau?, c.residual_lag1?)))
         .collect();
-    worst.sort_by(|a, b| {
-        b.residual_tau
-            .partial_cmp(&a.residual_tau)
-            .unwrap_or(std::cmp::Ordering::Equal)
-    });
+    worst.sort_by(|a, b| b.1.total_cmp(&a.1));
     let named: Vec<String> = worst
         .iter()
         .take(3)
-        .map(|c| {
+        .map(|(c, tau, lag1)| {
             format!(
-                "{} (experiment {}: lag-1 autocorrelation {:.2}, τ {:.1} samples)",
-                c.name,
-                c.experiment,
-                c.residual_lag1.unwrap_or(f64::NAN),
-                c.residual_tau.unwrap_or(f64::NAN)
+                "{} (experiment {}: lag-1 autocorrelation {lag1:.2}, τ {tau:.1} samples)",
+                c.name, c.experiment
             )
         })
         .collect();
@@ -847,10 +843,17 @@ fn interpolation_warnings(
     experiments: &[Experiment],
 ) -> Result<Vec<String>, IdentError> {
     let mut out = Vec::new();
+    if !vehicle.is_linear() {
+        return Ok(out);
+    }
+    let model = |err: crate::vehicle::VehicleError| IdentError::ModelFailure(err.to_string());
     for e in experiments {
         let u: Vec<&[f64]> = e.u.iter().map(Vec::as_slice).collect();
-        let errors = crate::vehicle::model::interpolation_error(vehicle, e.dt, &u, &e.channels)
-            .map_err(|err| IdentError::ModelFailure(err.to_string()))?;
+        let response =
+            crate::vehicle::model::simulate(vehicle, e.dt, &u, &e.channels).map_err(model)?;
+        let errors =
+            crate::vehicle::model::interpolation_error(vehicle, e.dt, &u, &e.channels, &response)
+                .map_err(model)?;
         let worst = errors.and_then(|v| {
             v.iter()
                 .zip(&e.channels)

@@ -388,9 +388,8 @@ pub fn read_table_with(
     if bytes.is_empty() {
         return Err(IoError::format(path, "empty file"));
     }
-    // Parquet columns of types that are not read (named in `ignored`).
-    let mut skipped_names: Vec<String> = Vec::new();
-    let (df, lossy) = match format {
+    // `unread`: the Parquet columns of types that are not read (named in `ignored`).
+    let (df, lossy, unread) = match format {
         Format::Csv => {
             // Classic Mac OS line ends (CR only, no LF anywhere) are line ends too.
             let bytes = if bytes.contains(&b'\r') && !bytes.contains(&b'\n') {
@@ -441,7 +440,7 @@ pub fn read_table_with(
                     ),
                 ));
             }
-            (df, lossy)
+            (df, lossy, Vec::new())
         }
         Format::Parquet => {
             let (df, skipped) = frame::read_parquet(bytes).map_err(|m| IoError::format(path, m))?;
@@ -454,8 +453,7 @@ pub fn read_table_with(
             if df.height() == 0 {
                 return Err(IoError::format(path, "no data rows"));
             }
-            skipped_names = skipped.into_iter().map(|(n, _)| n).collect();
-            (df, false)
+            (df, false, skipped.into_iter().map(|(n, _)| n).collect())
         }
     };
     let mut names = Vec::new();
@@ -513,7 +511,7 @@ pub fn read_table_with(
             return Err(missing_column(path, req, &names));
         }
     }
-    ignored.extend(skipped_names);
+    ignored.extend(unread);
     Ok(Table {
         path: path.to_path_buf(),
         names,

@@ -28,16 +28,21 @@ pub fn simulate_study(
     let response = simulate_series(vehicle, data, channels)?;
     let svg = responses_svg(vehicle.name(), &response)?;
     let u: Vec<&[f64]> = response.inputs.iter().map(|(_, c)| c.as_slice()).collect();
-    let interpolation_error =
-        crate::vehicle::model::interpolation_error(vehicle, data.dt, &u, channels)?
-            .and_then(|errors| {
-                errors
-                    .iter()
-                    .zip(&response.names)
-                    .map(|(&e, n)| (n.clone(), e))
-                    .max_by(|a, b| a.1.total_cmp(&b.1))
-            })
-            .filter(|(_, e)| *e > crate::vehicle::model::INTERPOLATION_WARNING);
+    let interpolation_error = crate::vehicle::model::interpolation_error(
+        vehicle,
+        data.dt,
+        &u,
+        channels,
+        &response.values,
+    )?
+    .and_then(|errors| {
+        errors
+            .iter()
+            .zip(&response.names)
+            .map(|(&e, n)| (n.clone(), e))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+    })
+    .filter(|(_, e)| *e > crate::vehicle::model::INTERPOLATION_WARNING);
     Ok(SimulateStudy {
         response,
         svg,

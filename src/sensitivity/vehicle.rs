@@ -272,19 +272,28 @@ impl ComfortIndex {
         p: &[f64],
         channels: &[Channel],
     ) -> Result<Vec<Vec<f64>>, SensitivityError> {
-        let out = match &self.fine {
-            Some((factor, fine)) => {
-                let fine: Vec<&[f64]> = fine.iter().map(Vec::as_slice).collect();
-                crate::vehicle::nonlinear::simulate_refined(v, self.dt, &fine, *factor, channels)
+        match &self.fine {
+            Some((factor, fine)) => self.simulate_on(v, p, fine, *factor, channels),
+            None => self.simulate_on(v, p, &self.raw, 1, channels),
+        }
+    }
+
+    /// `channels` of vehicle `v` (at parameters `p`, for errors) driven by `u`, sampled at
+    /// `factor` times the excitation's rate; the result on the excitation's samples.
+    fn simulate_on(
+        &self,
+        v: &Vehicle,
+        p: &[f64],
+        u: &[Vec<f64>],
+        factor: usize,
+        channels: &[Channel],
+    ) -> Result<Vec<Vec<f64>>, SensitivityError> {
+        let u: Vec<&[f64]> = u.iter().map(Vec::as_slice).collect();
+        crate::vehicle::nonlinear::simulate_refined(v, self.dt, &u, factor, channels).map_err(|e| {
+            SensitivityError::Evaluation {
+                at: describe(&self.names, p),
+                msg: e.to_string(),
             }
-            None => {
-                let u: Vec<&[f64]> = self.raw.iter().map(Vec::as_slice).collect();
-                model::simulate(v, self.dt, &u, channels)
-            }
-        };
-        out.map_err(|e| SensitivityError::Evaluation {
-            at: describe(&self.names, p),
-            msg: e.to_string(),
         })
     }
 
@@ -299,13 +308,7 @@ impl ComfortIndex {
         match &self.post {
             // Linear: the model driven by the weighted excitation.
             None => {
-                let u: Vec<&[f64]> = self.drive.iter().map(Vec::as_slice).collect();
-                let mut out = model::simulate(&v, self.dt, &u, &[self.sensor]).map_err(|e| {
-                    SensitivityError::Evaluation {
-                        at: describe(&self.names, p),
-                        msg: e.to_string(),
-                    }
-                })?;
+                let mut out = self.simulate_on(&v, p, &self.drive, 1, &[self.sensor])?;
                 Ok(out.pop().unwrap_or_default())
             }
             Some(w) => {

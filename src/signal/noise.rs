@@ -352,16 +352,14 @@ fn check_representable(channels: &[Vec<f64>]) -> Result<(), SignalError> {
     }
     let square = peak * peak;
     if !square.is_finite() || square < f64::MIN_POSITIVE {
+        let (what, gain, scale) = if square.is_finite() {
+            ("underflows", "small", "up")
+        } else {
+            ("overflows", "large", "down")
+        };
         return Err(SignalError::Invalid(format!(
-            "key num: the filtered noise peaks at {peak:e}, whose square {} f64: the filter's \
-             gain is too {} (scale num {} and the output back afterwards)",
-            if square.is_finite() {
-                "underflows"
-            } else {
-                "overflows"
-            },
-            if square.is_finite() { "small" } else { "large" },
-            if square.is_finite() { "up" } else { "down" },
+            "key num: the filtered noise peaks at {peak:e}, whose square {what} f64: the \
+             filter's gain is too {gain} (scale num {scale} and the output back afterwards)"
         )));
     }
     Ok(())

@@ -51,31 +51,30 @@ fn second_derivatives(x: &[f64]) -> Vec<f64> {
     // Not-a-knot at 1: M0 = 2 M1 − M2, so the equation at 1 reads 6 M1 = d(1).
     m[1] = d(1) / 6.0;
     m[n - 2] = d(n - 2) / 6.0;
-    if n > 4 {
-        // M[i−1] + 4 M[i] + M[i+1] = d(i) for i = 2 ..= n − 3, M[1] and M[n−2] known.
-        let k = n - 4; // unknowns M[2] ..= M[n−3]
-        let mut c = vec![0.0; k];
-        let mut r = vec![0.0; k];
-        for j in 0..k {
-            let i = j + 2;
+    // M[i−1] + 4 M[i] + M[i+1] = d(i) for i = 2 ..= n − 3 (M[1], M[n−2] moved to the right
+    // side): forward elimination, then back substitution.
+    let (lo, hi) = (2, n - 3);
+    if lo <= hi {
+        let mut c = vec![0.0; n];
+        for i in lo..=hi {
             let mut rhs = d(i);
-            if j == 0 {
+            if i == lo {
                 rhs -= m[1];
             }
-            if j == k - 1 {
+            if i == hi {
                 rhs -= m[n - 2];
             }
-            let (sub, sup) = (
-                if j == 0 { 0.0 } else { 1.0 },
-                if j == k - 1 { 0.0 } else { 1.0 },
-            );
-            let denom = 4.0 - sub * if j == 0 { 0.0 } else { c[j - 1] };
-            c[j] = sup / denom;
-            r[j] = (rhs - sub * if j == 0 { 0.0 } else { r[j - 1] }) / denom;
+            let (below, carry) = if i == lo {
+                (0.0, 0.0)
+            } else {
+                (c[i - 1], m[i - 1])
+            };
+            let denom = 4.0 - below;
+            c[i] = 1.0 / denom;
+            m[i] = (rhs - carry) / denom;
         }
-        for j in (0..k).rev() {
-            let next = if j + 1 < k { m[j + 3] } else { 0.0 };
-            m[j + 2] = r[j] - c[j] * next;
+        for i in (lo..hi).rev() {
+            m[i] -= c[i] * m[i + 1];
         }
     }
     m[0] = 2.0 * m[1] - m[2];

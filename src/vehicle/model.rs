@@ -2065,18 +2065,25 @@ const MAX_REFERENCE_SAMPLES: usize = 20_000_000;
 /// `0.023 (2π f/fs)⁴` (1.4e-3 to 1.8e-3 on 20 Hz content at 200 Hz against a helper's DOP853
 /// reference). The estimate compares the response with the one driven by the record's
 /// not-a-knot cubic spline ([`crate::signal::spline::refine`], several times more accurate
-/// for such content) at four times the rate, on the record's samples.
+/// for such content) at four times the rate, on the record's samples. `response` is
+/// [`simulate`]'s result for the same arguments (the caller has it already).
 pub fn interpolation_error(
     vehicle: &Vehicle,
     dt: f64,
     u: &[&[f64]],
     channels: &[Channel],
+    response: &[Vec<f64>],
 ) -> Result<Option<Vec<f64>>, VehicleError> {
     let len = u.first().map_or(0, |c| c.len());
     if !vehicle.is_linear() || (len.saturating_sub(1)) * REFERENCE_FACTOR >= MAX_REFERENCE_SAMPLES {
         return Ok(None);
     }
-    let coarse = simulate(vehicle, dt, u, channels)?;
+    if response.len() != channels.len() || response.iter().any(|c| c.len() != len) {
+        return Err(VehicleError::Input(format!(
+            "expected {} response channels of {len} samples",
+            channels.len()
+        )));
+    }
     let fine_u = u
         .iter()
         .map(|c| crate::signal::spline::refine(c, REFERENCE_FACTOR))
@@ -2084,7 +2091,7 @@ pub fn interpolation_error(
     let fine_u: Vec<&[f64]> = fine_u.iter().map(Vec::as_slice).collect();
     let fine = simulate(vehicle, dt / REFERENCE_FACTOR as f64, &fine_u, channels)?;
     Ok(Some(
-        coarse
+        response
             .iter()
             .zip(&fine)
             .map(|(c, f)| {

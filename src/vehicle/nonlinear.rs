@@ -262,7 +262,8 @@ pub fn refined_inputs(u: &[&[f64]], factor: usize) -> Vec<Vec<f64>> {
 
 /// [`simulate`] at `factor` times the rate of a record of interval `dt` (s), driven by its
 /// [`refined_inputs`] `fine`; the result on the record's samples. `factor` 1 is
-/// [`simulate`] itself.
+/// [`simulate`] itself; a vehicle whose corners are linear runs on
+/// [`model::simulate`]'s vectorised path (the same result).
 pub fn simulate_refined(
     vehicle: &Vehicle,
     dt: f64,
@@ -271,7 +272,8 @@ pub fn simulate_refined(
     channels: &[Channel],
 ) -> Result<Vec<Vec<f64>>, VehicleError> {
     let factor = factor.max(1);
-    let out = simulate(vehicle, dt / factor as f64, fine, channels)?;
+    // model::simulate: the vectorised simulator for a linear vehicle, this module otherwise.
+    let out = model::simulate(vehicle, dt / factor as f64, fine, channels)?;
     if factor == 1 {
         return Ok(out);
     }
