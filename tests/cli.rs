@@ -190,6 +190,15 @@ fn option_values_out_of_range_are_usage_errors() {
         ),
         (&optimize, vec!["--max-iterations", "0"], "--max-iterations"),
         (&fit, vec!["--starts", "100000000000"], "--starts"),
+        (&fit, vec!["--free", ""], "--free"),
+        (&rig_sens, vec!["--params", " , "], "--params"),
+        (&rig_sens, vec!["--speed", "20"], "--speed"),
+        (&optimize, vec!["--rate", "500"], "--rate"),
+        (
+            &sens,
+            vec!["--profile", &road, "--length", "50"],
+            "--length",
+        ),
     ];
     for (command, wrong, option) in cases {
         let args = [command, &wrong[..]].concat();

@@ -308,6 +308,18 @@ fn noise_output_matches_h_squared() {
     let grid: Vec<f64> = (0..=nf).map(|k| k as f64 * df).collect();
     let (m, _) = tf.freq_response(&grid);
     let theory: f64 = m.iter().map(|v| v * v).sum::<f64>() * df - 0.5 * df * m[0] * m[0];
+    // The library's quadrature to the Nyquist frequency (what the validation figure draws);
+    // the tail above 250 Hz is about 3e-9 of it.
+    let design = tf.band_power(0.5 * rate).unwrap();
+    assert!((design / theory - 1.0).abs() < 1e-6, "{design} vs {theory}");
+    let svg = roadsim::report::signal::noise_validation(&rec, &tf, rate).unwrap();
+    assert!(
+        svg.contains(&format!(
+            "Gaussian of the design, σ = {:.4e}",
+            design.sqrt()
+        )),
+        "the validation figure's PDF is not the design's"
+    );
     let v = stats::variance(x);
     // 1e6 samples, correlation time ~ 0.4 s (pole at -2.5 rad/s): ~ 2500 independent blocks,
     // relative standard error ~ 3 %; allow 10 %.

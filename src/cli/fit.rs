@@ -74,6 +74,13 @@ impl Args {
 
 /// Runs `roadsim fit`: everything is computed before the output folder is written.
 pub fn run(args: Args) -> roadsim::Result<()> {
+    if let Some(free) = &args.free {
+        if free.iter().all(|s| s.trim().is_empty()) {
+            return Err(roadsim::Error::Usage(
+                "--free: no free parameters given".into(),
+            ));
+        }
+    }
     let outcome = fit_files(&args.vehicle, &args.data, &args.request())?;
     let set = roadsim::report::ident::fit_outputs(&outcome)?;
     set.commit(&args.out)?;

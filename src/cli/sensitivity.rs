@@ -92,7 +92,8 @@ pub(crate) struct SourceArgs {
         long,
         default_value_t = 10.0,
         value_name = "M_PER_S",
-        allow_negative_numbers = true
+        allow_negative_numbers = true,
+        conflicts_with = "excitation"
     )]
     pub speed: f64,
     /// Sample rate of the terrain traverse, Hz.
@@ -100,7 +101,8 @@ pub(crate) struct SourceArgs {
         long,
         default_value_t = 200.0,
         value_name = "HZ",
-        allow_negative_numbers = true
+        allow_negative_numbers = true,
+        conflicts_with = "excitation"
     )]
     pub rate: f64,
     /// Length of the generated road, m.
@@ -108,11 +110,12 @@ pub(crate) struct SourceArgs {
         long,
         default_value_t = 200.0,
         value_name = "M",
-        allow_negative_numbers = true
+        allow_negative_numbers = true,
+        conflicts_with_all = ["excitation", "profile"]
     )]
     pub length: f64,
     /// Seed of the generated road.
-    #[arg(long, default_value_t = 1, value_name = "SEED")]
+    #[arg(long, default_value_t = 1, value_name = "SEED", conflicts_with_all = ["excitation", "profile"])]
     pub road_seed: u64,
 }
 
@@ -263,7 +266,8 @@ pub(crate) fn resolve_params(
         None => default.iter().map(|s| s.to_string()).collect(),
     };
     if patterns.is_empty() {
-        return Err(roadsim::Error::Invalid(format!(
+        // Only an option can be empty (the defaults never are): bad usage, exit 2.
+        return Err(roadsim::Error::Usage(format!(
             "{option}: no parameters given"
         )));
     }

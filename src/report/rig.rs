@@ -62,8 +62,10 @@ pub struct TerrainStudy {
     pub record: SpindleRecord,
     /// The figure (profile, spindle signals, lift-off).
     pub svg: String,
-    /// The corner with the fastest wheel hop and |λ h| for it at the traverse's step
-    /// ([`TerrainModel::step_resolution`]).
+    /// The corner with the fastest wheel hop and |λ h| for it at the traverse's step: at
+    /// the static equilibrium ([`TerrainModel::step_resolution`]) or, when progressive
+    /// springs stiffen it further, along the traverse
+    /// ([`crate::vehicle::terrain::SpindleRecord::peak_wheel_hop`]).
     pub step_resolution: (String, f64),
 }
 
@@ -78,10 +80,18 @@ pub fn terrain_study(
         .traverse(profile, settings)
         .map_err(crate::vehicle::VehicleError::from)?;
     let svg = terrain_svg(profile, &record)?;
+    // The equilibrium's wheel hop, or a faster one the progressive springs met on the way.
+    let (corner, product) = model.step_resolution(settings);
+    let peak = record.peak_wheel_hop;
+    let step_resolution = if peak.product > product {
+        (record.names[peak.corner].clone(), peak.product)
+    } else {
+        (corner, product)
+    };
     Ok(TerrainStudy {
         record,
         svg,
-        step_resolution: model.step_resolution(settings),
+        step_resolution,
     })
 }
 

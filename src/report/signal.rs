@@ -268,10 +268,25 @@ pub fn noise_validation(
     })?;
     let (mu, sd) = (mean(x), variance(x).sqrt());
     let hist = histogram(x, 60, mu - 4.0 * sd, mu + 4.0 * sd).map_err(|e| render(name, e))?;
+    // The design's PDF: mean 0 and σ² = ∫₀^{fs/2} |H|² df, what the record should hold (a
+    // Gaussian fitted to the record itself would hide a wrong level).
+    let design = tf
+        .band_power(0.5 * rate_hz)
+        .map(f64::sqrt)
+        .ok()
+        .filter(|s| s.is_finite() && *s > 0.0);
+    let (pdf_mu, pdf_sd, label) = match design {
+        Some(s) => (
+            0.0,
+            s,
+            format!("Gaussian of the design, σ = {s:.4e} (record {sd:.4e})"),
+        ),
+        None => (mu, sd, "Gaussian, the record's mean and σ".to_string()),
+    };
     let pdf: Vec<f64> = hist
         .centres
         .iter()
-        .map(|&v| gaussian_pdf(v, mu, sd))
+        .map(|&v| gaussian_pdf(v, pdf_mu, pdf_sd))
         .collect();
     let h = Chart::new(
         "histogram and Gaussian PDF",
@@ -279,11 +294,7 @@ pub fn noise_validation(
         "probability density (1/m)",
     )
     .with(Series::line("histogram", &hist.centres, &hist.density).with_style(Style::Bars))
-    .with(Series::line(
-        "Gaussian, same mean and σ",
-        &hist.centres,
-        &pdf,
-    ));
+    .with(Series::line(label, &hist.centres, &pdf));
     let max_lag = ((2.0 * rate_hz) as usize).min(x.len() / 4).clamp(1, 2000);
     let lags: Vec<f64> = (0..=max_lag).map(|k| k as f64 / rate_hz).collect();
     let ac = autocorrelation(x, max_lag).map_err(|e| render(name, e))?;

@@ -253,12 +253,27 @@ impl TransferFunction {
             .ok()
             .zip(polyroots(&self.den).ok())
             .filter(|_| !self.is_zero());
+        let two_pi = 2.0 * std::f64::consts::PI;
+        // A negative gain adds ±180°: the sign that starts the phase in (−180°, 180°] (e.g.
+        // 0° rather than 360° for −s²/(s+a)⁴ at f → 0⁺, 180° for −1/(s+1), −90° for
+        // −s/(s+1)).
         let k_arg = if self.num[0] / self.den[0] < 0.0 {
-            std::f64::consts::PI
+            let start = match (&roots, f_hz.first()) {
+                (Some((zeros, poles)), Some(&f0)) => {
+                    let s = C64::new(0.0, two_pi * f0);
+                    zeros.iter().map(|z| (s - z).arg()).sum::<f64>()
+                        - poles.iter().map(|p| (s - p).arg()).sum::<f64>()
+                }
+                _ => 0.0,
+            };
+            if start > 1e-9 {
+                -std::f64::consts::PI
+            } else {
+                std::f64::consts::PI
+            }
         } else {
             0.0
         };
-        let two_pi = 2.0 * std::f64::consts::PI;
         let mut mag = Vec::with_capacity(f_hz.len());
         let mut phase = Vec::with_capacity(f_hz.len());
         let mut prev: Option<f64> = None;
@@ -282,6 +297,55 @@ impl TransferFunction {
             phase.push(ph.to_degrees());
         }
         (mag, phase)
+    }
+
+    /// The power of the output of `H` driven by white noise of one-sided PSD 1 unit²/Hz, up
+    /// to `f_hi_hz`: `∫₀^f_hi |H(j2πf)|² df` (output unit² for `f_hi` in Hz) — the variance
+    /// of [`crate::signal::noise::filtered_noise`]'s output with `f_hi` its Nyquist frequency.
+    ///
+    /// Adaptive Simpson quadrature (relative tolerance 1e-10) on segments that break at the
+    /// natural frequency `|p| / 2π` of every pole below `f_hi`, so a lightly damped resonance
+    /// is resolved. Infinite when `H` has a pole on the axis inside the band.
+    pub fn band_power(&self, f_hi_hz: f64) -> Result<f64, SignalError> {
+        if !(f_hi_hz.is_finite() && f_hi_hz >= 0.0) {
+            return Err(SignalError::Invalid(format!(
+                "band edge must be finite and non-negative, got {f_hi_hz}"
+            )));
+        }
+        let two_pi = 2.0 * std::f64::consts::PI;
+        let mut edges = vec![0.0];
+        for p in self.poles()? {
+            let f = p.norm() / two_pi;
+            if f > 0.0 && f < f_hi_hz {
+                // The resonance's half-power points too (width ≈ |Re p| / 2π).
+                let w = p.re.abs() / two_pi;
+                edges.extend([(f - w).max(0.0), f, (f + w).min(f_hi_hz)]);
+            }
+        }
+        edges.push(f_hi_hz);
+        edges.sort_by(f64::total_cmp);
+        edges.dedup();
+        let g = |f: f64| self.response_at(f).norm_sqr();
+        // A coarse estimate sets the absolute tolerance.
+        let mut coarse = 0.0;
+        for w in edges.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let n = 64;
+            let h = (b - a) / n as f64;
+            coarse += (0..n).map(|i| g(a + (i as f64 + 0.5) * h) * h).sum::<f64>();
+        }
+        if !coarse.is_finite() {
+            return Ok(f64::INFINITY);
+        }
+        let tol = 1e-10 * coarse.max(f64::MIN_POSITIVE);
+        let mut total = 0.0;
+        for w in edges.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let (fa, fm, fb) = (g(a), g(0.5 * (a + b)), g(b));
+            let whole = (b - a) / 6.0 * (fa + 4.0 * fm + fb);
+            total += simpson(&g, (a, b), (fa, fm, fb), whole, tol, 48);
+        }
+        Ok(total)
     }
 
     /// Poles (roots of the denominator), rad/s, sorted by real then imaginary part.
@@ -377,6 +441,29 @@ impl TransferFunction {
     pub fn discretize(&self, dt: f64) -> Result<DiscreteFilter, SignalError> {
         DiscreteFilter::new(self, dt)
     }
+}
+
+/// Adaptive Simpson on `[a, b]` (`f` at a, midpoint and b given, `whole` their Simpson
+/// estimate) to absolute tolerance `tol`, splitting at most `depth` times.
+fn simpson(
+    g: &impl Fn(f64) -> f64,
+    (a, b): (f64, f64),
+    (fa, fm, fb): (f64, f64, f64),
+    whole: f64,
+    tol: f64,
+    depth: u32,
+) -> f64 {
+    let m = 0.5 * (a + b);
+    let (lm, rm) = (0.5 * (a + m), 0.5 * (m + b));
+    let (flm, frm) = (g(lm), g(rm));
+    let left = (m - a) / 6.0 * (fa + 4.0 * flm + fm);
+    let right = (b - m) / 6.0 * (fm + 4.0 * frm + fb);
+    let delta = left + right - whole;
+    if depth == 0 || delta.abs() <= 15.0 * tol || !delta.is_finite() {
+        return left + right + delta / 15.0;
+    }
+    simpson(g, (a, m), (fa, flm, fm), left, 0.5 * tol, depth - 1)
+        + simpson(g, (m, b), (fm, frm, fb), right, 0.5 * tol, depth - 1)
 }
 
 impl std::ops::Mul for &TransferFunction {
@@ -904,6 +991,62 @@ mod tests {
         let bad: Result<TransferFunction, _> =
             serde_json::from_str(r#"{"num": [1, 2, 3], "den": [1, 1]}"#);
         assert!(bad.is_err());
+    }
+
+    /// `∫₀^F |H(j2πf)|² df` against closed forms: `atan(2πF/a) / (2π a)` for `1/(s + a)`, and
+    /// `ω_n / (8ζ)` (the one-sided half of `ω_n / 4ζ`, the H2 norm²) for the lightly damped
+    /// `ω_n² / (s² + 2ζω_n s + ω_n²)` to a band edge far above (tail `ω_n⁴ / (3 (2π)⁴ F³)`).
+    #[test]
+    fn band_power_matches_closed_forms() {
+        for (a, f) in [(1.0, 0.1), (4.0, 250.0), (50.0, 3.0)] {
+            let tf = TransferFunction::new(vec![1.0], vec![1.0, a]).unwrap();
+            let want = (2.0 * PI * f / a).atan() / (2.0 * PI * a);
+            let got = tf.band_power(f).unwrap();
+            assert!(
+                (got / want - 1.0).abs() < 1e-9,
+                "a {a}, F {f}: {got} vs {want}"
+            );
+        }
+        for (wn, zeta) in [(2.0 * PI * 1.2, 0.3), (2.0 * PI * 8.0, 0.01), (45.0, 0.002)] {
+            let tf =
+                TransferFunction::new(vec![wn * wn], vec![1.0, 2.0 * zeta * wn, wn * wn]).unwrap();
+            let f_hi = 1e4 * wn;
+            let tail = wn.powi(4) / (3.0 * (2.0 * PI).powi(4) * f_hi.powi(3));
+            let want = wn / (8.0 * zeta) - tail;
+            let got = tf.band_power(f_hi).unwrap();
+            assert!((got / want - 1.0).abs() < 1e-8, "ζ {zeta}: {got} vs {want}");
+        }
+        assert_eq!(eq6().band_power(0.0).unwrap(), 0.0);
+        assert!(eq6().band_power(f64::NAN).is_err());
+        assert!(eq6().band_power(-1.0).is_err());
+    }
+
+    /// A negative gain starts the phase in (−180°, 180°]: −s²/(s+4)⁴ at 0°, not 360°;
+    /// −1/(s+1) at 180°; −s/(s+1) at −90° (the factor angles plus or minus 180°).
+    #[test]
+    fn negative_gain_phase_starts_within_half_a_turn() {
+        let neg = |tf: TransferFunction| {
+            TransferFunction::new(tf.num.iter().map(|c| -c).collect(), tf.den.clone()).unwrap()
+        };
+        let f = [1e-4, 1e-2, 1.0, 100.0];
+        let (_, p) = neg(g2()).freq_response(&f);
+        let (_, q) = g2().freq_response(&f);
+        for (fi, pi) in f.iter().zip(&p) {
+            let want = -4.0 * (2.0 * PI * fi / 4.0).atan().to_degrees();
+            assert!((pi - want).abs() < 1e-9, "{fi} Hz: {pi} vs {want}");
+        }
+        for (a, b) in p.iter().zip(&q) {
+            assert!((b - a - 180.0).abs() < 1e-9, "{a} vs {b}");
+        }
+        let atan = |fi: f64| (2.0 * PI * fi).atan().to_degrees();
+        let lag = TransferFunction::new(vec![-1.0], vec![1.0, 1.0]).unwrap();
+        let lead = TransferFunction::new(vec![-1.0, 0.0], vec![1.0, 1.0]).unwrap();
+        let (_, p) = lag.freq_response(&f);
+        let (_, q) = lead.freq_response(&f);
+        for ((fi, pi), qi) in f.iter().zip(&p).zip(&q) {
+            assert!((pi - (180.0 - atan(*fi))).abs() < 1e-9, "{fi} Hz: {pi}");
+            assert!((qi - (-90.0 - atan(*fi))).abs() < 1e-9, "{fi} Hz: {qi}");
+        }
     }
 
     /// Eq. 6's poles and zeros from the quadratic formula.

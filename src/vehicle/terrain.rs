@@ -79,6 +79,22 @@ fn stable_step(rate: f64) -> f64 {
     2.0 / rate.max(f64::MIN_POSITIVE)
 }
 
+/// What to do about corner `corner`'s wheel hop of rate `rate` (1/s) at output rate
+/// `out_rate` (Hz): a `--max-step` with |λ h| = 2, unless that step would need more than
+/// [`MAX_SUBSTEPS`] steps per sample (then no step the settings accept will do).
+fn step_advice(corner: &str, rate: f64, out_rate: f64) -> String {
+    let stable = stable_step(rate);
+    if 1.0 / (out_rate * stable) > MAX_SUBSTEPS {
+        format!(
+            "a stable step ({stable:.3e} s) would take more than {MAX_SUBSTEPS:.0} steps per \
+             sample at {out_rate} Hz: check corner {corner}'s unsprung_mass, tire and spring \
+             values (units?), or raise the rate"
+        )
+    } else {
+        format!("use a max_step (--max-step) below {stable:.3e} s")
+    }
+}
+
 /// Most RK4 sub-steps per output sample ([`TerrainSettings::max_step`]).
 const MAX_SUBSTEPS: f64 = 1e4;
 
@@ -102,9 +118,7 @@ pub enum TerrainError {
         msg: String,
     },
     /// A static tire load (sprung load plus unsprung weight) that is not positive.
-    #[error(
-        "corner {corner}: static tire load {load} N is not positive (is the CG outside the corners?)"
-    )]
+    #[error("corner {corner}: static tire load {load} N {}", static_load_hint(*.load))]
     StaticLoad {
         /// The corner.
         corner: String,
@@ -136,8 +150,7 @@ pub enum TerrainError {
     /// The fixed-step integration blew up (a mode too fast for the step).
     #[error(
         "the traverse diverged at t = {t} s: corner {corner}'s wheel hop (|λ| ≈ {rate:.3e} 1/s) \
-         is too fast for the integration step {max_step} s; use a max_step (--max-step) \
-         below {stable:.3e} s"
+         is too fast for the integration step {max_step} s; {advice}"
     )]
     Diverged {
         /// Time of the first non-finite state, s.
@@ -148,16 +161,18 @@ pub enum TerrainError {
         rate: f64,
         /// The step used, s.
         max_step: f64,
-        /// A step with |λ h| = 2 for that rate, s.
-        stable: f64,
+        /// What to change: a `--max-step` with |λ h| = 2, or (when that would take more
+        /// than [`MAX_SUBSTEPS`] steps per sample) the values or the rate.
+        advice: String,
     },
     /// The integration step is beyond RK4's stability limit for the fastest unsprung mode:
     /// the traverse would grow without bound (it wrote 27 m spindle motion before it
-    /// overflowed).
+    /// overflowed). With progressive tires or springs the mode stiffens with deflection, so
+    /// this is also checked along the traverse (`at` the first sample past the limit).
     #[error(
         "the integration step {step:.3e} s (--max-step {max_step} s at the output rate) is \
          beyond the stability limit of corner {corner}'s wheel hop (|λ| ≈ {rate:.3e} 1/s, \
-         |λ h| = {product:.2} > 2.78); use a max_step (--max-step) below {stable:.3e} s"
+         |λ h| = {product:.2} > 2.78{at}); {advice}"
     )]
     Unstable {
         /// The RK4 sub-step the settings give, s.
@@ -170,8 +185,11 @@ pub enum TerrainError {
         rate: f64,
         /// |λ| times the step.
         product: f64,
-        /// A step with |λ h| = 2 for that rate, s.
-        stable: f64,
+        /// Where along the traverse (empty: at the static equilibrium, before it).
+        at: String,
+        /// What to change: a `--max-step` with |λ h| = 2, or (when that would take more
+        /// than [`MAX_SUBSTEPS`] steps per sample) the values or the rate.
+        advice: String,
     },
     /// The traverse gives too few samples for a time series.
     #[error("the traverse lasts {duration} s, {samples} samples at the requested rate (need at least 16)")]
@@ -181,6 +199,16 @@ pub enum TerrainError {
         /// Number of samples.
         samples: usize,
     },
+}
+
+/// The cause [`TerrainError::StaticLoad`] suggests for a load of `load` N.
+fn static_load_hint(load: f64) -> &'static str {
+    if load.is_finite() {
+        "is not positive (is the CG outside the corners?)"
+    } else {
+        "is not a number: a tire or spring rate near the end of f64's range overflows the \
+         load balance (check the rates and their units)"
+    }
 }
 
 /// The largest number of output samples of one traverse (memory guard).
@@ -279,9 +307,27 @@ impl Profile {
     /// would be ignored).
     pub fn from_table(table: &Table) -> Result<Self, TerrainError> {
         let source = table.path.display().to_string();
+        // A missing elevation column names the columns the file has besides (a misspelt
+        // `z_lfet` is then visible).
+        let other: Vec<&str> = table
+            .names
+            .iter()
+            .chain(&table.ignored)
+            .map(String::as_str)
+            .filter(|n| *n != "x")
+            .collect();
+        let others = if other.is_empty() {
+            String::new()
+        } else {
+            format!("; the file's other columns: {}", other.join(", "))
+        };
         let err = |msg: String| TerrainError::Profile {
             origin: source.clone(),
-            msg,
+            msg: if msg.starts_with("missing") {
+                format!("{msg}{others}")
+            } else {
+                msg
+            },
         };
         let x = table
             .column("x")
@@ -624,15 +670,73 @@ impl TerrainModel {
     /// The error of a traverse that blew up at `t`: names the corner with the fastest
     /// unsprung mode ([`Self::fastest_wheel_hop`]) and a step with |λ h| = 2 for it (RK4's
     /// real stability limit is 2.78; the margin covers the coupling to the body).
-    fn diverged(&self, t: f64, max_step: f64) -> TerrainError {
+    fn diverged(&self, t: f64, settings: &TerrainSettings) -> TerrainError {
         let (corner, rate) = self.fastest_wheel_hop();
         TerrainError::Diverged {
             t,
+            advice: step_advice(&corner, rate, settings.rate),
             corner,
             rate,
-            max_step,
-            stable: stable_step(rate),
+            max_step: settings.max_step,
         }
+    }
+
+    /// Raises `peak` to the fastest wheel hop at state `y` (time `t`, road elevations in
+    /// `ws` from the derivative at `y`; RK4 step `hs`).
+    #[inline]
+    fn track_peak(&self, y: &[f64], ws: &Scratch, t: f64, hs: f64, peak: &mut PeakWheelHop) {
+        for (i, &zr) in ws.road.iter().enumerate() {
+            let r = self.wheel_hop_at(i, y, zr);
+            if r > peak.rate {
+                *peak = PeakWheelHop {
+                    corner: i,
+                    rate: r,
+                    t,
+                    product: r * hs,
+                };
+            }
+        }
+    }
+
+    /// Refuses a traverse whose wheel hop stiffened past RK4's stability limit.
+    fn check_peak(
+        &self,
+        p: &PeakWheelHop,
+        hs: f64,
+        settings: &TerrainSettings,
+    ) -> Result<(), TerrainError> {
+        if p.product <= RK4_LIMIT {
+            return Ok(());
+        }
+        let corner = self.names[p.corner].clone();
+        Err(TerrainError::Unstable {
+            step: hs,
+            max_step: settings.max_step,
+            advice: step_advice(&corner, p.rate, settings.rate),
+            corner,
+            rate: p.rate,
+            product: p.product,
+            at: format!(
+                " at t = {} s, where the progressive springs stiffen it",
+                p.t
+            ),
+        })
+    }
+
+    /// The rate (1/s) of corner `i`'s wheel hop at state `y` with road elevation `zr`,
+    /// `c/m_u + √(k/m_u)` from the tangent stiffnesses there (suspension with its cubic
+    /// term and bump stop, tire with its cubic term when it touches the ground).
+    #[inline]
+    fn wheel_hop_at(&self, i: usize, y: &[f64], zr: f64) -> f64 {
+        let c = &self.corners[i];
+        let zu = y[3 + i];
+        let d = zu - (y[0] - c.lx * y[1] + c.ly * y[2]);
+        let mut k = c.k + 3.0 * c.k3 * d * d + c.tire.tangent_stiffness(zr - zu);
+        if d > c.bump_clearance {
+            k += c.bump_rate;
+        }
+        let damping = c.c_bump.max(c.c_rebound) + c.tire.damping;
+        damping * c.inv_mu + (k * c.inv_mu).sqrt()
     }
 
     /// State derivative. State layout: `[bounce, pitch, roll, z_u (n), their rates]`.
@@ -726,10 +830,11 @@ impl TerrainModel {
             return Err(TerrainError::Unstable {
                 step: hs,
                 max_step: settings.max_step,
+                advice: step_advice(&corner, rate, settings.rate),
                 corner,
                 rate,
                 product: rate * hs,
-                stable: stable_step(rate),
+                at: String::new(),
             });
         }
         let origin = TrackOrigin {
@@ -763,16 +868,22 @@ impl TerrainModel {
                 rec.tire_force[i].push(ws.tire_force[i]);
             }
             if k + 1 == len {
+                self.track_peak(&y, &ws, tk, hs, &mut rec.peak_wheel_hop);
+                self.check_peak(&rec.peak_wheel_hop, hs, settings)?;
                 break;
             }
             if !y.iter().all(|v| v.is_finite()) {
-                return Err(self.diverged(tk, settings.max_step));
+                return Err(self.diverged(tk, settings));
             }
             for j in 0..sub {
                 let t = tk + j as f64 * hs;
                 if j > 0 {
                     self.deriv(profile, &origin, t, &y, &mut k1, &mut ws);
                 }
+                // Progressive tires and springs stiffen the wheel hop with deflection (an
+                // impact can peak between two output samples: every step is checked).
+                self.track_peak(&y, &ws, t, hs, &mut rec.peak_wheel_hop);
+                self.check_peak(&rec.peak_wheel_hop, hs, settings)?;
                 for m in 0..dim {
                     tmp[m] = y[m] + 0.5 * hs * k1[m];
                 }
@@ -845,6 +956,23 @@ pub struct SpindleRecord {
     pub pitch: Vec<f64>,
     /// Body roll, rad (right side down +).
     pub roll: Vec<f64>,
+    /// The fastest wheel hop met along the traverse (tangent stiffnesses at each sample).
+    pub peak_wheel_hop: PeakWheelHop,
+}
+
+/// The fastest wheel hop of a traverse: with progressive tires or springs (or a bump stop)
+/// the unsprung mode stiffens with deflection, beyond the rate at static equilibrium.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PeakWheelHop {
+    /// Index of the corner (file order).
+    pub corner: usize,
+    /// Its rate estimate `c/m_u + √(k/m_u)` with the tangent stiffnesses, 1/s.
+    pub rate: f64,
+    /// When, s.
+    pub t: f64,
+    /// |λ h| at the traverse's integration step: above about 1 the step resolves the wheel
+    /// hop coarsely; above 2.78 the traverse is refused.
+    pub product: f64,
 }
 
 impl SpindleRecord {
@@ -862,6 +990,7 @@ impl SpindleRecord {
             bounce: Vec::with_capacity(len),
             pitch: Vec::with_capacity(len),
             roll: Vec::with_capacity(len),
+            peak_wheel_hop: PeakWheelHop::default(),
         }
     }
 
@@ -952,6 +1081,73 @@ mod tests {
         let (corner, product) = model.step_resolution(&at(1.5));
         assert_eq!(corner, name);
         assert!((product - 1.5).abs() < 1e-9, "{product}");
+    }
+
+    /// A progressive tire stiffens the wheel hop beyond the linear rate the check before the
+    /// traverse uses: its tangent `k + 3 k₃ δ²` is checked along the way. A k₃ of 1e30 N/m³
+    /// (tangent 4e10 N/m at the static deflection) ran past the limit with exit 0 and 1.9e9 m
+    /// spindle motion; a milder one runs, and the resolution reported is the tangent's.
+    #[test]
+    fn progressive_tires_are_checked_at_their_tangent_stiffness() {
+        let with_cubic = |k3: f64| {
+            let mut f = m151();
+            for c in &mut f.corners {
+                c.tire_cubic = Some(k3);
+            }
+            TerrainModel::new(&f).unwrap()
+        };
+        let settings = TerrainSettings::new(10.0, 500.0).unwrap();
+        let model = with_cubic(1e30);
+        let (_, linear) = model.step_resolution(&settings);
+        assert!(linear < 0.5, "{linear}");
+        let e = model.traverse(&bump(0.05, 1.0), &settings).unwrap_err();
+        assert!(
+            matches!(&e, TerrainError::Unstable { product, .. } if *product > RK4_LIMIT),
+            "{e}"
+        );
+        assert!(
+            e.to_string().contains("at t = 0 s, where the progressive"),
+            "{e}"
+        );
+        // k₃ = 1e11: the tangent at corner 0's static deflection, from the tire's own root.
+        let model = with_cubic(1e11);
+        let rec = model.traverse(&flat(), &settings).unwrap();
+        let c = &model.corners[0];
+        let d = c.tire.static_deflection;
+        let k = c.k + c.tire.stiffness + 3.0 * 1e11 * d * d;
+        let want = (c.c_bump.max(c.c_rebound) + c.tire.damping) * c.inv_mu + (k * c.inv_mu).sqrt();
+        let peak = rec.peak_wheel_hop;
+        assert!((peak.rate / want - 1.0).abs() < 1e-9, "{peak:?} vs {want}");
+        assert!(peak.rate > 1.5 * model.fastest_wheel_hop().1);
+        assert!((peak.product - peak.rate * 2.5e-4).abs() < 1e-12);
+    }
+
+    /// When a stable step would take more than 10⁴ RK4 steps per sample (which the settings
+    /// refuse), the advice is to check the values, not an unusable `--max-step`.
+    #[test]
+    fn an_unusable_step_is_not_suggested() {
+        let mut f = m151();
+        for c in &mut f.corners {
+            c.unsprung_mass = Some(1e-6);
+        }
+        let model = TerrainModel::new(&f).unwrap();
+        let e = model
+            .traverse(&flat(), &TerrainSettings::new(10.0, 500.0).unwrap())
+            .unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("check corner") && !msg.contains("--max-step) below"),
+            "{msg}"
+        );
+        // A heavier wheel gets the step.
+        for c in &mut f.corners {
+            c.unsprung_mass = Some(0.05);
+        }
+        let e = TerrainModel::new(&f)
+            .unwrap()
+            .traverse(&flat(), &TerrainSettings::new(10.0, 500.0).unwrap())
+            .unwrap_err();
+        assert!(e.to_string().contains("--max-step) below"), "{e}");
     }
 
     #[test]
@@ -1208,5 +1404,28 @@ mod tests {
         assert!(e.to_string().contains("column z, row 2"));
         assert!(TerrainSettings::new(-1.0, 100.0).is_err());
         assert!(TerrainSettings::new(1.0, 0.0).is_err());
+        // A misspelt elevation column is named with the missing one.
+        let table = Table {
+            path: "p.csv".into(),
+            names: vec!["x".into(), "z_lfet".into()],
+            columns: vec![vec![0.0, 1.0], vec![0.0, 0.0]],
+            ignored: vec!["note".into()],
+        };
+        assert_eq!(
+            Profile::from_table(&table).unwrap_err().to_string(),
+            "p.csv: missing column z (a profile needs z, or z_left and z_right); the file's \
+             other columns: z_lfet, note"
+        );
+    }
+
+    /// A tire rate that overflows the static load balance is named as such, not as a CG
+    /// outside the corners.
+    #[test]
+    fn an_overflowing_tire_rate_is_named() {
+        let mut f = m151();
+        f.corners[0].tire_stiffness = Some(1e308);
+        let e = TerrainModel::new(&f).unwrap_err().to_string();
+        assert!(e.contains("not a number") && e.contains("overflows"), "{e}");
+        assert!(!e.contains("CG outside"), "{e}");
     }
 }

@@ -99,6 +99,18 @@ impl Tire {
         let f = self.stiffness * d + self.cubic * d * d * d + self.damping * rel_rate;
         (f.max(0.0), true)
     }
+
+    /// The tangent stiffness `k + 3 k₃ δ²` (N/m) at the road-minus-spindle displacement
+    /// `rel` (m, as for [`Tire::force`]); 0 off the ground.
+    #[inline]
+    pub fn tangent_stiffness(&self, rel: f64) -> f64 {
+        let d = self.static_deflection + rel;
+        if d <= 0.0 {
+            0.0
+        } else {
+            self.stiffness + 3.0 * self.cubic * d * d
+        }
+    }
 }
 
 /// Static vertical loads (N) that the sprung mass puts on each corner, from the CG position,
