@@ -982,9 +982,10 @@ fn cli_fit_bad_requests_exit_1_and_leave_no_output() {
     let o = base(&["--free", "corner.fl.spring,corner.fl.tire_stiffness"]);
     assert_one_line_error(&o, "corner.fl.tire_stiffness has no effect");
     assert!(!out.exists());
-    // no free parameters
+    // an empty --free is wrong whatever the files hold: bad usage (exit 2), no output
     let o = base(&["--free", ""]);
-    assert_one_line_error(&o, "no free parameters");
+    assert_eq!(o.status.code(), Some(2), "{o:?}");
+    assert!(String::from_utf8_lossy(&o.stderr).starts_with("error: --free: no free parameters"));
     assert!(!out.exists());
     // no [fit].free and no --free: the message says where the list goes
     let text = std::fs::read_to_string(&veh).unwrap();

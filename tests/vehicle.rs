@@ -58,7 +58,8 @@ fn rel_rms(a: &[f64], b: &[f64]) -> f64 {
 
 /// The exact cubic-hold simulation matches DOP853 (rtol 1e-11) on analytic inputs to 1e-3
 /// relative r.m.s. on every channel at 500 Hz (issue 3). Measured (printed with
-/// --nocapture): about 1e-5 on displacements and 1e-4 on accelerations.
+/// --nocapture): 1.3e-8 to 2.4e-8 on displacements, 2.1e-7 to 6.9e-7 on accelerations
+/// (1.4e-7 to 2.6e-7 and 1.9e-5 to 7.5e-5 with the former 4-point Lagrange hold).
 #[test]
 fn linear_model_matches_scipy_reference() {
     let v = load("vehicle_rk.toml");
@@ -72,11 +73,30 @@ fn linear_model_matches_scipy_reference() {
         eprintln!("cubic hold vs DOP853: {name:12} relative rms error {e:.3e}");
         assert!(e < 1e-3, "{name}: {e}");
     }
+    // Every third sample of the same record (166.7 Hz, content to 0.12 of the rate): the
+    // Hermite hold with sixth-order slopes keeps the accelerations within 1e-3 (measured
+    // 1.5e-4 to 6.1e-4; the former 4-point Lagrange hold was off by 1.5e-3 to 4.5e-3).
+    let cols: Vec<Vec<f64>> = cols
+        .iter()
+        .map(|c| c.iter().step_by(3).copied().collect())
+        .collect();
+    let (u, dt) = record_inputs(&v, &names, &cols);
+    let y = model::simulate(&v, dt, &u, &channels).unwrap();
+    for (ch, yi) in channels.iter().zip(&y) {
+        let name = ch.name(&v);
+        let e = rel_rms(yi, col(&names, &cols, &name));
+        eprintln!("every third sample: {name:12} relative rms error {e:.3e}");
+        assert!(e < 1e-3, "{name}: {e}");
+    }
 }
 
-/// The specialised simulator agrees with the generic `signal::lti::CubicHold` on the same
-/// state space (same maths, independent code path) to rounding, and a naive finite
-/// difference of u (backward difference fed as the damper velocity) is biased by far more.
+/// The specialised simulator against the generic `signal::lti::CubicHold` (an independent
+/// exact discretisation, with 4-point Lagrange windows) on the same state space, driven by
+/// the simulator's own input reconstruction (the cubic Hermite interpolant with sixth-order
+/// slopes, `nonlinear::refined_inputs`) sampled 8 times as finely, which the generic hold
+/// then follows to about 1e-9: the two agree to 1e-8 on every degree of freedom. A naive
+/// finite difference of u (backward difference fed as the damper velocity) is biased by far
+/// more.
 #[test]
 fn simulator_agrees_with_generic_cubic_hold_and_beats_naive_difference() {
     let v = load("vehicle_rk.toml");
@@ -85,14 +105,18 @@ fn simulator_agrees_with_generic_cubic_hold_and_beats_naive_difference() {
     let states = simulate_states(&v, dt, &u).unwrap();
     let m = RigModel::new(&v);
     let (a, b, e) = m.state_space();
-    let sys = CubicHold::new(&a, &b, Some(&e), dt).unwrap();
-    let mut generic = vec![[0.0; 6]; u[0].len()];
-    sys.simulate(&[0.0; 6], &u, |k, x| generic[k].copy_from_slice(x))
+    let fine = nonlinear::refined_inputs(&u, dt, 8);
+    let uf: Vec<&[f64]> = fine.inputs().iter().map(Vec::as_slice).collect();
+    let sys = CubicHold::new(&a, &b, Some(&e), dt / 8.0).unwrap();
+    let mut generic = vec![[0.0; 6]; uf[0].len()];
+    sys.simulate(&[0.0; 6], &uf, |k, x| generic[k].copy_from_slice(x))
         .unwrap();
     for j in 0..3 {
         let s: Vec<f64> = states.iter().map(|x| x[j]).collect();
-        let g: Vec<f64> = generic.iter().map(|x| x[j]).collect();
-        assert!(rel_rms(&s, &g) < 1e-10, "dof {j}: {}", rel_rms(&s, &g));
+        let g: Vec<f64> = generic.iter().step_by(8).map(|x| x[j]).collect();
+        let e = rel_rms(&s, &g);
+        eprintln!("dof {j}: simulator vs generic hold on the refined input {e:.3e}");
+        assert!(e < 1e-9, "dof {j}: {e}");
     }
     // Naive: u̇ by backward difference, treated as a second input (no E term).
     let n = u.len();
@@ -123,8 +147,8 @@ fn simulator_agrees_with_generic_cubic_hold_and_beats_naive_difference() {
 }
 
 /// The non-linear corners (cubic springs, bump stops that engage, asymmetric dampers) against
-/// DOP853 on the same model. Measured at 500 Hz: 1.4e-4 to 1.7e-4 on displacements, 3.7e-4 to
-/// 4.5e-4 on accelerations (printed with --nocapture); the bound is 2e-3
+/// DOP853 on the same model. Measured at 500 Hz: 1.4e-4 to 1.7e-4 on displacements, 2.9e-4 to
+/// 4.0e-4 on accelerations (printed with --nocapture); the bound is 2e-3
 /// relative rms (the scheme is first order at the bump-stop and damper kinks).
 #[test]
 fn nonlinear_matches_scipy_reference() {
@@ -174,9 +198,12 @@ fn nonlinear_matches_scipy_reference() {
 /// Stiff bump stops (120 times the springs, 11 mm deep) against DOP853
 /// (`tests/reference/vehicle_stiff_stop.py`): the record's 500 Hz step is 15 % off on bounce,
 /// which `simulate` wrote without a word; `simulate` now doubles the rate until the solution
-/// agrees with its refinement (16 times here) and says so, and every channel is within 2e-4
-/// (measured 1.9e-5 to 1.1e-4). A record the step resolves (the reference car above) is left
-/// at its own rate, bit for bit.
+/// agrees with its refinement (16 times here) and says so, and every channel is within 5e-4
+/// (measured 5.2e-5 to 3.1e-4). The fixed step is first order where a stop engages or a
+/// damper switches, and its error is not monotone in the rate: bounce_acc reads 3.1e-4,
+/// 2.1e-4, 2.9e-4 and 7.6e-5 at 16, 32, 64 and 128 times (1.0e-4 at 16 times with the
+/// former Lagrange hold, whose inputs put the kinks elsewhere). A record the step resolves
+/// (the reference car above) is left at its own rate, bit for bit.
 #[test]
 fn stiff_bump_stops_are_resolved_by_raising_the_rate() {
     let v = load("vehicle_stiff_stop.toml");
@@ -199,7 +226,7 @@ fn stiff_bump_stops_are_resolved_by_raising_the_rate() {
         }
         let e = rel_rms(&y[i], col(&names, &cols, &name));
         eprintln!("resolved vs DOP853: {name:12} {e:.3e}");
-        assert!(e < 2e-4, "{name}: {e}");
+        assert!(e < 5e-4, "{name}: {e}");
     }
     // The CLI writes the resolved response at the record's samples and says how.
     let dir = tempfile::tempdir().unwrap();
@@ -1682,35 +1709,39 @@ fn a_body_mode_beyond_nyquist_is_warned_of() {
 
 /// The estimate of the error the inputs' reconstruction between samples leaves
 /// (`model::interpolation_error`: the response against the one driven by the record's
-/// not-a-knot spline at 4 times the rate) against the actual error on the DOP853 record of
-/// `tests/reference/vehicle_rk.py` (nine sines to 19.7 Hz), at its 500 Hz and, taking every
-/// third sample of the same exact record, at 166.7 Hz. The estimate is a lower one (the
-/// spline is not exact either): measured 55–90 % of the actual error on every channel. At
-/// 166.7 Hz the accelerations are off by 1.5e-3 to 4.5e-3, and `simulate` says so in one
-/// warning.
+/// degree-7 local interpolant at 4 times the rate) against the actual error on the DOP853
+/// record of `tests/reference/vehicle_rk.py` (nine sines to 19.7 Hz), at its 500 Hz and,
+/// taking every third and every fourth sample of the same exact record, at 166.7 and 125 Hz:
+/// measured 0.95–1.01, 0.74–1.20 and 0.59–1.17 of the actual error on every channel (the
+/// reference's own error grows as (2π f/fs)⁸: at 100 Hz it reads 0.47). At 125 Hz the
+/// accelerations are off by up to 3.2e-3 and `simulate` says so in one warning; at 166.7 Hz
+/// (within 6.1e-4) it says nothing.
 #[test]
 fn interpolation_error_estimate_tracks_the_actual_error() {
     let v = load("vehicle_rk.toml");
     let (names, cols) = read_csv("vehicle_rk_linear.csv");
     let channels = Channel::all(&v);
     let dir = tempfile::tempdir().unwrap();
-    for step in [1usize, 3] {
+    for step in [1usize, 3, 4] {
         let cols: Vec<Vec<f64>> = cols
             .iter()
             .map(|c| c.iter().step_by(step).copied().collect())
             .collect();
         let (u, dt) = record_inputs(&v, &names, &cols);
         let y = model::simulate(&v, dt, &u, &channels).unwrap();
+        let mut worst = 0.0_f64;
         let est = model::interpolation_error(&v, dt, &u, &channels, &y)
             .unwrap()
             .unwrap();
         for ((ch, yi), e) in channels.iter().zip(&y).zip(&est) {
             let name = ch.name(&v);
             let actual = rel_rms(yi, col(&names, &cols, &name));
+            eprintln!("every {step}: {name:12} estimate {e:.3e}, actual {actual:.3e}");
             assert!(
-                *e > 0.5 * actual && *e < 1.0 * actual,
+                *e > 0.5 * actual && *e < 1.5 * actual,
                 "every {step}: {name}: estimate {e:.3e}, actual {actual:.3e}"
             );
+            worst = worst.max(*e);
         }
         // The CLI's warning, on the decimated record only.
         let mut text = names.join(",");
@@ -1729,9 +1760,10 @@ fn interpolation_error_estimate_tracks_the_actual_error() {
         );
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(o.status.success(), "{err}");
-        if step == 1 {
-            assert!(err.is_empty(), "{err}");
+        if worst <= model::INTERPOLATION_WARNING {
+            assert!(step < 4 && err.is_empty(), "{err}");
         } else {
+            assert_eq!(step, 4);
             assert_eq!(err.lines().count(), 1, "{err}");
             assert!(
                 err.contains("content near the Nyquist frequency leaves the response about"),

@@ -100,9 +100,9 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     {
         super::warn(&format!(
             "{}: its content near the Nyquist frequency leaves the response about {e:.1e} off \
-             (relative r.m.s., {name}; a lower estimate) through the reconstruction of the \
-             inputs between samples (a local cubic: the error falls as the rate to the fourth \
-             power), the damper forces and accelerations most; a faster record helps",
+             (relative r.m.s., {name}) through the reconstruction of the inputs between \
+             samples (a cubic: the error falls as the rate to the fourth power), the damper \
+             forces and accelerations most; a faster record helps",
             args.data.display()
         ));
     }

@@ -93,7 +93,7 @@ impl Experiment {
 
 /// Largest factor on a record's rate a fit integrates the non-linear model at: every
 /// evaluation costs that many times the record's, and a record whose stops need more is
-/// one the local cubic reconstruction of its inputs limits anyway (a helper's 200 Hz
+/// one the cubic reconstruction of its inputs limits anyway (a helper's 200 Hz
 /// record of stops 60 times the springs, resolved at 32 times, stayed 5 % off its exact
 /// response; its fit took 454 s at 64 times and was no better).
 pub const MAX_FIT_RATE_FACTOR: usize = 16;
@@ -132,7 +132,7 @@ pub struct VehicleFitProblem {
     /// Non-linear model: per experiment, the factor on the record's rate it is integrated
     /// at, and the record's inputs at that rate (empty for factor 1). See
     /// [`VehicleFitProblem::set_rate_factors`].
-    rates: Vec<(usize, Vec<Vec<f64>>)>,
+    rates: Vec<(usize, Option<crate::vehicle::nonlinear::RefinedInputs>)>,
 }
 
 impl std::fmt::Debug for VehicleFitProblem {
@@ -254,7 +254,7 @@ impl VehicleFitProblem {
             upper,
             scale,
             n_res,
-            rates: vec![(1, Vec::new()); n_exp],
+            rates: vec![(1, None); n_exp],
             work,
             nonlinear,
         })
@@ -267,7 +267,7 @@ impl VehicleFitProblem {
     }
 
     /// Integrates the non-linear model of experiment `e` at `factors[e]` times its record's
-    /// rate, its inputs from the record's cubic interpolant
+    /// rate, its inputs from the record's cubic Hermite interpolant
     /// ([`crate::vehicle::nonlinear::simulate_refined`]): the fixed step is first order
     /// where a bump stop engages, and a fit at too coarse a step soaks the integration
     /// error up into the parameters (0.5–3 % at 200 Hz). No effect on a linear model.
@@ -286,11 +286,8 @@ impl VehicleFitProblem {
             let f = f.max(1);
             if rate.0 != f {
                 let u: Vec<&[f64]> = exp.u.iter().map(Vec::as_slice).collect();
-                let fine = if f > 1 {
-                    crate::vehicle::nonlinear::refined_inputs(&u, f)
-                } else {
-                    Vec::new()
-                };
+                let fine =
+                    (f > 1).then(|| crate::vehicle::nonlinear::refined_inputs(&u, exp.dt, f));
                 *rate = (f, fine);
             }
         }
@@ -344,18 +341,11 @@ impl VehicleFitProblem {
         let exp = &self.experiments[e];
         let u: Vec<&[f64]> = exp.u.iter().map(Vec::as_slice).collect();
         if self.nonlinear {
-            let (factor, fine) = &self.rates[e];
-            let out = if *factor > 1 {
-                let fine: Vec<&[f64]> = fine.iter().map(Vec::as_slice).collect();
-                crate::vehicle::nonlinear::simulate_refined(
-                    v,
-                    exp.dt,
-                    &fine,
-                    *factor,
-                    &exp.channels,
-                )
-            } else {
-                crate::vehicle::nonlinear::simulate(v, exp.dt, &u, &exp.channels)
+            let out = match &self.rates[e].1 {
+                Some(fine) => {
+                    crate::vehicle::nonlinear::simulate_refined(v, exp.dt, fine, &exp.channels)
+                }
+                None => crate::vehicle::nonlinear::simulate(v, exp.dt, &u, &exp.channels),
             }
             .map_err(|e| IdentError::ModelFailure(e.to_string()))?;
             for (c, y) in out.iter().enumerate() {

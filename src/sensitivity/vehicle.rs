@@ -103,7 +103,7 @@ pub struct ComfortIndex {
     /// Non-linear corners: the factor on the excitation's rate the model is integrated at
     /// (as finely as the nominal design needs, [`crate::vehicle::nonlinear::simulate_resolved`])
     /// and the excitation at that rate; `None` at the excitation's own rate.
-    fine: Option<(usize, Vec<Vec<f64>>)>,
+    fine: Option<crate::vehicle::nonlinear::RefinedInputs>,
     /// Reusable simulators (explicit workspaces: one per concurrent evaluation, so the hot
     /// loop of a study allocates nothing per model run).
     pool: SimulatorPool,
@@ -160,12 +160,8 @@ impl ComfortIndex {
                     at: "the nominal design".into(),
                     msg: e.to_string(),
                 })?;
-            (res.factor > 1).then(|| {
-                (
-                    res.factor,
-                    crate::vehicle::nonlinear::refined_inputs(&u, res.factor),
-                )
-            })
+            (res.factor > 1)
+                .then(|| crate::vehicle::nonlinear::refined_inputs(&u, excitation.dt, res.factor))
         } else {
             None
         };
@@ -261,7 +257,9 @@ impl ComfortIndex {
     /// The factor on the excitation's rate the model is integrated at (1 but for a vehicle
     /// with non-linear corners whose nominal design the excitation's rate does not resolve).
     pub fn rate_factor(&self) -> usize {
-        self.fine.as_ref().map_or(1, |(f, _)| *f)
+        self.fine
+            .as_ref()
+            .map_or(1, crate::vehicle::nonlinear::RefinedInputs::factor)
     }
 
     /// `channels` of vehicle `v` (at parameters `p`, for errors) under the raw excitation,
@@ -272,29 +270,36 @@ impl ComfortIndex {
         p: &[f64],
         channels: &[Channel],
     ) -> Result<Vec<Vec<f64>>, SensitivityError> {
-        match &self.fine {
-            Some((factor, fine)) => self.simulate_on(v, p, fine, *factor, channels),
-            None => self.simulate_on(v, p, &self.raw, 1, channels),
-        }
+        let out = match &self.fine {
+            Some(fine) => crate::vehicle::nonlinear::simulate_refined(v, self.dt, fine, channels),
+            None => {
+                let u: Vec<&[f64]> = self.raw.iter().map(Vec::as_slice).collect();
+                crate::vehicle::model::simulate(v, self.dt, &u, channels)
+            }
+        };
+        out.map_err(|e| self.evaluation_error(p, e))
     }
 
-    /// `channels` of vehicle `v` (at parameters `p`, for errors) driven by `u`, sampled at
-    /// `factor` times the excitation's rate; the result on the excitation's samples.
+    /// `channels` of vehicle `v` (at parameters `p`, for errors) driven by `u` at the
+    /// excitation's rate.
     fn simulate_on(
         &self,
         v: &Vehicle,
         p: &[f64],
         u: &[Vec<f64>],
-        factor: usize,
         channels: &[Channel],
     ) -> Result<Vec<Vec<f64>>, SensitivityError> {
         let u: Vec<&[f64]> = u.iter().map(Vec::as_slice).collect();
-        crate::vehicle::nonlinear::simulate_refined(v, self.dt, &u, factor, channels).map_err(|e| {
-            SensitivityError::Evaluation {
-                at: describe(&self.names, p),
-                msg: e.to_string(),
-            }
-        })
+        crate::vehicle::model::simulate(v, self.dt, &u, channels)
+            .map_err(|e| self.evaluation_error(p, e))
+    }
+
+    /// A model run that failed at `p`.
+    fn evaluation_error(&self, p: &[f64], e: crate::vehicle::VehicleError) -> SensitivityError {
+        SensitivityError::Evaluation {
+            at: describe(&self.names, p),
+            msg: e.to_string(),
+        }
     }
 
     /// The sample interval of the excitation, s.
@@ -308,7 +313,7 @@ impl ComfortIndex {
         match &self.post {
             // Linear: the model driven by the weighted excitation.
             None => {
-                let mut out = self.simulate_on(&v, p, &self.drive, 1, &[self.sensor])?;
+                let mut out = self.simulate_on(&v, p, &self.drive, &[self.sensor])?;
                 Ok(out.pop().unwrap_or_default())
             }
             Some(w) => {

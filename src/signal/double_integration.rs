@@ -129,13 +129,14 @@ impl DoubleIntegrator {
 
     /// Bode table of G2 at `f` (Hz), in closed form: |G2| = |K| ω² / (ω² + a²)², taken
     /// through its logarithm so that no intermediate over- or underflows (K = 1e300 at 50 Hz
-    /// gives 1.01e295, 1e60 Hz 2.5e-122), and ∠G2 = 180° (+ 180° for K < 0) − 4 atan(ω/a),
-    /// unwrapped (the phase [`bode`] gives).
+    /// gives 1.01e295, 1e60 Hz 2.5e-122), and ∠G2 = 180° (0° for K < 0: the sign's ±180°
+    /// that starts the phase within half a turn) − 4 atan(ω/a), unwrapped (the phase
+    /// [`bode`] gives).
     ///
     /// A frequency where |G2| itself under- or overflows `f64` (0 or infinity, e.g. at 1e-300
     /// Hz or with K = 1e-320) is an error naming it.
     pub fn bode(&self, f: &[f64]) -> Result<Bode, SignalError> {
-        let base = if self.k < 0.0 { 360.0 } else { 180.0 };
+        let base = if self.k < 0.0 { 0.0 } else { 180.0 };
         let mut b = Bode {
             f: f.to_vec(),
             magnitude: Vec::with_capacity(f.len()),

@@ -5,11 +5,11 @@
 use thiserror::Error;
 
 pub mod double_integration;
+pub mod interp;
 pub mod lti;
 pub mod noise;
 pub mod sampling;
 pub mod shape;
-pub mod spline;
 pub mod stats;
 pub mod tf;
 pub mod welch;

@@ -186,16 +186,6 @@ impl<'a> Rows<'a> {
     }
 }
 
-/// `out[i] = (((w0 a[i] + w1 b[i]) + w2 c[i]) + w3 d[i]) · s` for `i < cnt`, plain arithmetic
-/// (the input-derivative stencil, same order as the per-sample path).
-#[inline(always)]
-pub(crate) fn stencil4(w: &[f64; 4], src: [&[f64]; 4], s: f64, out: &mut [f64], cnt: usize) {
-    let [a, b, c, d] = src;
-    for i in 0..cnt {
-        out[i] = ((((0.0 + w[0] * a[i]) + w[1] * b[i]) + w[2] * c[i]) + w[3] * d[i]) * s;
-    }
-}
-
 /// `out[i] = s0 a[i] + s1 b[i] + s2 c[i]` (plain arithmetic, left to right) for `i < cnt`.
 #[inline(always)]
 pub(crate) fn dot3(s: &[f64; 3], src: [&[f64]; 3], out: &mut [f64], cnt: usize) {

@@ -27,9 +27,9 @@
 //! **Outputs** (`CONTRACT.md` §2): displacements `sᵀ q` and accelerations `sᵀ q̈` with
 //! `q̈ = M⁻¹(−K q − C q̇ + B_k u + B_c u̇)` evaluated at the sample (the feed-through of u and
 //! u̇), `s = e_z, e_θ, e_φ` at the CG and `s = g(sensor)` at a sensor. `u̇` at a sample is the
-//! mean of the derivatives of the two cubic interpolants meeting there — the fourth-order
-//! central difference — and the one-sided cubic derivative
-//! ([`crate::signal::lti::derivative_weights`]) at the first and last two samples.
+//! slope of the input reconstruction there (below): the sixth-order central difference, the
+//! derivative of the degree-6 interpolant through the 7 samples nearest at the first and last
+//! three samples.
 //!
 //! **Start state**: rest at static equilibrium under the first sample, `K q₀ = B_k u[0]`,
 //! `q̇₀ = 0` (for `u[0] = 0`, the origin).
@@ -43,25 +43,33 @@
 //! # Discretisation
 //!
 //! The input enters only through the generalised force `F(t) = B_k u(t) + B_c u̇(t)`. Between
-//! samples u is the 4-point cubic interpolant of [`crate::signal::lti`] and u̇ its exact
-//! derivative, so `F` is a cubic in `σ = (t − t_k)/h` with coefficients linear in the four
-//! samples; the state is propagated exactly (Van Loan block exponential of size 6 + 12,
-//! independent of the corner count):
-//! `x[k+1] = Φ x[k] + Σ_taps W_tap u[k+o_tap]` — a 6×6 recursion plus a 4-tap FIR, the same
-//! maths as [`crate::signal::lti::CubicHold`] specialised to this structure. A naive
-//! finite difference of u would delay u̇ by half a sample and bias every damper estimate by
-//! several tenths of a percent at 500 Hz; a first-order hold mis-represents band-limited
-//! inputs by `0.125 (2π f/fs)²`. The cubic reconstruction error is about
-//! `0.023 (2π f/fs)⁴` (1e-4 for 20 Hz at 500 Hz).
+//! samples k and k + 1, u is the cubic Hermite interpolant of the samples and the slopes
+//! `u̇_k`, `u̇_{k+1}` ([`SlopeWeights`]: sixth-order central differences, so the
+//! reconstruction uses u[k−3 ..= k+4]) and u̇ its exact derivative, so `F` is a cubic in
+//! `σ = (t − t_k)/h` with coefficients linear in the features `(u_k, u̇_k, u_{k+1}, u̇_{k+1})`;
+//! the state is propagated exactly (Van Loan block exponential of size 6 + 12, independent of
+//! the corner count): `x[k+1] = Φ x[k] + W (u_k, u̇_k, u_{k+1}, u̇_{k+1})` — a 6×6 recursion
+//! plus four taps per corner, every interval alike (the ends only change the slopes'
+//! stencils). A naive finite difference of u would delay u̇ by half a sample and bias every
+//! damper estimate by several tenths of a percent at 500 Hz; a first-order hold
+//! mis-represents band-limited inputs by `0.125 (2π f/fs)²`. For a sine the reconstruction's
+//! largest error is about `0.0026 (2π f/fs)⁴` of the amplitude on u and `0.013 (2π f/fs)⁴` on
+//! u̇ (as good as a not-a-knot spline's, and 8–10 times smaller than the 4-point Lagrange
+//! cubic's `0.022` and `0.12` that this model used before): 4e-4 and 2e-3 for 20 Hz at
+//! 200 Hz.
 //!
 //! **Measured accuracy** against scipy DOP853 (rtol 1e-11) on analytic sums of sines up to
 //! 19.7 Hz sampled at 500 Hz (`tests/reference/vehicle_rk.py`, test
-//! `linear_model_matches_scipy_reference`): relative r.m.s. error 1.4e-7 to 2.6e-7 on
-//! bounce, pitch, roll and the sensor displacement, 1.9e-5 to 7.5e-5 on the accelerations
-//! (whose feed-through uses u̇ at the samples). The same model fed with a naive backward
-//! difference of u as the damper velocity is off by 7.7e-3 on bounce (test
-//! `simulator_agrees_with_generic_cubic_hold_and_beats_naive_difference`) — a half-sample
-//! phase lag of the damper force that a fit would absorb into biased damper rates.
+//! `linear_model_matches_scipy_reference`): relative r.m.s. error 1.3e-8 to 2.4e-8 on
+//! bounce, pitch, roll and the sensor displacement, 2.1e-7 to 6.9e-7 on the accelerations
+//! (whose feed-through uses u̇ at the samples); on every third sample (166.7 Hz) 1.1e-6 to
+//! 2.1e-6 and 1.5e-4 to 6.1e-4 (the Lagrange cubic: 1.4e-7 to 2.6e-7 and 1.9e-5 to 7.5e-5 at
+//! 500 Hz, up to 4.5e-3 at 166.7 Hz). The same model fed with a naive backward difference of
+//! u as the damper velocity is off by 7.7e-3 on bounce (test
+//! `simulator_agrees_with_generic_cubic_hold_and_beats_naive_difference`, which also checks
+//! the simulator against the generic [`crate::signal::lti::CubicHold`] on the same input) —
+//! a half-sample phase lag of the damper force that a fit would absorb into biased damper
+//! rates.
 //!
 //! Forward sensitivities ([`super::sensitivity`]) use the augmented block-triangular system
 //! `ṡ_p = A s_p + A_p x + B_p u + E_p u̇` discretised the same way.
@@ -74,9 +82,6 @@ use super::kernels::{self, madd, Isa};
 use super::params::ParamId;
 use super::sensitivity::{self, GroupDerivative};
 use super::{Vehicle, VehicleError};
-use crate::signal::lti::{
-    derivative_weights, lagrange_coefficients, FIRST_OFFSETS, INTERIOR_OFFSETS, LAST_OFFSETS,
-};
 
 /// A response channel of `CONTRACT.md` §2.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -481,120 +486,166 @@ pub(crate) fn van_loan_block(
     (phi, gam)
 }
 
-/// Tap weights of the three interval kinds (first, interior, last) for force inputs
-/// `F = fk u + fc u̇` (`fk`, `fc`: r × n), flattened row-major as rows × (4 n) with column
-/// `tap * n + corner`, rows `rows`.
+/// The cubic Hermite basis of an interval of length `h` (s) in σ = (t − t_k)/h, for the
+/// features `(u_k, u̇_k, u_{k+1}, u̇_{k+1})` (u̇ in u/s): `u(σ) = Σ_f c[f][j] σʲ · feature_f`.
+pub(crate) fn hermite_coefficients(h: f64) -> [[f64; 4]; 4] {
+    [
+        [1.0, 0.0, -3.0, 2.0],
+        [0.0, h, -2.0 * h, h],
+        [0.0, 0.0, 3.0, -2.0],
+        [0.0, 0.0, -h, h],
+    ]
+}
+
+/// Tap weights of an interval for force inputs `F = fk u + fc u̇` (`fk`, `fc`: r × n), with
+/// u the cubic Hermite interpolant of the features `(u_k, u̇_k, u_{k+1}, u̇_{k+1})` and u̇ its
+/// derivative; flattened row-major as rows × (4 n) with column `tap * n + corner` (taps in
+/// that feature order), rows `rows`.
 pub(crate) fn tap_weights(
     gam: &[DMatrix<f64>; 4],
     fk: &DMatrix<f64>,
     fc: &DMatrix<f64>,
     h: f64,
     rows: std::ops::Range<usize>,
-) -> [Vec<f64>; 3] {
+) -> Vec<f64> {
     let n = fk.ncols();
     let nr = rows.len();
-    [FIRST_OFFSETS, INTERIOR_OFFSETS, LAST_OFFSETS].map(|offsets| {
-        let l = lagrange_coefficients(offsets);
-        let mut flat = vec![0.0; nr * 4 * n];
-        for tap in 0..4 {
-            let mut w = DMatrix::zeros(gam[0].nrows(), n);
-            for j in 0..4 {
-                let ck = l[tap][j];
-                let cc = if j < 3 {
-                    (j + 1) as f64 * l[tap][j + 1] / h
-                } else {
-                    0.0
-                };
-                w += &gam[j] * (fk * ck + fc * cc);
-            }
-            for (ri, r) in rows.clone().enumerate() {
-                for c in 0..n {
-                    flat[ri * 4 * n + tap * n + c] = w[(r, c)];
-                }
+    let l = hermite_coefficients(h);
+    let mut flat = vec![0.0; nr * 4 * n];
+    for tap in 0..4 {
+        let mut w = DMatrix::zeros(gam[0].nrows(), n);
+        for j in 0..4 {
+            let ck = l[tap][j];
+            let cc = if j < 3 {
+                (j + 1) as f64 * l[tap][j + 1] / h
+            } else {
+                0.0
+            };
+            w += &gam[j] * (fk * ck + fc * cc);
+        }
+        for (ri, r) in rows.clone().enumerate() {
+            for c in 0..n {
+                flat[ri * 4 * n + tap * n + c] = w[(r, c)];
             }
         }
-        flat
-    })
-}
-
-/// Start sample of the 4-sample input window of interval k of a record of `len` samples.
-#[inline]
-pub(crate) fn window_start(k: usize, len: usize) -> (usize, usize) {
-    if k == 0 {
-        (0, 0)
-    } else if k + 2 >= len {
-        (2, len - 4)
-    } else {
-        (1, k - 1)
     }
+    flat
 }
 
-/// u̇ weights at sample k (times 1/h): at interior samples (2 ≤ k ≤ len − 3) the mean of the
-/// derivatives of the two cubic interpolants that meet at the sample, which is the
-/// fourth-order central difference `(u[k−2] − 8u[k−1] + 8u[k+1] − u[k+2]) / 12`; at the first
-/// two and last two samples the one-sided cubic derivative of
-/// [`crate::signal::lti::derivative_weights`].
+/// Samples in a slope stencil: the derivative at the sample of the degree-6 interpolant
+/// through the 7 samples around it.
+const SLOPE_POINTS: usize = 7;
+
+/// The sixth-order central difference `(−u[k−3] + 9u[k−2] − 45u[k−1] + 45u[k+1] − 9u[k+2] +
+/// u[k+3]) / 60` (times 1/h): the slope of the degree-6 interpolant through u[k−3..=k+3] at
+/// its middle sample.
+const CENTRAL_SLOPE: [f64; 6] = [
+    -1.0 / 60.0,
+    9.0 / 60.0,
+    -45.0 / 60.0,
+    45.0 / 60.0,
+    -9.0 / 60.0,
+    1.0 / 60.0,
+];
+
+/// The input slopes u̇ at the samples that the hold interpolates (see the module docs): at
+/// every sample the derivative of the degree-6 Lagrange interpolant through the 7 samples
+/// nearest to it — the sixth-order central difference inside ([`CENTRAL_SLOPE`]), the window
+/// shifted inwards at the first and last three samples (the whole record when it is shorter
+/// than 7 samples).
 #[derive(Debug, Clone)]
-pub(crate) struct DerivWeights {
-    cases: [([f64; 4], [isize; 4]); 5],
+pub(crate) struct SlopeWeights {
+    len: usize,
+    /// `(k, window start, weights)` of the samples whose window is not centred.
+    ends: Vec<(usize, usize, [f64; SLOPE_POINTS])>,
 }
 
-impl DerivWeights {
+impl SlopeWeights {
+    /// Weights for records of `len` ≥ 2 samples.
     pub(crate) fn new(len: usize) -> Self {
-        Self {
-            cases: [
-                derivative_weights(0, len),
-                derivative_weights(1.min(len - 1), len),
-                (
-                    [1.0 / 12.0, -8.0 / 12.0, 8.0 / 12.0, -1.0 / 12.0],
-                    [-2, -1, 1, 2],
-                ),
-                derivative_weights(len - 2, len),
-                derivative_weights(len - 1, len),
-            ],
-        }
+        let w = SLOPE_POINTS.min(len);
+        let centred = |k: usize| w == SLOPE_POINTS && k >= 3 && k + 3 < len;
+        let ends = (0..len)
+            .filter(|&k| !centred(k))
+            .map(|k| {
+                let start = k.saturating_sub(3).min(len - w);
+                (k, start, node_derivative(w, k - start))
+            })
+            .collect();
+        Self { len, ends }
     }
-    #[inline]
-    fn at(&self, k: usize, len: usize) -> &([f64; 4], [isize; 4]) {
-        if k == 0 {
-            &self.cases[0]
-        } else if k + 2 == len {
-            &self.cases[3]
-        } else if k + 1 == len {
-            &self.cases[4]
-        } else if k == 1 {
-            &self.cases[1]
-        } else {
-            &self.cases[2]
+
+    /// `out[k]` = u̇ at sample k of `u` (`len` samples at interval `dt`, s), in u's unit per s.
+    pub(crate) fn slopes(&self, u: &[f64], dt: f64, out: &mut [f64]) {
+        let len = self.len;
+        let inv = 1.0 / dt;
+        if len >= SLOPE_POINTS {
+            let w = CENTRAL_SLOPE;
+            let cnt = len - 6;
+            let (a, b, c) = (&u[0..cnt], &u[1..cnt + 1], &u[2..cnt + 2]);
+            let (d, e, f) = (&u[4..cnt + 4], &u[5..cnt + 5], &u[6..cnt + 6]);
+            let dst = &mut out[3..3 + cnt];
+            for i in 0..cnt {
+                dst[i] = (((((w[0] * a[i] + w[1] * b[i]) + w[2] * c[i]) + w[3] * d[i])
+                    + w[4] * e[i])
+                    + w[5] * f[i])
+                    * inv;
+            }
+        }
+        for (k, start, wt) in &self.ends {
+            let mut acc = 0.0;
+            for (i, wi) in wt.iter().enumerate().take(SLOPE_POINTS.min(len)) {
+                acc += wi * u[start + i];
+            }
+            out[*k] = acc * inv;
         }
     }
 }
 
-/// Fills `ut` (sample-major inputs) and `udt` (sample-major u̇ from the cubic interpolants).
-pub(crate) fn prepare_inputs(
-    u: &[&[f64]],
-    dt: f64,
-    dw: &DerivWeights,
-    ut: &mut [f64],
-    udt: &mut [f64],
-) {
+/// The derivative at node `at` of the Lagrange interpolant through the `w` unit-spaced nodes
+/// 0..w, as weights on the node values (zero-padded to [`SLOPE_POINTS`]).
+fn node_derivative(w: usize, at: usize) -> [f64; SLOPE_POINTS] {
+    let mut out = [0.0; SLOPE_POINTS];
+    let x = |i: usize| i as f64;
+    for (i, o) in out.iter_mut().enumerate().take(w) {
+        *o = if i == at {
+            (0..w)
+                .filter(|&m| m != i)
+                .map(|m| 1.0 / (x(i) - x(m)))
+                .sum()
+        } else {
+            let num: f64 = (0..w)
+                .filter(|&m| m != i && m != at)
+                .map(|m| x(at) - x(m))
+                .product();
+            let den: f64 = (0..w).filter(|&m| m != i).map(|m| x(i) - x(m)).product();
+            num / den
+        };
+    }
+    out
+}
+
+/// The inputs and their slopes sample-major, `w[k·2n + c] = u[c][k]` and `w[k·2n + n + c] =
+/// u̇[c][k]`, so that interval k's features (u_k, u̇_k, u_{k+1}, u̇_{k+1}) are the contiguous
+/// `w[2nk .. 2n(k + 2)]` (for the per-sample paths, [`step_mv`] and [`out_mv`]).
+/// `slopes`, when given, replace the ones from the samples (one per corner and sample).
+pub(crate) fn interleaved_inputs(u: &[&[f64]], dt: f64, slopes: Option<&[&[f64]]>) -> Vec<f64> {
     let n = u.len();
     let len = u.first().map_or(0, |c| c.len());
+    let sw = SlopeWeights::new(len);
+    let mut slope = vec![0.0; len];
+    let mut w = vec![0.0; 2 * n * len];
     for (c, col) in u.iter().enumerate() {
-        for (k, &v) in col.iter().enumerate() {
-            ut[k * n + c] = v;
+        match slopes {
+            Some(m) => slope.copy_from_slice(m[c]),
+            None => sw.slopes(col, dt, &mut slope),
+        }
+        for k in 0..len {
+            w[k * 2 * n + c] = col[k];
+            w[k * 2 * n + n + c] = slope[k];
         }
     }
-    for k in 0..len {
-        let (d, o) = dw.at(k, len);
-        for c in 0..n {
-            let mut acc = 0.0;
-            for i in 0..4 {
-                acc += d[i] * ut[(k as isize + o[i]) as usize * n + c];
-            }
-            udt[k * n + c] = acc * (1.0 / dt);
-        }
-    }
+    w
 }
 
 /// Whether the simulation kernels use fused multiply–add with 256-bit vectors (AVX2 + FMA,
@@ -781,13 +832,14 @@ pub(crate) fn out_mv(m: &[f64], u: &[f64], ud: &[f64], x: &[f64; 6]) -> [f64; 3]
     out_k::<false>(m, u, ud, x)
 }
 
-/// Discretises the base model at `dt` into the column-major step matrices `[Φ | W_kind]`
-/// (6 × (6 + 4n), per interval kind) and the acceleration matrix `M⁻¹[−K −C B_k B_c]`
-/// (3 × (6 + 2n)); returns A. Shared by every simulation path so that they agree bit for bit.
+/// Discretises the base model at `dt` into the column-major step matrix `[W | Φ]`
+/// (6 × (4n + 6), W on the features (u_k, u̇_k, u_{k+1}, u̇_{k+1})) and the acceleration
+/// matrix `M⁻¹[B_k B_c −K −C]` (3 × (2n + 6)); returns A. Shared by every simulation path so
+/// that they agree bit for bit.
 pub(crate) fn base_matrices(
     model: &RigModel,
     dt: f64,
-    bstep: &mut [Vec<f64>; 3],
+    bstep: &mut Vec<f64>,
     bout: &mut [f64],
 ) -> Result<DMatrix<f64>, VehicleError> {
     let n = model.corners();
@@ -798,15 +850,13 @@ pub(crate) fn base_matrices(
     }
     let (phi, gam) = van_loan(&a, &bq, dt)?;
     let w = tap_weights(&gam, &model.bk, &model.bc, dt, 0..6);
-    for (kind, bs) in bstep.iter_mut().enumerate() {
-        bs.resize(6 * (6 + 4 * n), 0.0);
-        for r in 0..6 {
-            for j in 0..6 {
-                bs[(4 * n + j) * 6 + r] = phi[(r, j)];
-            }
-            for t in 0..4 * n {
-                bs[t * 6 + r] = w[kind][r * 4 * n + t];
-            }
+    bstep.resize(6 * (6 + 4 * n), 0.0);
+    for r in 0..6 {
+        for j in 0..6 {
+            bstep[(4 * n + j) * 6 + r] = phi[(r, j)];
+        }
+        for t in 0..4 * n {
+            bstep[t * 6 + r] = w[r * 4 * n + t];
         }
     }
     for r in 0..3 {
@@ -867,16 +917,17 @@ pub struct Simulator {
     dt: f64,
     channels: Vec<Channel>,
     groups: Vec<Vec<ParamId>>,
-    dw: DerivWeights,
+    sw: SlopeWeights,
     // workspace, sized at construction
-    /// Base step matrices per interval kind, column-major 6 × (6 + 4n).
-    bstep: [Vec<f64>; 3],
+    /// Base step matrix `[W | Φ]`, column-major 6 × (4n + 6).
+    bstep: Vec<f64>,
     /// Base acceleration matrix, column-major 3 × (6 + 2n).
     bout: Vec<f64>,
-    /// State, u̇ and q̈ trajectories of a block (6, n, 3 rows of [`BLOCK`]).
+    /// State and q̈ trajectories of a block (6 and 3 rows of [`BLOCK`]).
     xs: Vec<f64>,
-    uds: Vec<f64>,
     qdds: Vec<f64>,
+    /// The input slopes u̇ of the record (n rows of `len`, [`SlopeWeights`]).
+    slopes: Vec<f64>,
     /// Window forcing of a chunk (6 × [`CHUNK`]).
     wf: Vec<f64>,
     /// Per-group matrices and scratch.
@@ -944,12 +995,12 @@ impl Simulator {
             dt,
             channels: channels.to_vec(),
             groups: groups.to_vec(),
-            dw: DerivWeights::new(len),
-            bstep: std::array::from_fn(|_| vec![0.0; 6 * cs]),
+            sw: SlopeWeights::new(len),
+            bstep: vec![0.0; 6 * cs],
             bout: vec![0.0; 3 * co],
             xs: vec![0.0; 6 * rows],
-            uds: vec![0.0; n * rows],
             qdds: vec![0.0; 3 * rows],
+            slopes: vec![0.0; n * len],
             wf: vec![0.0; 6 * CHUNK],
             gdata: vec![GroupData::default(); ng],
             gscratch: vec![0.0; ng * GROUP_SCRATCH],
@@ -1069,9 +1120,30 @@ impl Simulator {
     ) -> Result<(), VehicleError> {
         self.check(vehicle, u, outputs, jacobian.as_deref())?;
         match jacobian {
-            Some(j) => self.run_impl(vehicle, u, outputs, Jac::Full(j)),
-            None => self.run_impl(vehicle, u, outputs, Jac::None),
+            Some(j) => self.run_impl(vehicle, u, None, outputs, Jac::Full(j)),
+            None => self.run_impl(vehicle, u, None, outputs, Jac::None),
         }
+    }
+
+    /// [`Simulator::run`] without sensitivities, with the input slopes u̇ at the samples given
+    /// (m/s, one slice of `len` per corner) instead of taken from the samples: e.g. the
+    /// exact slopes of a coarser record's interpolant ([`super::nonlinear::refined_inputs`]).
+    pub(crate) fn run_with_slopes(
+        &mut self,
+        vehicle: &Vehicle,
+        u: &[&[f64]],
+        slopes: &[&[f64]],
+        outputs: &mut [f64],
+    ) -> Result<(), VehicleError> {
+        self.check(vehicle, u, outputs, None)?;
+        if slopes.len() != u.len() || slopes.iter().any(|m| m.len() != self.len) {
+            return Err(VehicleError::Input(format!(
+                "expected {} slope channels of {} samples",
+                u.len(),
+                self.len
+            )));
+        }
+        self.run_impl(vehicle, u, Some(slopes), outputs, Jac::None)
     }
 
     /// Like [`Simulator::run`] with the sensitivities, but hands the Jacobian to `sink` in
@@ -1087,13 +1159,14 @@ impl Simulator {
         sink: &mut dyn FnMut(&JacobianBlock<'_>),
     ) -> Result<(), VehicleError> {
         self.check(vehicle, u, outputs, None)?;
-        self.run_impl(vehicle, u, outputs, Jac::Stream(sink))
+        self.run_impl(vehicle, u, None, outputs, Jac::Stream(sink))
     }
 
     fn run_impl(
         &mut self,
         vehicle: &Vehicle,
         u: &[&[f64]],
+        slopes: Option<&[&[f64]]>,
         outputs: &mut [f64],
         mut jac: Jac<'_>,
     ) -> Result<(), VehicleError> {
@@ -1106,6 +1179,13 @@ impl Simulator {
         let a = base_matrices(&model, dt, &mut self.bstep, &mut self.bout)?;
         let u0: Vec<f64> = u.iter().map(|c| c[0]).collect();
         let q0 = model.equilibrium(&u0)?;
+        for (c, col) in u.iter().enumerate() {
+            let dst = &mut self.slopes[c * len..(c + 1) * len];
+            match slopes {
+                Some(m) => dst.copy_from_slice(m[c]),
+                None => self.sw.slopes(col, dt, dst),
+            }
+        }
 
         // Channel selection vectors: (s, acceleration?, sensor?).
         let sel: Vec<Sel> = self
@@ -1127,15 +1207,13 @@ impl Simulator {
         let with_jac = !matches!(jac, Jac::None) && ng > 0;
         let tiles = out_tiles(&sel);
         let need_acc = sel.iter().any(|s| s.1);
-        let phi: Vec<f64> = self.bstep[0][24 * n..24 * n + 36].to_vec();
+        let phi: Vec<f64> = self.bstep[24 * n..24 * n + 36].to_vec();
         let base = BasePass {
-            n,
             len,
-            inv_dt: 1.0 / dt,
             need_acc,
             sel: &sel,
             u,
-            dw: &self.dw,
+            slopes: &self.slopes,
             wrm: &self.bstep,
             phi: &phi,
             arm: &self.bout,
@@ -1194,7 +1272,6 @@ impl Simulator {
                 outputs,
                 BaseBuffers {
                     xs: &mut self.xs,
-                    uds: &mut self.uds,
                     qdds: &mut self.qdds,
                     wf: &mut self.wf,
                 },
@@ -1205,7 +1282,7 @@ impl Simulator {
                     len,
                     u,
                     xs: &self.xs,
-                    uds: &self.uds,
+                    slopes: &self.slopes,
                     qdds: &self.qdds,
                     rec: &rec,
                     tiles: &tiles,
@@ -1324,21 +1401,20 @@ impl GroupData {
         out: (&[Sel], &[OutTile]),
     ) {
         let w4 = 4 * n;
-        for (kind, fk) in self.forcing.iter_mut().enumerate() {
-            fk.resize(6 * (w4 + 6), 0.0);
-            for r in 0..6 {
-                for c in 0..w4 + 6 {
-                    let mut acc = 0.0;
-                    for (j, ti) in tinv[r].iter().enumerate() {
-                        let v = if c < w4 {
-                            p.w[kind][j * w4 + c]
-                        } else {
-                            p.phi_p[j][c - w4]
-                        };
-                        acc += ti * v;
-                    }
-                    fk[c * 6 + r] = acc;
+        let fk = &mut self.forcing;
+        fk.resize(6 * (w4 + 6), 0.0);
+        for r in 0..6 {
+            for c in 0..w4 + 6 {
+                let mut acc = 0.0;
+                for (j, ti) in tinv[r].iter().enumerate() {
+                    let v = if c < w4 {
+                        p.w[j * w4 + c]
+                    } else {
+                        p.phi_p[j][c - w4]
+                    };
+                    acc += ti * v;
                 }
+                fk[c * 6 + r] = acc;
             }
         }
         let cd = 12 + 2 * n;
@@ -1528,9 +1604,8 @@ pub const STREAM_BLOCK: usize = BLOCK;
 /// The matrices of one group's sensitivity pass.
 #[derive(Debug, Clone, Default)]
 struct GroupData {
-    /// Forcing `T⁻¹ [W_p | Φ_p]` per interval kind (column-major 6 × (4n + 6)), in the
-    /// recursion's basis.
-    forcing: [Vec<f64>; 3],
+    /// Forcing `T⁻¹ [W_p | Φ_p]` (column-major 6 × (4n + 6)), in the recursion's basis.
+    forcing: Vec<f64>,
     /// Start state in the recursion's basis.
     s0: [f64; 6],
     /// `[b_1 … b_r]ᵀ`, column-major r × (6 + 2n): the signals ψ of the direct part of ∂q̈
@@ -1571,56 +1646,62 @@ fn rows_mut<const R: usize>(
 
 /// Read-only data of the state pass.
 struct BasePass<'a> {
-    n: usize,
     len: usize,
-    /// 1 / sample interval, 1/s.
-    inv_dt: f64,
     need_acc: bool,
     sel: &'a [Sel],
     u: &'a [&'a [f64]],
-    dw: &'a DerivWeights,
-    /// Step matrices `[W | Φ]` per interval kind, column-major 6 × (4n + 6).
-    wrm: &'a [Vec<f64>; 3],
+    /// The input slopes, n rows of `len` ([`SlopeWeights`]).
+    slopes: &'a [f64],
+    /// Step matrix `[W | Φ]`, column-major 6 × (4n + 6).
+    wrm: &'a [f64],
     /// Φ, column-major 6 × 6.
     phi: &'a [f64],
     /// Acceleration matrix `M⁻¹[B_k B_c −K −C]`, column-major 3 × (2n + 6).
     arm: &'a [f64],
 }
 
-/// Buffers of the state pass: the state `xs` (6 rows), u̇ `uds` (n rows), q̈ `qdds` (3 rows)
-/// of a block (rows [`BLOCK`] long); the window forcing `wf` (6 rows of [`CHUNK`]).
+/// Buffers of the state pass: the state `xs` (6 rows) and q̈ `qdds` (3 rows) of a block
+/// (rows [`BLOCK`] long); the window forcing `wf` (6 rows of [`CHUNK`]).
 struct BaseBuffers<'a> {
     xs: &'a mut [f64],
-    uds: &'a mut [f64],
     qdds: &'a mut [f64],
     wf: &'a mut [f64],
 }
 
-/// The window forcing of `cnt` intervals from interval `k` (interval kind `kind`, window
-/// starting at sample `start`), into `wf[r·CHUNK + i]`, `i = k − k0`.
+/// The window forcing `W (u_k, u̇_k, u_{k+1}, u̇_{k+1}) [+ extra rows]` of the `cnt`
+/// intervals from interval `start` (`slopes`: n rows of `len`), into `out[r·stride + i]`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn window_forcing<const FMA: bool, const L: usize>(
     u: &[&[f64]],
+    slopes: &[f64],
     w: &[f64],
     extra: &[&[f64]],
     start: usize,
     out: &mut [f64],
     stride: usize,
-    off: usize,
     cnt: usize,
 ) {
     let n = u.len();
+    let len = slopes.len() / n.max(1);
+    let slope = |c: usize, k: usize| &slopes[c * len + k..(c + 1) * len];
     let mut rows = kernels::Rows::new();
-    for tap in 0..4 {
-        for c in u.iter().take(n) {
-            rows.push(&c[start + tap..]);
-        }
+    for c in u.iter() {
+        rows.push(&c[start..]);
+    }
+    for c in 0..n {
+        rows.push(slope(c, start));
+    }
+    for c in u.iter() {
+        rows.push(&c[start + 1..]);
+    }
+    for c in 0..n {
+        rows.push(slope(c, start + 1));
     }
     for e in extra {
         rows.push(e);
     }
-    kernels::gemm::<FMA, 6, L, 1>(w, rows.as_slice(), out, stride, off, cnt);
+    kernels::gemm::<FMA, 6, L, 1>(w, rows.as_slice(), out, stride, 0, cnt);
 }
 
 impl BasePass<'_> {
@@ -1674,7 +1755,7 @@ impl BasePass<'_> {
         outputs: &mut [f64],
         b: BaseBuffers<'_>,
     ) {
-        let (n, len) = (self.n, self.len);
+        let len = self.len;
         let st = BLOCK;
         let mut x = *state;
         let mut k0 = span.start;
@@ -1682,45 +1763,19 @@ impl BasePass<'_> {
             let k1 = (k0 + CHUNK).min(span.end);
             let cnt = k1 - k0;
             let off = k0 - span.start;
-            // u̇ at the samples: the central stencil inside, one-sided at the ends.
-            for (c, uc) in self.u.iter().enumerate().filter(|_| self.need_acc) {
-                let dst = &mut b.uds[c * st + off..c * st + off + cnt];
-                let (i0, i1) = (k0.max(2).min(k1), k1.min(len - 2).max(k0.max(2).min(k1)));
-                for k in (k0..i0).chain(i1..k1) {
-                    let (d, o) = self.dw.at(k, len);
-                    let mut acc = 0.0;
-                    for i in 0..4 {
-                        acc += d[i] * uc[(k as isize + o[i]) as usize];
-                    }
-                    dst[k - k0] = acc * self.inv_dt;
-                }
-                if i1 > i0 {
-                    let (d, _) = self.dw.at(i0, len);
-                    let src = [&uc[i0 - 2..], &uc[i0 - 1..], &uc[i0 + 1..], &uc[i0 + 2..]];
-                    kernels::stencil4(d, src, self.inv_dt, &mut dst[i0 - k0..], i1 - i0);
-                }
-            }
-            // Window forcing of the intervals k0..kend (first, interior, last kinds).
+            // Window forcing of the intervals k0..kend.
             let kend = k1.min(len - 1);
-            let (i0, i1) = (k0.max(1), kend.min(len - 2));
-            if k0 == 0 {
-                window_forcing::<FMA, L>(self.u, &self.wrm[0], &[], 0, b.wf, CHUNK, 0, 1);
-            }
-            if i1 > i0 {
+            if kend > k0 {
                 window_forcing::<FMA, L>(
                     self.u,
-                    &self.wrm[1],
+                    self.slopes,
+                    self.wrm,
                     &[],
-                    i0 - 1,
+                    k0,
                     b.wf,
                     CHUNK,
-                    i0 - k0,
-                    i1 - i0,
+                    kend - k0,
                 );
-            }
-            if (k0..kend).contains(&(len - 2)) && len > 2 {
-                let i = len - 2 - k0;
-                window_forcing::<FMA, L>(self.u, &self.wrm[2], &[], len - 4, b.wf, CHUNK, i, 1);
             }
             // The state recursion (the only serial part): a step from every sample but the last.
             {
@@ -1737,8 +1792,8 @@ impl BasePass<'_> {
                 for uc in self.u {
                     rows.push(&uc[k0..k1]);
                 }
-                for c in 0..n {
-                    rows.push(&b.uds[c * st + off..c * st + off + cnt]);
+                for c in 0..self.u.len() {
+                    rows.push(&self.slopes[c * len + k0..c * len + k1]);
                 }
                 for r in 0..6 {
                     rows.push(xrow(r));
@@ -1765,7 +1820,8 @@ struct GroupPass<'a> {
     len: usize,
     u: &'a [&'a [f64]],
     xs: &'a [f64],
-    uds: &'a [f64],
+    /// The input slopes, n rows of `len`.
+    slopes: &'a [f64],
     qdds: &'a [f64],
     rec: &'a Recursion,
     /// The output channels in tiles (each group's [`GroupData::out_m`] follows them).
@@ -1844,48 +1900,22 @@ impl GroupPass<'_> {
         while k0 < span.end {
             let k1 = (k0 + CHUNK).min(span.end);
             let cnt = k1 - k0;
-            // Forcing: window and state terms.
+            // Forcing: window and state terms of the intervals k0..kend.
             let kend = k1.min(len - 1);
-            let (i0, i1) = (k0.max(1), kend.min(len - 2));
             let state =
                 |k: usize, c: usize| -> [&[f64]; 6] { std::array::from_fn(|r| xrow(r, k, k + c)) };
-            for job in batch.iter_mut() {
-                let (g, f) = (job.g, &mut *job.f);
-                if k0 == 0 {
+            if kend > k0 {
+                for job in batch.iter_mut() {
+                    let (g, f) = (job.g, &mut *job.f);
                     window_forcing::<FMA, L>(
                         self.u,
-                        &g.forcing[0],
-                        &state(0, 1),
-                        0,
+                        self.slopes,
+                        &g.forcing,
+                        &state(k0, kend - k0),
+                        k0,
                         f,
                         CHUNK,
-                        0,
-                        1,
-                    );
-                }
-                if i1 > i0 {
-                    window_forcing::<FMA, L>(
-                        self.u,
-                        &g.forcing[1],
-                        &state(i0, i1 - i0),
-                        i0 - 1,
-                        f,
-                        CHUNK,
-                        i0 - k0,
-                        i1 - i0,
-                    );
-                }
-                if (k0..kend).contains(&(len - 2)) && len > 2 {
-                    let k = len - 2;
-                    window_forcing::<FMA, L>(
-                        self.u,
-                        &g.forcing[2],
-                        &state(k, 1),
-                        len - 4,
-                        f,
-                        CHUNK,
-                        k - k0,
-                        1,
+                        kend - k0,
                     );
                 }
             }
@@ -1983,7 +2013,7 @@ impl GroupPass<'_> {
                         rows.push(&uc[k0..k1]);
                     }
                     for c in 0..n {
-                        rows.push(&self.uds[c * BLOCK + k0 - t0..c * BLOCK + k1 - t0]);
+                        rows.push(&self.slopes[c * len + k0..c * len + k1]);
                     }
                     let (m, rows, f) = (&g.psi_m[..], rows.as_slice(), &mut *job.f);
                     match rank {
@@ -2021,13 +2051,6 @@ impl GroupPass<'_> {
     }
 }
 
-/// Start sample of the input window of interval k and the interval kind (0 first,
-/// 1 interior, 2 last).
-#[inline]
-pub(crate) fn window(k: usize, len: usize) -> (usize, usize) {
-    window_start(k, len)
-}
-
 /// Simulates `vehicle` (linear or non-linear corners) at sample interval `dt` (s) driven by
 /// `u[corner][k]` (m), from rest at static equilibrium; returns one vector per channel.
 pub fn simulate(
@@ -2046,6 +2069,22 @@ pub fn simulate(
     Ok(out.chunks(len).map(<[f64]>::to_vec).collect())
 }
 
+/// [`simulate`] of a linear vehicle with the input slopes given (see
+/// [`Simulator::run_with_slopes`]).
+pub(crate) fn simulate_with_slopes(
+    vehicle: &Vehicle,
+    dt: f64,
+    u: &[&[f64]],
+    slopes: &[&[f64]],
+    channels: &[Channel],
+) -> Result<Vec<Vec<f64>>, VehicleError> {
+    let len = u.first().map_or(0, |c| c.len());
+    let mut sim = Simulator::new(vehicle, dt, len, channels, &[])?;
+    let mut out = vec![0.0; sim.outputs_len()];
+    sim.run_with_slopes(vehicle, u, slopes, &mut out)?;
+    Ok(out.chunks(len).map(<[f64]>::to_vec).collect())
+}
+
 /// [`interpolation_error`] above which the commands warn (relative r.m.s., worst channel).
 pub const INTERPOLATION_WARNING: f64 = 1e-3;
 
@@ -2057,16 +2096,16 @@ const MAX_REFERENCE_SAMPLES: usize = 20_000_000;
 
 /// An estimate of the error the reconstruction of the inputs between samples leaves in each
 /// channel of a linear vehicle's response (relative r.m.s.), `None` for a vehicle with
-/// non-linear corners or a record too long to check.
+/// non-linear corners, a record too long to check or shorter than 8 samples.
 ///
-/// [`simulate`] is exact for the record's local cubic interpolant (4-point Lagrange windows)
-/// between samples; a band-limited record is not piecewise cubic, and content near Nyquist
-/// leaves the damper forces (u̇) and so the accelerations off by about
-/// `0.023 (2π f/fs)⁴` (1.4e-3 to 1.8e-3 on 20 Hz content at 200 Hz against a helper's DOP853
-/// reference). The estimate compares the response with the one driven by the record's
-/// not-a-knot cubic spline ([`crate::signal::spline::refine`], several times more accurate
-/// for such content) at four times the rate, on the record's samples. `response` is
-/// [`simulate`]'s result for the same arguments (the caller has it already).
+/// [`simulate`] is exact for the record's cubic Hermite interpolant between samples (slopes
+/// of sixth order at the samples, module docs); a band-limited record is not piecewise
+/// cubic, and content near Nyquist leaves the damper forces (u̇) and so the accelerations off
+/// by about `0.0045 (2π f/fs)⁴` of that content's share. The estimate compares the response
+/// with the one driven by the record's degree-7 local interpolant
+/// ([`crate::signal::interp::refine`], error `∝ (2π f/fs)⁸`) at four times the rate, on the
+/// record's samples. `response` is [`simulate`]'s result for the same arguments (the caller
+/// has it already).
 pub fn interpolation_error(
     vehicle: &Vehicle,
     dt: f64,
@@ -2075,7 +2114,10 @@ pub fn interpolation_error(
     response: &[Vec<f64>],
 ) -> Result<Option<Vec<f64>>, VehicleError> {
     let len = u.first().map_or(0, |c| c.len());
-    if !vehicle.is_linear() || (len.saturating_sub(1)) * REFERENCE_FACTOR >= MAX_REFERENCE_SAMPLES {
+    if !vehicle.is_linear()
+        || len < 8
+        || (len.saturating_sub(1)) * REFERENCE_FACTOR >= MAX_REFERENCE_SAMPLES
+    {
         return Ok(None);
     }
     if response.len() != channels.len() || response.iter().any(|c| c.len() != len) {
@@ -2086,7 +2128,7 @@ pub fn interpolation_error(
     }
     let fine_u = u
         .iter()
-        .map(|c| crate::signal::spline::refine(c, REFERENCE_FACTOR))
+        .map(|c| crate::signal::interp::refine(c, REFERENCE_FACTOR))
         .collect::<Result<Vec<_>, _>>()?;
     let fine_u: Vec<&[f64]> = fine_u.iter().map(Vec::as_slice).collect();
     let fine = simulate(vehicle, dt / REFERENCE_FACTOR as f64, &fine_u, channels)?;
@@ -2229,21 +2271,18 @@ pub fn simulate_states(
     // Validates inputs and the vehicle.
     sim.run(vehicle, u, &mut [], None)?;
     let m = RigModel::new(vehicle);
-    let mut bstep: [Vec<f64>; 3] = Default::default();
+    let mut bstep = Vec::new();
     let mut bout = vec![0.0; 3 * (6 + 2 * n)];
     base_matrices(&m, dt, &mut bstep, &mut bout)?;
     let u0: Vec<f64> = u.iter().map(|c| c[0]).collect();
     let q0 = m.equilibrium(&u0)?;
     let mut x = [q0[0], q0[1], q0[2], 0.0, 0.0, 0.0];
-    let mut ut = vec![0.0; n * len];
-    let mut udt = vec![0.0; n * len];
-    prepare_inputs(u, dt, &sim.dw, &mut ut, &mut udt);
+    let w = interleaved_inputs(u, dt, None);
     let mut out = Vec::with_capacity(len);
     for k in 0..len {
         out.push(x);
         if k + 1 < len {
-            let (kind, start) = window(k, len);
-            x = step_mv(&bstep[kind], &ut[start * n..(start + 4) * n], &x);
+            x = step_mv(&bstep, &w[2 * n * k..2 * n * (k + 2)], &x);
         }
     }
     Ok(out)
@@ -2456,10 +2495,10 @@ mod tests {
         let model = RigModel::new(&v);
         let (a, _, _) = model.state_space();
         let a6 = nalgebra::Matrix6::from_fn(|r, c| a[(r, c)]);
-        let mut bstep: [Vec<f64>; 3] = Default::default();
+        let mut bstep = Vec::new();
         let mut bout = vec![0.0; 3 * 14];
         base_matrices(&model, dt, &mut bstep, &mut bout).unwrap();
-        let phi6 = nalgebra::Matrix6::from_fn(|r, c| bstep[0][24 * 4 + c * 6 + r]);
+        let phi6 = nalgebra::Matrix6::from_fn(|r, c| bstep[24 * 4 + c * 6 + r]);
         assert!(super::super::modal::modal_form(&model, &a6, &phi6).is_some());
         let mut dense = Simulator::new(&v, dt, len, &channels, &groups).unwrap();
         dense.force_dense = true;

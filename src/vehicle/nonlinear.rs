@@ -181,8 +181,8 @@ pub struct Resolution {
 /// [`simulate`] with the step checked: the fixed step of the record's interval is first
 /// order where a bump stop engages or a damper changes rate, and a stiff stop (a rate a
 /// hundred times the spring's) can leave a 500 Hz solution 30 % off. So the record is also
-/// simulated at twice the rate — its inputs sampled from the same cubic interpolant the
-/// discretisation assumes between samples — and compared on the record's samples; while
+/// simulated at twice the rate — its inputs the same cubic Hermite interpolant the
+/// discretisation assumes between samples ([`refined_inputs`]) — and compared on the record's samples; while
 /// they differ by more than [`RESOLVED_TOLERANCE`] (relative r.m.s., the worst channel) the
 /// rate doubles again, up to [`MAX_RATE_FACTOR`]. The result is the coarsest solution that
 /// agrees with its refinement, on the record's samples (so a vehicle the record resolves,
@@ -222,9 +222,8 @@ pub fn simulate_resolved_within(
     }
     while 2 * factor <= max_factor && (len - 1) * 2 * factor < MAX_RESOLVED_SAMPLES {
         let finer = 2 * factor;
-        let uf = refined_inputs(u, finer);
-        let ur: Vec<&[f64]> = uf.iter().map(Vec::as_slice).collect();
-        let on_record = simulate_refined(vehicle, dt, &ur, finer, channels)?;
+        let fine = refined_inputs(u, dt, finer);
+        let on_record = simulate_refined(vehicle, dt, &fine, channels)?;
         estimate = prev
             .iter()
             .zip(&on_record)
@@ -253,27 +252,55 @@ pub fn simulate_resolved_within(
     ))
 }
 
-/// The record's inputs at `factor` times its rate (the samples of the cubic interpolant the
-/// discretisation assumes between samples, the record's own kept exactly), for
-/// [`simulate_refined`].
-pub fn refined_inputs(u: &[&[f64]], factor: usize) -> Vec<Vec<f64>> {
-    u.iter().map(|c| refine(c, factor.max(1))).collect()
+/// A record's inputs at a multiple of its rate, for [`simulate_refined`]: the samples and
+/// slopes of the cubic Hermite interpolant the discretisation assumes between the record's
+/// samples (its own samples and slopes kept exactly), so that the finer run integrates the
+/// same input, only in finer steps.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RefinedInputs {
+    factor: usize,
+    u: Vec<Vec<f64>>,
+    slopes: Vec<Vec<f64>>,
 }
 
-/// [`simulate`] at `factor` times the rate of a record of interval `dt` (s), driven by its
-/// [`refined_inputs`] `fine`; the result on the record's samples. `factor` 1 is
-/// [`simulate`] itself; a vehicle whose corners are linear runs on
-/// [`model::simulate`]'s vectorised path (the same result).
+impl RefinedInputs {
+    /// The factor on the record's rate.
+    pub fn factor(&self) -> usize {
+        self.factor
+    }
+
+    /// The inputs at the finer rate, one vector per corner (m).
+    pub fn inputs(&self) -> &[Vec<f64>] {
+        &self.u
+    }
+}
+
+/// The record's inputs `u` (interval `dt`, s) at `factor` (≥ 1) times its rate.
+pub fn refined_inputs(u: &[&[f64]], dt: f64, factor: usize) -> RefinedInputs {
+    let factor = factor.max(1);
+    let (u, slopes) = u.iter().map(|c| refine(c, dt, factor)).unzip();
+    RefinedInputs { factor, u, slopes }
+}
+
+/// [`simulate`] at [`RefinedInputs::factor`] times the rate of a record of interval `dt`
+/// (s), driven by its [`refined_inputs`] `fine`; the result on the record's samples. A
+/// vehicle whose corners are linear runs on [`model::Simulator`]'s vectorised path, and then
+/// gives the record-rate result to rounding (the exact discretisation of the same input).
 pub fn simulate_refined(
     vehicle: &Vehicle,
     dt: f64,
-    fine: &[&[f64]],
-    factor: usize,
+    fine: &RefinedInputs,
     channels: &[Channel],
 ) -> Result<Vec<Vec<f64>>, VehicleError> {
-    let factor = factor.max(1);
-    // model::simulate: the vectorised simulator for a linear vehicle, this module otherwise.
-    let out = model::simulate(vehicle, dt / factor as f64, fine, channels)?;
+    let factor = fine.factor;
+    let u: Vec<&[f64]> = fine.u.iter().map(Vec::as_slice).collect();
+    let m: Vec<&[f64]> = fine.slopes.iter().map(Vec::as_slice).collect();
+    let h = dt / factor as f64;
+    let out = if vehicle.is_linear() {
+        model::simulate_with_slopes(vehicle, h, &u, &m, channels)?
+    } else {
+        simulate_impl(vehicle, h, &u, Some(&m), channels)?
+    };
     if factor == 1 {
         return Ok(out);
     }
@@ -295,34 +322,34 @@ pub(crate) fn relative_rms(a: &[f64], b: &[f64]) -> f64 {
     }
 }
 
-/// `x` at `factor` times its rate: the samples of the 4-point cubic interpolant the
-/// discretisation assumes between samples (the windows of [`model::window_start`]); the
-/// original samples are kept exactly.
-fn refine(x: &[f64], factor: usize) -> Vec<f64> {
-    use crate::signal::lti::{
-        lagrange_coefficients, FIRST_OFFSETS, INTERIOR_OFFSETS, LAST_OFFSETS,
-    };
+/// `x` (samples `dt` apart, s) at `factor` times its rate: the values and slopes (per s) of
+/// the cubic Hermite interpolant the discretisation assumes between samples (slopes of
+/// [`model::SlopeWeights`]); the original samples and slopes are kept exactly.
+fn refine(x: &[f64], dt: f64, factor: usize) -> (Vec<f64>, Vec<f64>) {
     let len = x.len();
-    let kinds = [FIRST_OFFSETS, INTERIOR_OFFSETS, LAST_OFFSETS].map(lagrange_coefficients);
-    let mut out = Vec::with_capacity((len - 1) * factor + 1);
+    let mut m = vec![0.0; len];
+    model::SlopeWeights::new(len).slopes(x, dt, &mut m);
+    let c = model::hermite_coefficients(dt);
+    let fine = (len - 1) * factor + 1;
+    let (mut out, mut slope) = (Vec::with_capacity(fine), Vec::with_capacity(fine));
     for k in 0..len - 1 {
-        // σ = (t − t_k)/h; the window's nodes sit at its offsets from k.
-        let (kind, start) = model::window_start(k, len);
-        let l = &kinds[kind];
+        let f = [x[k], m[k], x[k + 1], m[k + 1]];
         out.push(x[k]);
+        slope.push(m[k]);
         for j in 1..factor {
             let s = j as f64 / factor as f64;
-            let v: f64 = (0..4)
-                .map(|i| {
-                    let li = l[i][0] + s * (l[i][1] + s * (l[i][2] + s * l[i][3]));
-                    li * x[start + i]
-                })
-                .sum();
+            let (mut v, mut d) = (0.0, 0.0);
+            for i in 0..4 {
+                v += (c[i][0] + s * (c[i][1] + s * (c[i][2] + s * c[i][3]))) * f[i];
+                d += (c[i][1] + s * (2.0 * c[i][2] + s * 3.0 * c[i][3])) * f[i];
+            }
             out.push(v);
+            slope.push(d / dt);
         }
     }
     out.push(x[len - 1]);
-    out
+    slope.push(m[len - 1]);
+    (out, slope)
 }
 
 /// Simulates the rig-mode model with non-linear corners (module docs) at interval `dt` (s)
@@ -332,6 +359,17 @@ pub fn simulate(
     vehicle: &Vehicle,
     dt: f64,
     u: &[&[f64]],
+    channels: &[Channel],
+) -> Result<Vec<Vec<f64>>, VehicleError> {
+    simulate_impl(vehicle, dt, u, None, channels)
+}
+
+/// [`simulate`] with the input slopes given (`None`: from the samples, [`model::SlopeWeights`]).
+fn simulate_impl(
+    vehicle: &Vehicle,
+    dt: f64,
+    u: &[&[f64]],
+    slopes: Option<&[&[f64]]>,
     channels: &[Channel],
 ) -> Result<Vec<Vec<f64>>, VehicleError> {
     let n = vehicle.corners().len();
@@ -351,11 +389,11 @@ pub fn simulate(
             )));
         }
     }
-    let mut ut = vec![0.0; n * len];
-    let mut udt = vec![0.0; n * len];
-    model::prepare_inputs(u, dt, &model::DerivWeights::new(len), &mut ut, &mut udt);
+    // Sample-major (u_k, u̇_k) per sample: interval k's features are w[2nk..2n(k+2)].
+    let w = model::interleaved_inputs(u, dt, slopes);
+    let feat = |k: usize| &w[2 * n * k..2 * n * (k + 1)];
     let m = RigModel::new(vehicle);
-    let mut bstep: [Vec<f64>; 3] = Default::default();
+    let mut bstep = Vec::new();
     let mut bout = vec![0.0; 3 * (6 + 2 * n)];
     let a = model::base_matrices(&m, dt, &mut bstep, &mut bout)?;
     let mut bq = DMatrix::zeros(6, 3);
@@ -377,9 +415,9 @@ pub fn simulate(
     let corners = vehicle.corners();
     let mut out = vec![vec![0.0; len]; channels.len()];
     let minv: [f64; 3] = std::array::from_fn(|r| 1.0 / m.mass[r]);
-    let mut qk = generalised(corners, &m.g, &x, &ut[0..n], &udt[0..n]);
+    let mut qk = generalised(corners, &m.g, &x, &feat(0)[..n], &feat(0)[n..]);
     for k in 0..len {
-        let lin = model::out_mv(&bout, &ut[k * n..(k + 1) * n], &udt[k * n..(k + 1) * n], &x);
+        let lin = model::out_mv(&bout, &feat(k)[..n], &feat(k)[n..], &x);
         let qdd: [f64; 3] = std::array::from_fn(|r| lin[r] + minv[r] * qk[r]);
         let qv = [x[0], x[1], x[2]];
         for (ci, ch) in channels.iter().enumerate() {
@@ -390,10 +428,8 @@ pub fn simulate(
         if k + 1 == len {
             break;
         }
-        let (kind, start) = model::window(k, len);
-        let xl = model::step_mv(&bstep[kind], &ut[start * n..(start + 4) * n], &x);
-        let u1 = &ut[(k + 1) * n..(k + 2) * n];
-        let ud1 = &udt[(k + 1) * n..(k + 2) * n];
+        let xl = model::step_mv(&bstep, &w[2 * n * k..2 * n * (k + 2)], &x);
+        let (u1, ud1) = feat(k + 1).split_at(n);
         // Predictor: Q constant over the step.
         // Then two corrector passes with Q linear in time; Q is re-evaluated at the result.
         let mut q1 = qk;

@@ -133,7 +133,7 @@ impl GroupDerivative {
 #[derive(Debug, Clone)]
 pub(crate) struct Prepared {
     pub phi_p: [[f64; 6]; 6],
-    pub w: [Vec<f64>; 3],
+    pub w: Vec<f64>,
     pub dal: [[f64; 6]; 3],
     pub dbl: Vec<f64>,
     pub del: Vec<f64>,
