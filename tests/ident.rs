@@ -1234,6 +1234,173 @@ fn batch_resume_does_not_depend_on_the_manifest_path_spelling() {
     }
 }
 
+/// A one-job manifest `m.toml` in `dir` fitting `body.iyy` of the fixture rig run from
+/// `data` (relative to `dir`, or absolute) into `fits/g`.
+fn one_job_manifest(dir: &Path, data: &str) -> PathBuf {
+    support::write(
+        dir,
+        "m.toml",
+        &format!(
+            "summary = \"s\"\n[[job]]\nname = \"g\"\nvehicle = \"{}\"\ndata = [\"{data}\"]\n\
+             out = \"fits/g\"\nfree = [\"body.iyy\"]\n",
+            support::fixture_path("m151.toml").display(),
+        ),
+    )
+}
+
+/// `fit.json` marks a finished job, so it is the last file of a fit's outputs to be renamed
+/// into place: it was the first, so a run killed during the commit left a `fit.json` that
+/// resume took as a finished job without its other outputs.
+#[test]
+fn fit_json_is_committed_last() {
+    let request = FitRequest {
+        free: Some(vec!["body.iyy".into()]),
+        ..FitRequest::default()
+    };
+    let out = fit_files(
+        &fixture_path("m151.toml"),
+        &[fixture_path("m151_rig_run.csv")],
+        &request,
+    )
+    .unwrap();
+    let set = roadsim::report::ident::fit_outputs(&out).unwrap();
+    let paths: Vec<&Path> = set.paths().collect();
+    assert!(paths.len() > 2, "{paths:?}");
+    assert_eq!(paths.last(), Some(&Path::new("fit.json")), "{paths:?}");
+}
+
+/// A `fit.json` without a batch fingerprint (a plain `roadsim fit` into the job's folder)
+/// says nothing of the inputs it fitted: resume refits the job (it reported that fit).
+#[test]
+fn batch_refits_a_fit_json_without_fingerprint() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = fixture_path("m151_rig_run.csv");
+    let o = fit(
+        &fixture_path("m151.toml"),
+        &[&data],
+        &dir.path().join("fits/g"),
+        &["--free", "corner.fl.damper"],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let fit_json = dir.path().join("fits/g/fit.json");
+    assert!(support::read_json(&fit_json).get("batch_job").is_none());
+    let man = one_job_manifest(dir.path(), data.to_str().unwrap());
+    let o = roadsim(&["batch", man.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v = support::read_json(&fit_json);
+    assert!(v["batch_job"].is_string(), "not refitted: {v}");
+    assert_eq!(v["parameters"][0]["name"], "body.iyy");
+}
+
+/// An outdated job whose refit fails does not keep its old `fit.json` (a rerun took it as the
+/// job's result, and the folder claimed a finished fit): it is removed, and the job's warning
+/// says so.
+#[test]
+fn batch_failed_refit_removes_the_outdated_fit_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("run.csv");
+    std::fs::copy(fixture_path("m151_rig_run.csv"), &data).unwrap();
+    let man = one_job_manifest(dir.path(), "run.csv");
+    let o = roadsim(&["batch", man.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let fit_json = dir.path().join("fits/g/fit.json");
+    assert!(fit_json.is_file());
+    // The data changes (so the job is outdated) into a file its refit cannot read.
+    std::fs::write(&data, "time,nothing\n0,1\n").unwrap();
+    let o = roadsim(&["batch", man.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    let warning = err
+        .lines()
+        .find(|l| l.starts_with("warning: job g failed: "))
+        .unwrap_or_else(|| panic!("{err}"));
+    assert!(
+        warning.contains("; its outdated ") && warning.ends_with("fit.json was removed"),
+        "{err}"
+    );
+    assert!(!fit_json.exists(), "the outdated fit.json remains");
+}
+
+/// A summary prefix naming an existing folder (`/tmp`, `fits`) is refused naming the key (the
+/// files went beside it, as `/tmp.csv`).
+#[test]
+fn batch_refuses_a_summary_prefix_naming_a_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("reports")).unwrap();
+    let m = format!(
+        "summary = \"reports\"\n[[job]]\nname = \"g\"\nvehicle = \"{}\"\ndata = [\"{}\"]\n",
+        fixture_path("m151.toml").display(),
+        fixture_path("m151_rig_run.csv").display()
+    );
+    let man = support::write(dir.path(), "m.toml", &m);
+    let o = roadsim(&["batch", man.to_str().unwrap()]);
+    assert_one_line_error(&o, "m.toml: key `summary`: ");
+    assert!(stderr(&o).contains("reports is a folder"), "{}", stderr(&o));
+    assert!(!dir.path().join("reports.csv").exists());
+    assert!(!dir.path().join("batch").exists(), "a job ran");
+}
+
+/// A hand-made shard summary (no fits needed): rows `(index, job)`.
+fn shard_csv(dir: &Path, name: &str, rows: &[(usize, &str)]) -> PathBuf {
+    let mut t =
+        String::from("index,job,status,error,cost,iterations,wall_time_s,min_fit_percent\n");
+    for (i, j) in rows {
+        t.push_str(&format!("{i},{j},converged,,0.5,3,0.1,99.0\n"));
+    }
+    support::write(dir, name, &t)
+}
+
+/// CSV shards keep numeric-looking job names (`001` came back as `1`, `1e5` as `100000.0`).
+#[test]
+fn batch_merge_keeps_numeric_looking_job_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = shard_csv(dir.path(), "s.shard-0-of-2.csv", &[(0, "001"), (2, "true")]);
+    let b = shard_csv(dir.path(), "s.shard-1-of-2.csv", &[(1, "1e5")]);
+    let out = dir.path().join("m");
+    let o = merge(&[&a, &b], &out);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let jobs: Vec<String> = csv_rows(&dir.path().join("m.csv"))
+        .iter()
+        .skip(1)
+        .map(|r| r[1].clone())
+        .collect();
+    assert_eq!(jobs, ["001", "1e5", "true"]);
+}
+
+/// A file without a shard tag among tagged ones made the missing-shard check give up (a
+/// merge of shard 0 of 2 and any other file passed); a file named as one shard holding
+/// another's jobs (a copy, a rename) was merged. Both are errors naming the file.
+#[test]
+fn batch_merge_refuses_untagged_and_misplaced_shards() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = shard_csv(dir.path(), "s.shard-0-of-2.csv", &[(0, "a"), (2, "c")]);
+    let copy = shard_csv(dir.path(), "old.csv", &[(4, "e")]);
+    let out = dir.path().join("m");
+    let o = merge(&[&a, &copy], &out);
+    assert_one_line_error(&o, "old.csv: not named as a shard summary");
+    let wrong = shard_csv(dir.path(), "s.shard-1-of-2.csv", &[(1, "b"), (4, "e")]);
+    let o = merge(&[&a, &wrong], &out);
+    assert_one_line_error(
+        &o,
+        "s.shard-1-of-2.csv: job `e` (index 4) is not in shard 1 of 2",
+    );
+    assert!(!dir.path().join("m.csv").exists() && !dir.path().join("m.parquet").exists());
+}
+
+/// A merge that fails writing one of its outputs changes neither: the CSV was replaced
+/// before the Parquet file failed (here a folder in its place).
+#[test]
+fn batch_merge_failure_changes_neither_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = shard_csv(dir.path(), "s.shard-0-of-1.csv", &[(0, "a")]);
+    let old = support::write(dir.path(), "m.csv", "earlier merge\n");
+    std::fs::create_dir(dir.path().join("m.parquet")).unwrap();
+    let o = merge(&[&a], &dir.path().join("m"));
+    assert_one_line_error(&o, "m.parquet");
+    assert_eq!(std::fs::read_to_string(&old).unwrap(), "earlier merge\n");
+    support::no_files_but(dir.path(), &["s.shard-0-of-1.csv", "m.csv", "m.parquet"]);
+}
+
 /// A column one or two edits from a response channel the file lacks is most likely a typo:
 /// still ignored (the contract), but `fit.json` says so (it was dropped without a word) —
 /// also when that column holds a dropout (a NaN: ignored for it, without the warning).

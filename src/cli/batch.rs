@@ -34,29 +34,34 @@ pub struct Args {
 enum Outcome {
     Done(SummaryRow),
     Skipped(SummaryRow),
-    Failed(SummaryRow),
+    /// The row, and what became of an outdated `fit.json` in the job's folder (if any).
+    Failed(SummaryRow, Option<String>),
 }
 
 fn run_job(job: &Job, force: bool) -> Outcome {
     let fit_json = job.out.join("fit.json");
     let fingerprint = job_fingerprint(job);
+    // An earlier fit.json that is not this job's current result (unreadable, or of other
+    // inputs or settings).
+    let mut outdated = false;
     if !force && fit_json.is_file() {
         if let Ok(text) = roadsim::io::read_text(&fit_json) {
             // A fit.json of this batch job with other inputs or settings (the manifest or a
-            // file edited since) is refitted; one without a fingerprint (a plain `fit`, an
-            // earlier version) is taken as it is.
-            let stale = serde_json::from_str::<serde_json::Value>(&text)
+            // file edited since) is refitted, and so is one without a fingerprint (a plain
+            // `fit`, an earlier version): nothing says which inputs it fitted.
+            let current = serde_json::from_str::<serde_json::Value>(&text)
                 .ok()
                 .and_then(|v| v.get("batch_job")?.as_str().map(str::to_string))
-                .is_some_and(|old| old != fingerprint);
-            if !stale {
+                .is_some_and(|old| old == fingerprint);
+            if current {
                 if let Ok(row) = SummaryRow::from_fit_json(job.index, &job.name, &text) {
                     return Outcome::Skipped(row);
                 }
             }
         }
-        // Unreadable or stale: the job runs again and replaces it.
+        // Unreadable or outdated: the job runs again and replaces it.
         roadsim::io::release_input(&fit_json);
+        outdated = true;
     }
     let result = fit_files(&job.vehicle, &job.data, &job.request).and_then(|mut out| {
         out.json.batch_job = Some(fingerprint);
@@ -66,7 +71,25 @@ fn run_job(job: &Job, force: bool) -> Outcome {
     });
     match result {
         Ok(out) => Outcome::Done(SummaryRow::from_fit(job.index, &job.name, &out.json)),
-        Err(e) => Outcome::Failed(SummaryRow::failed(job.index, &job.name, &e.to_string())),
+        Err(e) => {
+            // The folder must not go on claiming a finished fit (a rerun would take the
+            // outdated fit.json as this job's result).
+            let note = outdated.then(|| match std::fs::remove_file(&fit_json) {
+                Ok(()) => format!("its outdated {} was removed", fit_json.display()),
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                    format!("its outdated {} was removed", fit_json.display())
+                }
+                Err(e) => format!(
+                    "its outdated {} could not be removed ({})",
+                    fit_json.display(),
+                    super::one_line(&e.to_string())
+                ),
+            });
+            Outcome::Failed(
+                SummaryRow::failed(job.index, &job.name, &e.to_string()),
+                note,
+            )
+        }
     }
 }
 
@@ -80,8 +103,19 @@ fn write_summary(prefix: &Path, rows: &[SummaryRow]) -> roadsim::Result<(PathBuf
         PathBuf::from(s)
     };
     let (pc, pp) = (with_ext(".csv"), with_ext(".parquet"));
-    roadsim::io::write_atomic(&pc, &csv)?;
-    roadsim::io::write_atomic(&pp, &parquet)?;
+    // Both files or neither: staged together, renamed into place only when both are written
+    // (a failure used to leave the CSV replaced and the Parquet file not).
+    let (Some(dir), Some(cname), Some(pname)) = (pc.parent(), pc.file_name(), pp.file_name())
+    else {
+        return Err(roadsim::Error::Invalid(format!(
+            "{}: not a file name prefix",
+            prefix.display()
+        )));
+    };
+    let mut set = roadsim::io::OutputSet::new();
+    set.add(cname, csv);
+    set.add(pname, parquet);
+    set.commit(dir)?;
     Ok((pc, pp))
 }
 
@@ -170,6 +204,15 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         }
         None => manifest.summary.clone(),
     };
+    if manifest.summary.is_dir() {
+        return Err(roadsim::Error::Invalid(format!(
+            "{}: key `summary`: {} is a folder (the key is a prefix of the files \
+             <prefix>.csv and <prefix>.parquet, e.g. \"{}\")",
+            args.manifest.display(),
+            manifest.summary.display(),
+            manifest.summary.join("batch_summary").display()
+        )));
+    }
     check_summary_destination(&prefix, &args.manifest, &manifest.jobs)?;
     let bar = if std::io::stderr().is_terminal() {
         ProgressBar::with_draw_target(Some(jobs.len() as u64), ProgressDrawTarget::stderr())
@@ -199,12 +242,13 @@ pub fn run(args: Args) -> roadsim::Result<()> {
                 bar.inc(1);
                 let done = match outcome {
                     Outcome::Done(r) | Outcome::Skipped(r) => r,
-                    Outcome::Failed(r) => {
+                    Outcome::Failed(r, note) => {
                         bar.suspend(|| {
                             super::warn(&format!(
-                                "job {} failed: {}",
+                                "job {} failed: {}{}",
                                 r.job,
-                                super::one_line(&r.error)
+                                super::one_line(&r.error),
+                                note.map(|n| format!("; {n}")).unwrap_or_default()
                             ))
                         });
                         r
@@ -295,6 +339,15 @@ pub fn merge(args: MergeArgs) -> roadsim::Result<()> {
             }
         }
     }
+    if let Some((untagged, tagged)) = roadsim::ident::batch::untagged_among_shards(&args.summaries)
+    {
+        return Err(roadsim::Error::Invalid(format!(
+            "{}: not named as a shard summary (<prefix>.shard-I-of-N.csv or .parquet) while {} \
+             is, so missing shards cannot be told: merge shard summaries by their own names",
+            untagged.display(),
+            tagged.display()
+        )));
+    }
     // (shard count, the missing shards as a list)
     let missing = roadsim::ident::batch::missing_shards(&args.summaries).map(|(count, m)| {
         let list: Vec<String> = m.iter().map(usize::to_string).collect();
@@ -310,7 +363,12 @@ pub fn merge(args: MergeArgs) -> roadsim::Result<()> {
     for p in &args.summaries {
         let format = SummaryFormat::of(p)?;
         let bytes = roadsim::io::read_bytes(p)?;
-        shards.push(decode_summary(bytes, format, &p.display().to_string())?);
+        let label = p.display().to_string();
+        let rows = decode_summary(bytes, format, &label)?;
+        if let Some(shard) = roadsim::ident::batch::shard_of_summary(p) {
+            roadsim::ident::batch::check_shard_rows(&rows, shard, &label)?;
+        }
+        shards.push(rows);
     }
     let rows = merge_rows(shards)?;
     write_summary(&roadsim::ident::batch::summary_prefix(&args.out), &rows)?;

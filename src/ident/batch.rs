@@ -5,25 +5,30 @@
 //! ```toml
 //! # Relative paths are relative to the manifest's folder.
 //! summary = "batch_summary"      # optional: summary prefix → batch_summary.csv / .parquet
-//!                                 # (a trailing .csv or .parquet is dropped)
+//!                                 # (a trailing .csv or .parquet is dropped; it must end in
+//!                                 # a file name, not "", "." or a folder)
 //!
 //! [defaults]                     # optional: inherited by every job
 //! vehicle = "vehicles/m151.toml"
 //! free = ["corner.*.spring", "corner.*.damper"]   # optional (else the vehicle's [fit].free)
 //! max_iterations = 100
 //! weighting = "rms"              # or "noise"
-//! starts = 0
+//! starts = 0                     # at most 10000 (as `fit --starts`)
 //!
 //! [[job]]
-//! name = "run01"                 # [A-Za-z0-9_.-]+, unique
+//! name = "run01"                 # [A-Za-z0-9_.-]+ but not . or .., unique
 //! data = ["runs/run01.csv"]      # one or more experiments sharing one cost
-//! out = "fits/run01"             # optional, default "batch/<name>"
+//! out = "fits/run01"             # optional, default "batch/<name>"; one folder per job
+//!                                 # (compared as resolved: fits/a/../x is fits/x)
 //! vehicle = "vehicles/other.toml" # optional per-job overrides of the defaults
 //! ```
 //!
-//! A job whose output folder already holds `fit.json` is finished (outputs are committed
-//! atomically, so the file exists only for complete jobs) and is skipped on a rerun; its
-//! summary row is read back from that `fit.json`.
+//! A job whose output folder already holds `fit.json` with the job's current fingerprint
+//! ([`job_fingerprint`]) is finished and is skipped on a rerun; its summary row is read back
+//! from that `fit.json`. Outputs are committed together with `fit.json` renamed into place
+//! last, so it exists only for complete jobs. A `fit.json` with another fingerprint, or with
+//! none (a plain `roadsim fit`), is outdated: the job is refitted, and if that fails the
+//! outdated `fit.json` is removed (the warning says so).
 //!
 //! # Sharding
 //!
@@ -171,7 +176,9 @@ pub fn parse_manifest(text: &str, path: &Path) -> Result<Manifest, IdentError> {
         return Err(IdentError::Invalid(format!("{file}: no [[job]] entries")));
     }
     let mut names = BTreeSet::new();
-    let mut jobs = Vec::with_capacity(m.jobs.len());
+    let mut jobs: Vec<Job> = Vec::with_capacity(m.jobs.len());
+    // Each job's output folder as [`crate::io::resolved_path`] gives it, however spelled.
+    let mut normal_outs: Vec<PathBuf> = Vec::with_capacity(m.jobs.len());
     for (index, j) in m.jobs.iter().enumerate() {
         let key = format!("{file}: job {} (`{}`)", index + 1, j.name);
         if j.name.is_empty()
@@ -182,6 +189,14 @@ pub fn parse_manifest(text: &str, path: &Path) -> Result<Manifest, IdentError> {
         {
             return Err(IdentError::Invalid(format!(
                 "{key}: key `name` must be [A-Za-z0-9_.-]+"
+            )));
+        }
+        if j.name == "." || j.name == ".." {
+            // `batch/.` and `batch/..` are the folder of every default output, and the
+            // manifest's own folder.
+            return Err(IdentError::Invalid(format!(
+                "{key}: key `name` must not be `.` or `..` (it names the default output \
+                 folder batch/<name>)"
             )));
         }
         if !names.insert(j.name.clone()) {
@@ -225,9 +240,11 @@ pub fn parse_manifest(text: &str, path: &Path) -> Result<Manifest, IdentError> {
             .clone()
             .unwrap_or_else(|| Path::new("batch").join(&j.name));
         let out_resolved = resolve(&out);
-        if let Some(other) = jobs
+        let out_normal = crate::io::resolved_path(&out_resolved);
+        if let Some((other, _)) = jobs
             .iter()
-            .find(|o: &&Job| same_folder(&o.out, &out_resolved))
+            .zip(&normal_outs)
+            .find(|(_, o)| **o == out_normal)
         {
             return Err(IdentError::Invalid(format!(
                 "{key}: key `out` {} is job {}'s output folder too (each job needs its own)",
@@ -235,6 +252,21 @@ pub fn parse_manifest(text: &str, path: &Path) -> Result<Manifest, IdentError> {
                 other.name
             )));
         }
+        let starts = match (j.starts, m.defaults.starts) {
+            (Some(n), _) => (n, format!("{key}: key `starts`")),
+            (None, Some(n)) => (
+                n,
+                format!("{file}: key `defaults.starts` (job `{}`)", j.name),
+            ),
+            (None, None) => (0, String::new()),
+        };
+        if starts.0 > MAX_STARTS {
+            return Err(IdentError::Invalid(format!(
+                "{}: must be at most {MAX_STARTS} (as `fit --starts`), got {}",
+                starts.1, starts.0
+            )));
+        }
+        normal_outs.push(out_normal);
         jobs.push(Job {
             index,
             name: j.name.clone(),
@@ -253,29 +285,32 @@ pub fn parse_manifest(text: &str, path: &Path) -> Result<Manifest, IdentError> {
                     ..LmSettings::default()
                 },
                 weighting,
-                starts: j.starts.or(m.defaults.starts).unwrap_or(0),
+                starts: starts.0,
                 seed: 1,
                 profile: Vec::new(),
             },
         });
     }
-    let summary = resolve(&summary_prefix(
-        m.summary.as_deref().unwrap_or(Path::new("batch_summary")),
-    ));
+    let given = m.summary.as_deref().unwrap_or(Path::new("batch_summary"));
+    // The prefix's last segment names the files (`<it>.csv`): not empty (`""`, `out/`), not
+    // `.` or `..`.
+    let text = given.to_string_lossy();
+    let last = text
+        .rsplit(['/', std::path::MAIN_SEPARATOR])
+        .next()
+        .unwrap_or("");
+    if matches!(last, "" | "." | "..") {
+        return Err(IdentError::Invalid(format!(
+            "{file}: key `summary` must end in a file name prefix (e.g. \"out/batch_summary\"), \
+             got \"{text}\""
+        )));
+    }
+    let summary = resolve(&summary_prefix(given));
     Ok(Manifest { summary, jobs })
 }
 
-/// Whether two output folders are the same (lexically, `.` components and trailing
-/// separators ignored).
-fn same_folder(a: &Path, b: &Path) -> bool {
-    let norm = |p: &Path| -> Vec<std::ffi::OsString> {
-        p.components()
-            .filter(|c| !matches!(c, std::path::Component::CurDir))
-            .map(|c| c.as_os_str().to_os_string())
-            .collect()
-    };
-    norm(a) == norm(b)
-}
+/// The most global-start candidates a job may ask for (`starts`), as `roadsim fit --starts`.
+pub const MAX_STARTS: usize = 10_000;
 
 /// The shard `I/N` a summary file's name says it holds (`….shard-I-of-N.csv` or
 /// `.parquet`, as `roadsim batch --shard` writes them), if it says one.
@@ -289,14 +324,11 @@ pub fn shard_of_summary(path: &Path) -> Option<Shard> {
 }
 
 /// The shards missing from a merge of summaries named as `roadsim batch --shard` names
-/// them: `(N, missing I)` when every name carries a tag with the same N and some I in
-/// 0..N is not among them; `None` when the set is complete or the names carry no (or mixed)
-/// tags.
+/// them: `(N, missing I)` when the tagged names share one N and some I in 0..N is not
+/// among them (names without a tag are not counted: see [`untagged_among_shards`]); `None`
+/// when the set is complete or the names carry no (or mixed) tags.
 pub fn missing_shards(paths: &[PathBuf]) -> Option<(usize, Vec<usize>)> {
-    let tags: Vec<Shard> = paths
-        .iter()
-        .map(|p| shard_of_summary(p))
-        .collect::<Option<_>>()?;
+    let tags: Vec<Shard> = paths.iter().filter_map(|p| shard_of_summary(p)).collect();
     let count = tags.first()?.count;
     if tags.iter().any(|t| t.count != count) {
         return None;
@@ -305,6 +337,34 @@ pub fn missing_shards(paths: &[PathBuf]) -> Option<(usize, Vec<usize>)> {
         .filter(|i| !tags.iter().any(|t| t.index == *i))
         .collect();
     (!missing.is_empty()).then_some((count, missing))
+}
+
+/// The first summary file without a shard tag in a merge that also has tagged ones, with the
+/// first tagged one: `(untagged, tagged)`. Such a file defeats the missing-shard check
+/// (which shard it holds is unknown), so `roadsim batch-merge` refuses the mix.
+pub fn untagged_among_shards(paths: &[PathBuf]) -> Option<(&Path, &Path)> {
+    let tagged = paths.iter().find(|p| shard_of_summary(p).is_some())?;
+    let untagged = paths.iter().find(|p| shard_of_summary(p).is_none())?;
+    Some((untagged, tagged))
+}
+
+/// Checks that every row of the summary `label`, named as shard `shard`, is a job of that
+/// shard (manifest index ≡ I mod N): a file renamed or copied to another shard's name is an
+/// error naming the file and the first row that does not belong.
+pub fn check_shard_rows(rows: &[SummaryRow], shard: Shard, label: &str) -> Result<(), IdentError> {
+    match rows.iter().find(|r| !shard.takes(r.index)) {
+        Some(r) => Err(IdentError::Invalid(format!(
+            "{label}: job `{}` (index {}) is not in shard {} of {} (its index mod {} is {}): \
+             the file is not that shard's summary",
+            r.job,
+            r.index,
+            shard.index,
+            shard.count,
+            shard.count,
+            r.index % shard.count
+        ))),
+        None => Ok(()),
+    }
 }
 
 /// A shard `I/N` of a job list.
@@ -548,11 +608,16 @@ pub fn encode_parquet(df: &mut DataFrame) -> Result<Vec<u8>, IdentError> {
     Ok(buf)
 }
 
-/// Parses a summary CSV (as written by [`encode_csv`]).
+/// Parses a summary CSV (as written by [`encode_csv`]). The text columns `job`, `status` and
+/// `error` are read as text, never inferred (a job named `001` or `1e5` stays so).
 pub fn decode_csv(text: &str, label: &str) -> Result<DataFrame, IdentError> {
+    let texts = Schema::from_iter(
+        ["job", "status", "error"].map(|c| Field::new(c.into(), DataType::String)),
+    );
     let df = CsvReadOptions::default()
         .with_has_header(true)
         .with_infer_schema_length(None)
+        .with_schema_overwrite(Some(Arc::new(texts)))
         .with_n_threads(Some(1))
         .into_reader_with_file_handle(Cursor::new(text.as_bytes().to_vec()))
         .finish()
@@ -779,6 +844,124 @@ mod tests {
                 "{out_b}: {e}"
             );
         }
+    }
+
+    /// Output folders are compared as resolved paths: `fits/y/../x` and the absolute path of
+    /// `fits/x` are `fits/x` (whether the folders exist or not), and the names `.` and `..`
+    /// (whose default folders `batch/.` and `batch/..` are every default folder's parent and
+    /// the manifest's folder) are refused. Each of these manifests was accepted.
+    #[test]
+    fn respelt_output_folders_and_dot_names_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("jobs.toml");
+        let text = |out_a: &str, out_b: &str| {
+            format!(
+                "[defaults]\nvehicle = \"v.toml\"\n\
+                 [[job]]\nname = \"a\"\ndata = [\"a.csv\"]\n{out_a}\n\
+                 [[job]]\nname = \"b\"\ndata = [\"b.csv\"]\n{out_b}\n"
+            )
+        };
+        let absolute = format!("out = \"{}\"", dir.path().join("fits/x").display());
+        for exists in [false, true] {
+            if exists {
+                std::fs::create_dir_all(dir.path().join("fits/x")).unwrap();
+                std::fs::create_dir_all(dir.path().join("fits/y")).unwrap();
+            }
+            for (out_a, out_b) in [
+                ("out = \"fits/x\"", "out = \"fits/y/../x\""),
+                ("out = \"fits/x\"", absolute.as_str()),
+                ("out = \"batch/../fits/x\"", "out = \"./fits/./x/\""),
+            ] {
+                let e = parse_manifest(&text(out_a, out_b), &path)
+                    .unwrap_err()
+                    .to_string();
+                assert!(
+                    e.contains("jobs.toml") && e.contains("`b`") && e.contains("job a's"),
+                    "{out_a} / {out_b} (exists: {exists}): {e}"
+                );
+            }
+        }
+        for name in [".", ".."] {
+            let m = format!(
+                "[defaults]\nvehicle = \"v.toml\"\n[[job]]\nname = \"{name}\"\ndata = [\"a.csv\"]\n"
+            );
+            let e = parse_manifest(&m, &path).unwrap_err().to_string();
+            assert!(
+                e.contains(&format!("(`{name}`): key `name` must not be `.` or `..`")),
+                "{e}"
+            );
+        }
+    }
+
+    /// `starts` is limited as `fit --starts` is (it was unbounded), naming the key and job;
+    /// a summary prefix must end in a file name (`""` and `"."` were accepted).
+    #[test]
+    fn starts_and_summary_prefix_are_checked() {
+        let path = Path::new("runs/jobs.toml");
+        let m = |head: &str, job: &str| {
+            format!(
+                "{head}\n[defaults]\nvehicle = \"v.toml\"\n[[job]]\nname = \"a\"\ndata = [\"a.csv\"]\n{job}\n"
+            )
+        };
+        assert!(parse_manifest(&m("", "starts = 10000"), path).is_ok());
+        let e = parse_manifest(&m("", "starts = 10001"), path)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("job 1 (`a`): key `starts`: must be at most 10000") && e.contains("10001"),
+            "{e}"
+        );
+        let d = "[defaults]\nvehicle = \"v.toml\"\nstarts = 20000\n\
+                 [[job]]\nname = \"a\"\ndata = [\"a.csv\"]\n";
+        let e = parse_manifest(d, path).unwrap_err().to_string();
+        assert!(e.contains("key `defaults.starts` (job `a`)"), "{e}");
+        for bad in ["", ".", "out/", "out/..", "out/."] {
+            let e = parse_manifest(&m(&format!("summary = \"{bad}\""), ""), path)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.starts_with("runs/jobs.toml: key `summary` must end in a file name"),
+                "{bad}: {e}"
+            );
+        }
+        assert!(parse_manifest(&m("summary = \"out/s.csv\"", ""), path).is_ok());
+    }
+
+    /// A CSV summary's text columns are read as text: job names `001`, `1e5`, `true` came
+    /// back as `1`, `100000.0`, `true`-as-boolean.
+    #[test]
+    fn csv_summary_text_columns_are_not_inferred() {
+        let csv = "index,job,status,error,cost\n0,001,converged,,1.5\n1,1e5,failed,42,\n";
+        let rows = decode_summary(csv.as_bytes().to_vec(), SummaryFormat::Csv, "s.csv").unwrap();
+        let got: Vec<(&str, &str, &str)> = rows
+            .iter()
+            .map(|r| (r.job.as_str(), r.status.as_str(), r.error.as_str()))
+            .collect();
+        assert_eq!(got, [("001", "converged", ""), ("1e5", "failed", "42")]);
+    }
+
+    /// A file named as shard I of N holds only jobs of index ≡ I (mod N); an untagged file
+    /// among tagged ones is told (it disabled the missing-shard check).
+    #[test]
+    fn shard_rows_and_untagged_files_are_checked() {
+        let row = |i: usize| SummaryRow::failed(i, &format!("j{i}"), "x");
+        let s = Shard { index: 1, count: 3 };
+        assert!(check_shard_rows(&[row(1), row(4)], s, "a.shard-1-of-3.csv").is_ok());
+        let e = check_shard_rows(&[row(1), row(5)], s, "a.shard-1-of-3.csv")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("a.shard-1-of-3.csv: job `j5` (index 5) is not in shard 1 of 3"),
+            "{e}"
+        );
+        let p = |s: &str| PathBuf::from(s);
+        let mix = [p("s.shard-0-of-2.csv"), p("copy.csv")];
+        assert_eq!(
+            untagged_among_shards(&mix),
+            Some((Path::new("copy.csv"), Path::new("s.shard-0-of-2.csv")))
+        );
+        assert_eq!(missing_shards(&mix), Some((2, vec![1])));
+        assert_eq!(untagged_among_shards(&[p("a.csv"), p("b.csv")]), None);
     }
 
     /// Shard tags are read off summary names; a merge of some shards of N names the rest.

@@ -345,6 +345,48 @@ pub fn canonical_path(path: &Path) -> std::path::PathBuf {
     std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf())
 }
 
+/// The path `path` names, absolute and normalised however it is spelled, also when it does
+/// not exist yet (e.g. an output folder): the nearest existing ancestor canonicalised
+/// (symbolic links and `..` resolved by the file system), then the remaining components
+/// appended with `.` dropped and `..` removing the previous component. `fits/x`,
+/// `fits/y/../x`, `./fits/x/` and the absolute path of the same folder give one result.
+pub fn resolved_path(path: &Path) -> std::path::PathBuf {
+    use std::path::Component;
+    let absolute = if path.is_absolute() {
+        path.to_path_buf()
+    } else {
+        match std::env::current_dir() {
+            Ok(cwd) => cwd.join(path),
+            Err(_) => path.to_path_buf(),
+        }
+    };
+    let mut base = absolute.as_path();
+    let mut rest = Vec::new();
+    let canonical = loop {
+        if let Ok(c) = std::fs::canonicalize(base) {
+            break c;
+        }
+        match (base.parent(), base.components().next_back()) {
+            (Some(parent), Some(last)) => {
+                rest.push(last);
+                base = parent;
+            }
+            _ => break base.to_path_buf(),
+        }
+    };
+    let mut out = canonical;
+    for c in rest.into_iter().rev() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir => {
+                out.pop();
+            }
+            other => out.push(other.as_os_str()),
+        }
+    }
+    out
+}
+
 /// Reads a whole file, naming the path when it is missing, a directory or unreadable (for
 /// callers that decode a format of their own, e.g. the batch summaries of `ident::batch`).
 pub fn read_bytes(path: &Path) -> Result<Vec<u8>, IoError> {

@@ -117,15 +117,17 @@ pub fn fit_svgs(out: &FitOutcome) -> Result<Vec<(String, String)>, ReportError> 
     Ok(files)
 }
 
-/// The whole output folder of `roadsim fit`: `fit.json`, `fitted_vehicle.toml` and the SVGs,
-/// gathered in memory (committed by the caller).
+/// The whole output folder of `roadsim fit`: `fitted_vehicle.toml`, the SVGs and `fit.json`,
+/// gathered in memory (committed by the caller). `fit.json` comes last, so that it is
+/// renamed into place last: it marks a finished fit (`roadsim batch` skips a job whose
+/// folder holds it), and a run killed during the commit must not leave it without the rest.
 pub fn fit_outputs(out: &FitOutcome) -> crate::Result<crate::io::OutputSet> {
     let mut set = crate::io::OutputSet::new();
-    set.add_json("fit.json", &out.json)?;
     set.add_text("fitted_vehicle.toml", out.fitted.to_toml());
     for (name, svg) in fit_svgs(out)? {
         set.add_text(name, svg);
     }
+    set.add_json("fit.json", &out.json)?;
     set.own_family("fit_overlay_", ".svg");
     set.own_family("fit_residuals_", ".svg");
     Ok(set)
