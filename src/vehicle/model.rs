@@ -580,16 +580,19 @@ impl SlopeWeights {
         let len = self.len;
         let inv = 1.0 / dt;
         if len >= SLOPE_POINTS {
-            let w = CENTRAL_SLOPE;
+            // Antisymmetric: three differences, weights scaled by 1/dt (plain arithmetic,
+            // left to right, so every path that calls this rounds alike).
+            let w = [
+                CENTRAL_SLOPE[3] * inv,
+                CENTRAL_SLOPE[4] * inv,
+                CENTRAL_SLOPE[5] * inv,
+            ];
             let cnt = len - 6;
             let (a, b, c) = (&u[0..cnt], &u[1..cnt + 1], &u[2..cnt + 2]);
             let (d, e, f) = (&u[4..cnt + 4], &u[5..cnt + 5], &u[6..cnt + 6]);
             let dst = &mut out[3..3 + cnt];
             for i in 0..cnt {
-                dst[i] = (((((w[0] * a[i] + w[1] * b[i]) + w[2] * c[i]) + w[3] * d[i])
-                    + w[4] * e[i])
-                    + w[5] * f[i])
-                    * inv;
+                dst[i] = w[0] * (d[i] - c[i]) + w[1] * (e[i] - b[i]) + w[2] * (f[i] - a[i]);
             }
         }
         for (k, start, wt) in &self.ends {
@@ -2292,6 +2295,60 @@ pub fn simulate_states(
 mod tests {
     use super::*;
     use std::path::Path;
+
+    /// The slopes are exact for polynomials of degree 6 (the window's degree) at every sample,
+    /// the shifted end windows included, and for degree len − 1 on records shorter than 7; the
+    /// Hermite hold built on them then reproduces cubics exactly between samples.
+    #[test]
+    fn slopes_are_exact_for_polynomials_of_the_window_degree() {
+        let dt = 0.002;
+        for len in [4usize, 5, 6, 7, 8, 13, 40] {
+            let deg = (SLOPE_POINTS - 1).min(len - 1) as i32;
+            let t0 = 0.013;
+            let f = |t: f64| {
+                (0..=deg)
+                    .map(|p| (0.7 - 0.1 * p as f64) * (t / 0.03).powi(p))
+                    .sum::<f64>()
+            };
+            let df = |t: f64| {
+                (1..=deg)
+                    .map(|p| (0.7 - 0.1 * p as f64) * p as f64 * (t / 0.03).powi(p - 1) / 0.03)
+                    .sum::<f64>()
+            };
+            let u: Vec<f64> = (0..len).map(|k| f(t0 + k as f64 * dt)).collect();
+            let mut m = vec![0.0; len];
+            SlopeWeights::new(len).slopes(&u, dt, &mut m);
+            for (k, mk) in m.iter().enumerate() {
+                let want = df(t0 + k as f64 * dt);
+                assert!(
+                    (mk - want).abs() < 1e-8 * (1.0 + want.abs()),
+                    "len {len}, k {k}: {mk} vs {want}"
+                );
+            }
+        }
+        // Inside, the weights are the sixth-order central difference.
+        let w = node_derivative(SLOPE_POINTS, 3);
+        for (node, c) in [0, 1, 2, 4, 5, 6].into_iter().zip(CENTRAL_SLOPE) {
+            assert!(
+                (w[node] - c).abs() < 1e-15,
+                "node {node}: {} vs {c}",
+                w[node]
+            );
+        }
+        assert!(w[3].abs() < 1e-15);
+        // A cubic through Hermite: values between samples exact.
+        let cubic = |t: f64| 1.0 - 2.0 * t + 0.5 * t * t + 3.0 * t * t * t;
+        let u: Vec<f64> = (0..10).map(|k| cubic(k as f64 * 0.1)).collect();
+        let mut m = vec![0.0; 10];
+        SlopeWeights::new(10).slopes(&u, 0.1, &mut m);
+        let c = hermite_coefficients(0.1);
+        let f = [u[4], m[4], u[5], m[5]];
+        let s = 0.3;
+        let v: f64 = (0..4)
+            .map(|i| (c[i][0] + s * (c[i][1] + s * (c[i][2] + s * c[i][3]))) * f[i])
+            .sum();
+        assert!((v - cubic(0.43)).abs() < 1e-12, "{v}");
+    }
 
     fn m151() -> Vehicle {
         let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/m151.toml");
