@@ -1544,9 +1544,10 @@ fn optimize_stopped_early_reports_the_best_feasible_design() {
     let v: serde_json::Value = support::read_json(out.join("optimize.json"));
     let r = &v["result"];
     assert_eq!(r["status"], "max_iterations");
-    assert!(r["max_violation"].as_f64().unwrap() <= 0.0, "{r}");
-    // At most the start's index (to the last bits of the start's round trip through the
-    // optimiser's unit box).
+    // Feasible, to the last bits of the start's round trip through the optimiser's unit box
+    // (the nominal design sets the limit, so the start sits on it: 2.2e-16 read here), as is
+    // its index at most the start's.
+    assert!(r["max_violation"].as_f64().unwrap() <= 1e-12, "{r}");
     let (j, j0) = (
         r["index"].as_f64().unwrap(),
         r["index_initial"].as_f64().unwrap(),
@@ -1711,6 +1712,33 @@ fn nonlinear_comfort_index_runs_as_finely_as_the_stops_need() {
     )
     .unwrap();
     assert_eq!(report.rate_factor, Some(index.rate_factor()));
+    // And the command's `sensitivity.json` (it ran its own study and left the key out).
+    let dir = tempfile::tempdir().unwrap();
+    let o = support::roadsim(&[
+        "sensitivity",
+        "--vehicle",
+        truth_path.to_str().unwrap(),
+        "--excitation",
+        support::data_path("ident_nonlinear.csv").to_str().unwrap(),
+        "--params",
+        "corner.front.spring",
+        "--no-sobol",
+        "--no-morris",
+        "--sweep-points",
+        "3",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{o:?}");
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("sensitivity.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        json["rate_factor"].as_u64(),
+        Some(index.rate_factor() as u64),
+        "{json}"
+    );
     let a_w = index.evaluate(&index.nominal()).unwrap();
     let exact = roadsim::comfort::evaluate(
         ts.column("seat_az").unwrap(),
@@ -1723,4 +1751,61 @@ fn nonlinear_comfort_index_runs_as_finely_as_the_stops_need() {
         (a_w / exact - 1.0).abs() < 3e-4,
         "a_w {a_w} against {exact} from the exact record"
     );
+}
+
+/// An excitation whose `t` is in milliseconds (dt = 2 s for a 500 Hz record) puts the body's
+/// modes above the Nyquist frequency: `sensitivity` and `optimize` say so, as `simulate` does
+/// (helper h31: J = 3.8e-9 came out without a word).
+#[test]
+fn sensitivity_and_optimize_warn_of_a_record_that_cannot_resolve_the_body() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(support::fixture_path("m151_rig_run.csv")).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    let t_col = header.split(',').position(|c| c == "t").unwrap();
+    let mut out = String::from(header);
+    out.push('\n');
+    for line in lines {
+        let cells: Vec<String> = line
+            .split(',')
+            .enumerate()
+            .map(|(i, c)| {
+                if i == t_col {
+                    format!("{:?}", c.parse::<f64>().unwrap() * 1000.0)
+                } else {
+                    c.to_string()
+                }
+            })
+            .collect();
+        out.push_str(&cells.join(","));
+        out.push('\n');
+    }
+    let ms = dir.path().join("ms.csv");
+    std::fs::write(&ms, out).unwrap();
+    let veh = support::fixture_path("m151.toml");
+    let study: &[&str] = &["--no-sobol", "--no-morris", "--sweep-points", "3"];
+    for (command, extra) in [
+        ("sensitivity", study),
+        ("optimize", &["--pareto-points", "0"]),
+    ] {
+        let out = dir.path().join(command);
+        let mut args = vec![
+            command,
+            "--vehicle",
+            veh.to_str().unwrap(),
+            "--excitation",
+            ms.to_str().unwrap(),
+            "--params",
+            "corner.fl.damper",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = support::roadsim(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("lies above the Nyquist frequency") && err.contains("t in seconds"),
+            "{command}: {err}"
+        );
+    }
 }

@@ -34,14 +34,14 @@ pub struct Args {
     #[arg(long, default_value = "seat", value_name = "NAME")]
     sensor: String,
     /// Suspension working-space limit, m; default: the nominal design's travel.
-    #[arg(long, value_name = "M")]
+    #[arg(long, value_name = "M", allow_negative_numbers = true)]
     travel_limit: Option<f64>,
     /// Travel measure the limit applies to.
     #[arg(long, default_value = "peak", value_parser = ["peak", "rms"])]
     travel_measure: String,
     /// Road holding: r.m.s. dynamic tire load under this fraction of the static load (road
     /// tests only: a rig test has no tire loads) [default: 0.3]
-    #[arg(long, value_name = "F")]
+    #[arg(long, value_name = "F", allow_negative_numbers = true)]
     tire_load_fraction: Option<f64>,
     /// Points of the comfort–travel Pareto front (0: none, else at least 2).
     #[arg(long, default_value_t = 6, value_name = "N", value_parser = pareto_points)]
@@ -50,14 +50,29 @@ pub struct Args {
     #[arg(long, default_value_t = 40, value_name = "N")]
     max_iterations: usize,
     /// KKT tolerance (scaled Lagrangian gradient and complementarity, relative).
-    #[arg(long, default_value_t = 1e-6, value_name = "TOL")]
+    #[arg(
+        long,
+        default_value_t = 1e-6,
+        value_name = "TOL",
+        allow_negative_numbers = true
+    )]
     tolerance: f64,
     /// Feasibility tolerance: every constraint value ≤ limit·(1 + this) at convergence.
-    #[arg(long, default_value_t = 1e-6, value_name = "TOL")]
+    #[arg(
+        long,
+        default_value_t = 1e-6,
+        value_name = "TOL",
+        allow_negative_numbers = true
+    )]
     feasibility: f64,
     /// Finite-difference step of the gradients, as a fraction of each parameter's range
     /// (raise it for models whose response is not smooth at that scale).
-    #[arg(long, default_value_t = 1e-6, value_name = "H")]
+    #[arg(
+        long,
+        default_value_t = 1e-6,
+        value_name = "H",
+        allow_negative_numbers = true
+    )]
     fd_step: f64,
     /// Starts of the SQP, the nominal design included: more than one adds a seeded Latin
     /// hypercube of starts over the parameter ranges and keeps the best end (the SQP is
@@ -98,7 +113,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     }
     let vehicle = read_vehicle(&args.vehicle)?;
     let params = resolve_params(&vehicle, Some(&args.params), "--params", &[])?;
-    let source = args.source.resolve(&vehicle)?;
+    let source = args.source.resolve(&vehicle, &args.vehicle)?;
     if let Source::Rig(_) = source {
         if args.tire_load_fraction.is_some() {
             super::warn(

@@ -39,7 +39,7 @@ pub struct Args {
     /// 0.894, 1.414 or 2.236: Annex C's ranges overlap, and the labels change at the
     /// geometric mean of each overlap, e.g. √(0.8·1.0) between "fairly uncomfortable" and
     /// "uncomfortable"), or 1.25 × the nominal a_w above 2.236.
-    #[arg(long, value_name = "A_W")]
+    #[arg(long, value_name = "A_W", allow_negative_numbers = true)]
     limit: Option<f64>,
     /// Points per one-at-a-time sweep (3 to 10000).
     #[arg(long, default_value_t = 21, value_name = "N", value_parser = super::whole_in::<3, 10_000>)]
@@ -66,7 +66,7 @@ pub struct Args {
     /// Road tests (`--profile`, `--road-class`): the relative step of the elasticities'
     /// central differences (the check column uses half). Default: sized from the noise of
     /// the index at the nominal point, reported as `gradient_step` and `index_noise`.
-    #[arg(long, value_name = "REL")]
+    #[arg(long, value_name = "REL", allow_negative_numbers = true)]
     road_step: Option<f64>,
 }
 
@@ -128,10 +128,16 @@ pub(crate) enum Source {
 }
 
 impl SourceArgs {
-    /// Reads or generates the source.
-    pub(crate) fn resolve(&self, vehicle: &Vehicle) -> roadsim::Result<Source> {
+    /// Reads or generates the source (`vehicle` read from `vehicle_path`, for warnings).
+    pub(crate) fn resolve(
+        &self,
+        vehicle: &Vehicle,
+        vehicle_path: &Path,
+    ) -> roadsim::Result<Source> {
         if let Some(path) = &self.excitation {
-            return Ok(Source::Rig(read_excitation(path, vehicle)?));
+            let excitation = read_excitation(path, vehicle)?;
+            super::simulate::warn_unresolved_mode(vehicle, vehicle_path, path, excitation.dt);
+            return Ok(Source::Rig(excitation));
         }
         // The terrain path drives the tires and unsprung masses.
         vehicle.check_terrain_keys()?;
@@ -320,7 +326,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     let defaults = default_study_params(&vehicle);
     let defaults: Vec<&str> = defaults.iter().map(String::as_str).collect();
     let params = resolve_params(&vehicle, args.params.as_deref(), "--params", &defaults)?;
-    let source = args.source.resolve(&vehicle)?;
+    let source = args.source.resolve(&vehicle, &args.vehicle)?;
     let settings = StudySettings {
         limit: args.limit,
         sweep_points: args.sweep_points,
@@ -356,14 +362,16 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         Source::Rig(excitation) => {
             warn_terrain_only(&vehicle, &params, "have zero sensitivity");
             let index = ComfortIndex::new(&vehicle, &params, &args.sensor, excitation)?;
-            run_study(
+            let mut report = run_study(
                 &index,
                 &index.nominal(),
                 &index.ranges()?,
                 index.sensor(),
                 &settings,
                 &progress,
-            )?
+            )?;
+            report.rate_factor = vehicle.has_nonlinear_keys().then(|| index.rate_factor());
+            report
         }
         // A road test: every evaluation drives the vehicle over the road again.
         Source::Terrain(profile, terrain) => terrain_study(

@@ -80,18 +80,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     // A body mode beyond Nyquist: nothing in the record resolves it, and the accelerations
     // carry the input reconstruction's error times k/m (a mass of 1e-3 kg read 11 000 m/s²
     // from the M151's 0.04 m inputs, silently): most often a unit mistake.
-    let top = roadsim::vehicle::model::RigModel::new(&vehicle).highest_mode_hz();
-    let unresolved_mode = top.is_finite() && top > 0.5 / data.dt;
-    if unresolved_mode {
-        super::warn(&format!(
-            "{}: the body's fastest mode ({top:.4e} Hz) lies above the Nyquist frequency of {} \
-             ({} Hz), so the record cannot resolve it and the accelerations are unreliable: \
-             are the body's mass and inertias in kg and kg m²?",
-            args.vehicle.display(),
-            args.data.display(),
-            roadsim::io::ten_digits(0.5 / data.dt)
-        ));
-    }
+    let unresolved_mode = warn_unresolved_mode(&vehicle, &args.vehicle, &args.data, data.dt);
     // (A mode beyond Nyquist is the cause of any large reconstruction error: said once.)
     if let Some((name, e)) = study
         .interpolation_error
@@ -134,4 +123,29 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     out.add_text(PathBuf::from(file).with_extension("svg"), study.svg);
     out.commit(&dir)?;
     Ok(())
+}
+
+/// Warns (and returns true) when the body's fastest mode lies above the Nyquist frequency of
+/// the record `data` (sample interval `dt`, s) that drives `vehicle` (read from `path`):
+/// nothing in the record resolves it, and the accelerations carry the input reconstruction's
+/// error times k/m — most often a unit mistake (a mass in tonnes, `t` in milliseconds).
+pub(crate) fn warn_unresolved_mode(
+    vehicle: &roadsim::vehicle::Vehicle,
+    path: &std::path::Path,
+    data: &std::path::Path,
+    dt: f64,
+) -> bool {
+    let top = roadsim::vehicle::model::RigModel::new(vehicle).highest_mode_hz();
+    let unresolved = top.is_finite() && top > 0.5 / dt;
+    if unresolved {
+        super::warn(&format!(
+            "{}: the body's fastest mode ({top:.4e} Hz) lies above the Nyquist frequency of {} \
+             ({} Hz), so the record cannot resolve it and the accelerations are unreliable: \
+             are the body's mass and inertias in kg and kg m², and the record's t in seconds?",
+            path.display(),
+            data.display(),
+            roadsim::io::ten_digits(0.5 / dt)
+        ));
+    }
+    unresolved
 }

@@ -13,7 +13,16 @@ pub fn elasticities<I: IndexWithGradient + ?Sized>(
     p: &[f64],
 ) -> Result<(f64, Vec<f64>, Vec<f64>), SensitivityError> {
     let (j, g) = index.evaluate_with_gradient(p)?;
-    if !j.is_finite() || j == 0.0 || g.iter().any(|v| !v.is_finite()) {
+    if j == 0.0 || (j.is_finite() && j < 1e-150) {
+        // Elasticities divide by J: a body the excitation does not move (a constant or a
+        // vanishingly small input) has none.
+        return Err(SensitivityError::Invalid(format!(
+            "the index is {j:e} at {}: the excitation does not move the body (a constant or \
+             negligible input?), so relative sensitivities are undefined",
+            describe(index.names(), p)
+        )));
+    }
+    if !j.is_finite() || g.iter().any(|v| !v.is_finite()) {
         return Err(SensitivityError::NonFinite {
             at: describe(index.names(), p),
         });
@@ -148,12 +157,58 @@ pub fn bisect_boundary<I: Index + ?Sized>(
     Ok(inside)
 }
 
+/// The minimum of J over parameter `i` in `[a, b]` (the others at `nominal`) by golden-section
+/// search to `tol` (absolute): `(value, J)`, the better end when J is monotone there.
+fn golden_minimum<I: Index + ?Sized>(
+    index: &I,
+    nominal: &[f64],
+    i: usize,
+    (mut a, mut b): (f64, f64),
+    tol: f64,
+) -> Result<(f64, f64), SensitivityError> {
+    let mut p = nominal.to_vec();
+    let mut eval = |x: f64| -> Result<f64, SensitivityError> {
+        p[i] = x;
+        let j = index.evaluate(&p)?;
+        if j.is_finite() {
+            Ok(j)
+        } else {
+            Err(SensitivityError::NonFinite {
+                at: describe(index.names(), &p),
+            })
+        }
+    };
+    let r = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut c, mut d) = (b - r * (b - a), a + r * (b - a));
+    let (mut fc, mut fd) = (eval(c)?, eval(d)?);
+    for _ in 0..200 {
+        if (b - a).abs() <= tol {
+            break;
+        }
+        if fc <= fd {
+            (b, d, fd) = (d, c, fc);
+            c = b - r * (b - a);
+            fc = eval(c)?;
+        } else {
+            (a, c, fc) = (c, d, fd);
+            d = a + r * (b - a);
+            fd = eval(d)?;
+        }
+    }
+    let (fa, fb) = (eval(a)?, eval(b)?);
+    Ok([(a, fa), (c, fc), (d, fd), (b, fb)]
+        .into_iter()
+        .min_by(|x, y| x.1.total_cmp(&y.1))
+        .unwrap_or((c, fc)))
+}
+
 /// The acceptable interval of parameter `i` (the others at `nominal`): the connected set of
 /// values in the sweep's range with J ≤ `limit` that contains the nominal value — or, if the
-/// nominal value is unacceptable, the best sweep point — with both ends located by bisection
-/// to `rel_tol` of the nominal value's magnitude (of the range if the nominal is zero). An end
-/// where J stays under the limit up to the range bound is that bound. `None` when no sweep
-/// point is acceptable.
+/// nominal value is unacceptable, the best sweep point, or when no sweep point is acceptable
+/// the minimum of J between that point's neighbours (a dip the sweep stepped over) — with
+/// both ends located by bisection to `rel_tol` of the nominal value's magnitude (of the
+/// range if the nominal is zero). An end where J stays under the limit up to the range bound
+/// is that bound. `None` when no value is found acceptable.
 pub fn acceptable_interval<I: Index + ?Sized>(
     index: &I,
     nominal: &[f64],
@@ -181,7 +236,27 @@ pub fn acceptable_interval<I: Index + ?Sized>(
             let best = (0..v.len()).min_by(|&a, &b| f[a].total_cmp(&f[b]));
             match best {
                 Some(k) if f[k] <= limit => k,
-                _ => return Ok(None),
+                // No sweep point is acceptable, but the sweep may step over a dip: J's minimum
+                // between the best point's neighbours (golden section) decides.
+                Some(k) => {
+                    let (a, b) = (v[k.saturating_sub(1)], v[(k + 1).min(v.len() - 1)]);
+                    let (xm, jm) = golden_minimum(index, nominal, i, (a, b), tol)?;
+                    if jm > limit {
+                        return Ok(None);
+                    }
+                    let lo = if xm > a {
+                        bisect_boundary(index, nominal, i, xm, a, limit, tol)?
+                    } else {
+                        a
+                    };
+                    let hi = if xm < b {
+                        bisect_boundary(index, nominal, i, xm, b, limit, tol)?
+                    } else {
+                        b
+                    };
+                    return Ok(Some([lo, hi]));
+                }
+                None => return Ok(None),
             }
         }
     };
@@ -244,6 +319,39 @@ mod tests {
             .unwrap()
             .unwrap();
         assert!(iv[1] <= 1.0 && 1.0 - iv[1] <= 1e-3 && iv[0] == 0.5);
+        // A dip between two sweep points (helper h31: a damper's J ≤ 0.6 on [342, 927] N s/m
+        // between sweep points at 0.616 and 0.607 was reported as none): J = 1 − ½ exp(−x²),
+        // x = (a − 0.53)/0.02, ≤ 0.8 for |x| ≤ √(−ln 0.4); no point of an 11-point sweep of
+        // [0, 1] is within it.
+        struct Dip(Vec<String>);
+        impl Index for Dip {
+            fn names(&self) -> &[String] {
+                &self.0
+            }
+            fn evaluate(&self, p: &[f64]) -> Result<f64, SensitivityError> {
+                Ok(1.0 - 0.5 * (-((p[0] - 0.53) / 0.02).powi(2)).exp())
+            }
+        }
+        let dip = Dip(vec!["a".into()]);
+        let nominal_dip = [0.2];
+        let ranges = Bounds::new(dip.names(), vec![0.0], vec![1.0]).unwrap();
+        let sw = sweeps(&dip, &nominal_dip, &ranges, 11, &NoProgress).unwrap();
+        assert!(sw[0].index.iter().all(|&j| j > 0.8));
+        let half = 0.02 * (-(0.4f64.ln())).sqrt();
+        let iv = acceptable_interval(&dip, &nominal_dip, 0, &sw[0], 0.8, 1e-3)
+            .unwrap()
+            .unwrap();
+        let tol = 1e-3 * 0.2;
+        assert!(
+            (iv[0] - (0.53 - half)).abs() <= tol && (iv[1] - (0.53 + half)).abs() <= tol,
+            "{iv:?}"
+        );
+        // Under a limit below the dip's floor there is none.
+        assert!(
+            acceptable_interval(&dip, &nominal_dip, 0, &sw[0], 0.45, 1e-3)
+                .unwrap()
+                .is_none()
+        );
         let (_, g, e) = elasticities(&f, &nominal).unwrap();
         let cd = central_differences(&f, &nominal, 1e-5).unwrap();
         assert!((g[0] - cd[0]).abs() < 1e-8 && (e[1] - 0.5 / 0.54).abs() < 1e-12);

@@ -195,8 +195,9 @@ impl ComfortIndex {
         &self.sensor_name
     }
 
-    /// The sweep / sampling ranges: `[fit.bounds]` where the vehicle file gives finite bounds
-    /// for the parameter, else nominal ± 50 % (± 0.1 m for a position at zero). A bound at
+    /// The sweep / sampling ranges: `[fit.bounds]` where the vehicle file gives bounds for the
+    /// parameter, else nominal ± 50 % (± 0.1 m for a position at zero), end by end (an
+    /// infinite bound keeps the ± 50 % end). A bound at
     /// which the parameter is invalid — 0 for a mass, inertia or rate, whose `[fit.bounds]`
     /// are cut to their open lower end 0 ([`Vehicle::bounds`]) — moves to 95 % of the way
     /// from the nominal value to it (the rule of the road test's infeasible ends), so that a
@@ -207,7 +208,12 @@ impl ComfortIndex {
         for &p in &self.params {
             let b = self.vehicle.bounds(p);
             let v = self.vehicle.get(p);
-            if has_explicit_bounds(&self.vehicle, p) && b.lo.is_finite() && b.hi.is_finite() {
+            // Only positions can be zero; they get ± 0.1 m.
+            let half = if v == 0.0 { 0.1 } else { 0.5 * v.abs() };
+            let (mut l, mut h) = (v - half, v + half);
+            if has_explicit_bounds(&self.vehicle, p) {
+                // A finite end of the file's bounds replaces the default one (a half-infinite
+                // `[5000, inf]` keeps its 5000; the infinite end stays at ± 50 %).
                 let valid = |x: f64| self.vehicle.clone().set(p, x).is_ok();
                 let inside = |end: f64| {
                     if valid(end) {
@@ -216,14 +222,15 @@ impl ComfortIndex {
                         v + 0.95 * (end - v)
                     }
                 };
-                lo.push(inside(b.lo));
-                hi.push(inside(b.hi));
-            } else {
-                // Only positions can be zero; they get ± 0.1 m.
-                let half = if v == 0.0 { 0.1 } else { 0.5 * v.abs() };
-                lo.push(v - half);
-                hi.push(v + half);
+                if b.lo.is_finite() {
+                    l = inside(b.lo);
+                }
+                if b.hi.is_finite() {
+                    h = inside(b.hi);
+                }
             }
+            lo.push(l);
+            hi.push(h);
         }
         Bounds::new(&self.names, lo, hi)
     }
@@ -1108,6 +1115,26 @@ mod tests {
             dt: 1.0 / fs,
             u: vec![col(0.0, 0.0), col(0.7, 0.0), col(0.0, lag), col(0.7, lag)],
         }
+    }
+
+    /// A half-infinite `[fit.bounds]` keeps its finite end (helper h31: `[5000, inf]` was
+    /// swept over ± 50 %, the 5000 dropped without a word); the infinite end stays at ± 50 %.
+    /// (The more specific name wins over the fixture's `corner.*.spring` bounds.)
+    #[test]
+    fn a_half_infinite_bound_keeps_its_finite_end() {
+        let text = include_str!("../../fixtures/m151.toml").to_string()
+            + "\"corner.fl.spring\" = [5000.0, inf]\n\"corner.fr.spring\" = [-inf, 40000.0]\n";
+        let v = Vehicle::from_toml(&text, Path::new("half.toml")).unwrap();
+        let names = ["corner.fl.spring", "corner.fr.spring", "corner.rl.spring"];
+        let params: Vec<ParamId> = names.iter().map(|n| v.param(n).unwrap()).collect();
+        let index = ComfortIndex::new(&v, &params, "seat", &excitation(200.0, 2.0)).unwrap();
+        let b = index.ranges().unwrap();
+        let k: Vec<f64> = params.iter().map(|&p| v.get(p)).collect();
+        assert_eq!((b.lo[0], b.hi[0]), (5000.0, 1.5 * k[0]));
+        // −inf for a rate is cut to its open end 0 (`Vehicle::bounds`), then 95 % of the way.
+        assert_eq!((b.lo[1], b.hi[1]), (k[1] + 0.95 * (0.0 - k[1]), 40000.0));
+        // The fixture's finite glob bounds, [5000, 200000].
+        assert_eq!((b.lo[2], b.hi[2]), (5000.0, 200000.0));
     }
 
     fn index() -> ComfortIndex {
