@@ -14,7 +14,7 @@ const POINTS: usize = 8;
 
 /// `x` (uniform samples) at `factor` times the rate through the degree-7 local Lagrange
 /// interpolants of the module docs: `(len − 1)·factor + 1` values, the samples themselves
-/// kept exactly. Needs at least [`POINTS`] = 8 samples and `factor ≥ 1`.
+/// kept exactly. Needs at least 8 samples and `factor ≥ 1`.
 pub fn refine(x: &[f64], factor: usize) -> Result<Vec<f64>, SignalError> {
     let n = x.len();
     if n < POINTS {

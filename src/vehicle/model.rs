@@ -44,7 +44,7 @@
 //!
 //! The input enters only through the generalised force `F(t) = B_k u(t) + B_c u̇(t)`. Between
 //! samples k and k + 1, u is the cubic Hermite interpolant of the samples and the slopes
-//! `u̇_k`, `u̇_{k+1}` ([`SlopeWeights`]: sixth-order central differences, so the
+//! `u̇_k`, `u̇_{k+1}` (sixth-order central differences, so the
 //! reconstruction uses u[k−3 ..= k+4]) and u̇ its exact derivative, so `F` is a cubic in
 //! `σ = (t − t_k)/h` with coefficients linear in the features `(u_k, u̇_k, u_{k+1}, u̇_{k+1})`;
 //! the state is propagated exactly (Van Loan block exponential of size 6 + 12, independent of

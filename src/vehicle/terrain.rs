@@ -162,7 +162,7 @@ pub enum TerrainError {
         /// The step used, s.
         max_step: f64,
         /// What to change: a `--max-step` with |λ h| = 2, or (when that would take more
-        /// than [`MAX_SUBSTEPS`] steps per sample) the values or the rate.
+        /// than 10⁴ steps per sample) the values or the rate.
         advice: String,
     },
     /// The integration step is beyond RK4's stability limit for the fastest unsprung mode:
@@ -188,7 +188,7 @@ pub enum TerrainError {
         /// Where along the traverse (empty: at the static equilibrium, before it).
         at: String,
         /// What to change: a `--max-step` with |λ h| = 2, or (when that would take more
-        /// than [`MAX_SUBSTEPS`] steps per sample) the values or the rate.
+        /// than 10⁴ steps per sample) the values or the rate.
         advice: String,
     },
     /// The traverse gives too few samples for a time series.
