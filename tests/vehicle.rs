@@ -1772,3 +1772,34 @@ fn interpolation_error_estimate_tracks_the_actual_error() {
         }
     }
 }
+
+/// Constant inputs are reconstructed exactly: no reconstruction warning (helper h35: a
+/// static record read "about 1.0e0 off (pitch_acc)", the relative difference of two sets of
+/// rounding in accelerations of 1e-13).
+#[test]
+fn constant_inputs_give_no_reconstruction_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let v = m151();
+    let names = v.input_columns();
+    let mut text = format!("t,{}\n", names.join(","));
+    for k in 0..100 {
+        let row: Vec<String> = (0..names.len())
+            .map(|c| format!("{}", [0.01, -0.02, 0.03, 0.0][c % 4]))
+            .collect();
+        text.push_str(&format!("{},{}\n", k as f64 / 500.0, row.join(",")));
+    }
+    let data = dir.path().join("const.csv");
+    std::fs::write(&data, text).unwrap();
+    let o = support::simulate(&fixture_path("m151.toml"), &data, &dir.path().join("s.csv"));
+    assert!(o.status.success() && o.stderr.is_empty(), "{o:?}");
+    let u: Vec<Vec<f64>> = (0..names.len())
+        .map(|c| vec![[0.01, -0.02, 0.03, 0.0][c % 4]; 100])
+        .collect();
+    let u: Vec<&[f64]> = u.iter().map(Vec::as_slice).collect();
+    let channels = Channel::all(&v);
+    let y = model::simulate(&v, 0.002, &u, &channels).unwrap();
+    let e = model::interpolation_error(&v, 0.002, &u, &channels, &y)
+        .unwrap()
+        .unwrap();
+    assert!(e.iter().all(|&x| x == 0.0), "{e:?}");
+}

@@ -89,9 +89,10 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     {
         super::warn(&format!(
             "{}: its content near the Nyquist frequency leaves the response about {e:.1e} off \
-             (relative r.m.s., {name}) through the reconstruction of the inputs between \
-             samples (a cubic: the error falls as the rate to the fourth power), the damper \
-             forces and accelerations most; a faster record helps",
+             (relative r.m.s., {name}; an estimate for smooth inputs, low near kinks or \
+             steps) through the reconstruction of the inputs between samples (a cubic: the \
+             error falls as the rate to the fourth power), the damper forces and accelerations \
+             most; a faster record helps",
             args.data.display()
         ));
     }

@@ -865,7 +865,7 @@ fn interpolation_warnings(
         {
             out.push(format!(
                 "{}: its content near the Nyquist frequency leaves the model's response about \
-                 {x:.1e} off ({}; a lower estimate) through the reconstruction of the inputs \
+                 {x:.1e} off ({}; an estimate for smooth inputs) through the reconstruction of the inputs \
                  between samples, so the fitted parameters carry a bias of about that order \
                  (the dampers most) that std_error does not hold; a faster record helps",
                 e.label,

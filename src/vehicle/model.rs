@@ -2129,6 +2129,15 @@ pub fn interpolation_error(
             channels.len()
         )));
     }
+    // Constant inputs are reconstructed exactly (and a static response's accelerations are
+    // rounding, whose relative difference would read 1).
+    let constant = u.iter().all(|c| {
+        let scale = c.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        c.iter().all(|x| (x - c[0]).abs() <= 1e-12 * scale)
+    });
+    if constant {
+        return Ok(Some(vec![0.0; channels.len()]));
+    }
     let fine_u = u
         .iter()
         .map(|c| crate::signal::interp::refine(c, REFERENCE_FACTOR))
