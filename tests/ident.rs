@@ -1946,3 +1946,86 @@ fn correlated_residuals_are_told_and_their_interval_factor_estimated() {
         j.warnings
     );
 }
+
+/// The reconstruction of the inputs between samples biases a fit by far more than its
+/// standard errors when the record is slow for its content and the noise is low (helper h35:
+/// dampers 12 standard errors high at 200 Hz with 1e-3 noise, without a word, the relative
+/// error 2.9e-4 being under the 1e-3 warning). The fit bounds that bias in standard errors
+/// (‖W^½ e‖ / s) and warns above 2: on `vehicle_rk_linear` (19.7 Hz content) decimated to
+/// 166.7 Hz with 1e-3 white noise it does; at its own 500 Hz it does not.
+#[test]
+fn fit_bounds_the_reconstruction_bias_in_standard_errors() {
+    use rand::SeedableRng;
+    use rand_distr::Distribution;
+    let text = std::fs::read_to_string(data_path("vehicle_rk_linear.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    let dir = tempfile::tempdir().unwrap();
+    for step in [1usize, 3] {
+        let kept: Vec<&Vec<f64>> = rows.iter().step_by(step).collect();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut cols: Vec<Vec<f64>> = (0..header.len())
+            .map(|c| kept.iter().map(|r| r[c]).collect())
+            .collect();
+        for (name, col) in header.iter().zip(cols.iter_mut()) {
+            if *name == "t" || name.starts_with("u_") {
+                continue;
+            }
+            let nd = rand_distr::Normal::new(0.0, 1e-3 * rms0(col)).unwrap();
+            for v in col.iter_mut() {
+                *v += nd.sample(&mut rng);
+            }
+        }
+        let mut csv = header.join(",");
+        csv.push('\n');
+        for k in 0..cols[0].len() {
+            let row: Vec<String> = cols.iter().map(|c| format!("{:?}", c[k])).collect();
+            csv.push_str(&row.join(","));
+            csv.push('\n');
+        }
+        let data = dir.path().join(format!("rk_{step}.csv"));
+        std::fs::write(&data, csv).unwrap();
+        let request = FitRequest {
+            free: Some(vec!["corner.*.damper".into()]),
+            ..FitRequest::default()
+        };
+        let out = fit_files(&data_path("vehicle_rk.toml"), &[data], &request).unwrap();
+        let bias: Vec<&String> = out
+            .json
+            .warnings
+            .iter()
+            .filter(|w| w.contains("standard errors (a bound"))
+            .collect();
+        if step == 1 {
+            assert!(bias.is_empty(), "{bias:?}");
+        } else {
+            assert_eq!(bias.len(), 1, "{:?}", out.json.warnings);
+            let bound: f64 = bias[0]
+                .split("up to ")
+                .nth(1)
+                .and_then(|s| s.split(' ').next())
+                .and_then(|s| s.parse().ok())
+                .unwrap();
+            // The dampers' actual bias in standard errors, against the file's truth.
+            let tp = data_path("vehicle_rk.toml");
+            let truth = Vehicle::from_toml(&std::fs::read_to_string(&tp).unwrap(), &tp).unwrap();
+            let worst = out
+                .json
+                .parameters
+                .iter()
+                .map(|p| {
+                    let t = truth.get(truth.param(&p.name).unwrap());
+                    ((p.value - t) / p.std_error.unwrap()).abs()
+                })
+                .fold(0.0, f64::max);
+            eprintln!("bias bound {bound}, worst actual {worst:.2} standard errors");
+            assert!(
+                bound > 2.0 && worst <= bound,
+                "bound {bound}, actual {worst}"
+            );
+        }
+    }
+}

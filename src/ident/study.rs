@@ -353,10 +353,8 @@ pub fn fit_vehicle(
     }
     let mut evaluations = 0;
     let mut warnings = rate_warnings(problem.base(), problem.experiments());
-    warnings.extend(interpolation_warnings(
-        problem.base(),
-        problem.experiments(),
-    )?);
+    let (notes, reconstruction) = interpolation_warnings(problem.base(), problem.experiments())?;
+    warnings.extend(notes);
     // Non-linear corners: integrated as finely as the start needs (checked again at the end).
     if let Some(res) = problem.needed_resolution(&p_start)? {
         let factors: Vec<usize> = res.iter().map(|r| r.factor).collect();
@@ -617,6 +615,9 @@ pub fn fit_vehicle(
     let mut initial_cost = 0.0;
     // Σ w τ and Σ w over the channels (the residual autocorrelation, cost-weighted).
     let mut inflation = (0.0, 0.0);
+    // The reconstruction error and the residuals, weighted as the cost weights them:
+    // (Σ N (e/σ)², Σ (r/σ)², N, the worst channel's (relative error, name)).
+    let mut bias = (0.0, 0.0, 0usize, None::<(f64, String)>);
     for (e, exp) in problem.experiments().iter().enumerate() {
         for (c, ch) in exp.channels.iter().enumerate() {
             let w = sigma[e][c];
@@ -628,6 +629,15 @@ pub fn fit_vehicle(
                 .map(|(a, b)| a - b)
                 .collect();
             let white = super::stats::residual_whiteness(&resid);
+            if let (Some(errors), true) = (&reconstruction[e], w > 0.0) {
+                let (rel, abs) = errors[c];
+                bias.0 += resid.len() as f64 * (abs / w).powi(2);
+                bias.1 += resid.iter().map(|r| (r / w).powi(2)).sum::<f64>();
+                bias.2 += resid.len();
+                if bias.3.as_ref().is_none_or(|(x, _)| rel > *x) {
+                    bias.3 = Some((rel, format!("{} of {}", ch.name(vehicle), exp.label)));
+                }
+            }
             if let (Some((tau, _)), true) = (white, w > 0.0) {
                 let share = resid.iter().map(|r| (r / w).powi(2)).sum::<f64>();
                 inflation.0 += share * tau;
@@ -665,6 +675,21 @@ pub fn fit_vehicle(
         problem.experiments(),
         &fitted_pred,
     ));
+    // bias_j / se_j ≤ ‖W^½ e‖ / s for every parameter (Cauchy–Schwarz on the least-squares
+    // solution's rows), s² the residual variance std_error uses.
+    let dof = bias.2.saturating_sub(names.len());
+    if let (Some((rel, worst)), true) = (&bias.3, dof > 0 && bias.1 > 0.0) {
+        let bound = (bias.0 / (bias.1 / dof as f64)).sqrt();
+        if bound > RECONSTRUCTION_BIAS_WARNING {
+            warnings.push(format!(
+                "the reconstruction of the inputs between samples leaves the model's response \
+                 about {rel:.1e} off ({worst}; an estimate for smooth inputs), which may bias the \
+                 fitted parameters by up to {bound:.1} standard errors (a bound: the error over \
+                 the residual noise) that std_error does not hold, the dampers most; a faster \
+                 record helps"
+            ));
+        }
+    }
     let se_inflation = if inflation.1 > 0.0 {
         (inflation.0 / inflation.1).sqrt()
     } else {
@@ -832,19 +857,29 @@ fn rate_warnings(vehicle: &Vehicle, experiments: &[Experiment]) -> Vec<String> {
         .collect()
 }
 
+/// Bound on the reconstruction bias, in standard errors, above which a fit warns.
+pub const RECONSTRUCTION_BIAS_WARNING: f64 = 2.0;
+
+/// Per experiment and channel, the start vehicle's reconstruction error
+/// ([`crate::vehicle::model::interpolation_error`]): `(relative, absolute r.m.s.)`.
+type Reconstruction = Vec<Option<Vec<(f64, f64)>>>;
+
 /// Warnings for records whose content near Nyquist leaves the start vehicle's response off
 /// through the reconstruction of the inputs between samples by more than
 /// [`crate::vehicle::model::INTERPOLATION_WARNING`]
 /// ([`crate::vehicle::model::interpolation_error`]): a bias of that order in the fitted
 /// parameters, which `std_error` does not hold (a helper found the dampers 5e-4 to 7e-4 high
-/// on 20 Hz content at 200 Hz, 1.2 to 6 standard errors).
+/// on 20 Hz content at 200 Hz, 1.2 to 6 standard errors, with the former Lagrange hold);
+/// and the errors themselves, for the bound on that bias in standard errors once the
+/// residuals are known (`None` for a non-linear vehicle or a record too long to check).
 fn interpolation_warnings(
     vehicle: &Vehicle,
     experiments: &[Experiment],
-) -> Result<Vec<String>, IdentError> {
+) -> Result<(Vec<String>, Reconstruction), IdentError> {
     let mut out = Vec::new();
+    let mut errors_all = Vec::with_capacity(experiments.len());
     if !vehicle.is_linear() {
-        return Ok(out);
+        return Ok((out, vec![None; experiments.len()]));
     }
     let model = |err: crate::vehicle::VehicleError| IdentError::ModelFailure(err.to_string());
     for e in experiments {
@@ -854,7 +889,7 @@ fn interpolation_warnings(
         let errors =
             crate::vehicle::model::interpolation_error(vehicle, e.dt, &u, &e.channels, &response)
                 .map_err(model)?;
-        let worst = errors.and_then(|v| {
+        let worst = errors.as_ref().and_then(|v| {
             v.iter()
                 .zip(&e.channels)
                 .map(|(&x, c)| (x, *c))
@@ -865,15 +900,25 @@ fn interpolation_warnings(
         {
             out.push(format!(
                 "{}: its content near the Nyquist frequency leaves the model's response about \
-                 {x:.1e} off ({}; an estimate for smooth inputs) through the reconstruction of the inputs \
-                 between samples, so the fitted parameters carry a bias of about that order \
-                 (the dampers most) that std_error does not hold; a faster record helps",
+                 {x:.1e} off ({}; an estimate for smooth inputs) through the reconstruction of \
+                 the inputs between samples, so the fitted parameters carry a bias of about \
+                 that order (the dampers most) that std_error does not hold; a faster record \
+                 helps",
                 e.label,
                 c.name(vehicle)
             ));
         }
+        errors_all.push(errors.map(|v| {
+            v.iter()
+                .zip(&response)
+                .map(|(&rel, y)| {
+                    let rms = (y.iter().map(|x| x * x).sum::<f64>() / y.len().max(1) as f64).sqrt();
+                    (rel, rel * rms)
+                })
+                .collect()
+        }));
     }
-    Ok(out)
+    Ok((out, errors_all))
 }
 
 /// The first free parameter whose Jacobian column vanishes at `p`, if any.
