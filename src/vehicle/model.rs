@@ -810,8 +810,8 @@ unsafe fn out_fma(m: &[f64], u: &[f64], ud: &[f64], x: &[f64; 6]) -> [f64; 3] {
     out_k::<true>(m, u, ud, x)
 }
 
-/// `[W | Φ] (window, x)` for a column-major 6-row matrix: the window columns first, then the
-/// six state columns (so the state enters the accumulation last). Same arithmetic as the
+/// `[W | Φ] (features, x)` for a column-major 6-row matrix: the interval's feature columns
+/// `(u_k, u̇_k, u_{k+1}, u̇_{k+1})` first, then the six state columns (so the state enters the accumulation last). Same arithmetic as the
 /// [`Simulator`] loop (see [`fma_available`]).
 #[inline]
 pub(crate) fn step_mv(m: &[f64], win: &[f64], x: &[f64; 6]) -> [f64; 6] {
@@ -892,9 +892,10 @@ pub(crate) fn base_matrices(
 /// Parameters without an effect on the rig-mode model (tire, unsprung mass) have zero
 /// sensitivity; vehicles with non-linear corner keys are refused (see [`super::nonlinear`]).
 ///
-/// Implementation: per sample the state update is `x ← [W | Φ] (u-window, x)` and every
-/// group's `s ← [W_p | Φ_p] (u-window, x) + Φ s` (block-triangular: x never depends on s, so
-/// each block of samples runs the state pass first and then the groups, in parallel with
+/// Implementation: per sample the state update is `x ← [W | Φ] (features, x)` and every
+/// group's `s ← [W_p | Φ_p] (features, x) + Φ s`, the features being the interval's
+/// `(u_k, u̇_k, u_{k+1}, u̇_{k+1})` with u̇ the record's slopes, computed once per run
+/// (block-triangular: x never depends on s, so each block of samples runs the state pass first and then the groups, in parallel with
 /// rayon, each writing its own Jacobian rows; results do not depend on the thread count).
 /// Everything without a sample-to-sample dependency — the window forcing, u̇, the
 /// accelerations, the outputs, the sensitivity forcing and output sensitivities — runs
