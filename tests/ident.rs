@@ -1402,6 +1402,26 @@ fn batch_merge_failure_changes_neither_output() {
     support::no_files_but(dir.path(), &["s.shard-0-of-1.csv", "m.csv", "m.parquet"]);
 }
 
+/// `batch-merge --out` must end in a file name prefix (helper h36: `.` wrote hidden
+/// `..csv`, `sub/` wrote `sub/.csv`, `..` wrote `...csv`) and must not be a folder: bad
+/// usage, exit 2, nothing written.
+#[test]
+fn batch_merge_refuses_odd_out_prefixes() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = shard_csv(dir.path(), "s.shard-0-of-1.csv", &[(0, "a")]);
+    std::fs::create_dir(dir.path().join("sub")).unwrap();
+    for out in [".", "..", "sub/", "sub/..csv", "sub"] {
+        let o = merge(&[&a], &dir.path().join(out));
+        assert_eq!(o.status.code(), Some(2), "{out}: {}", stderr(&o));
+        assert!(
+            stderr(&o).starts_with("error: --out"),
+            "{out}: {}",
+            stderr(&o)
+        );
+        support::no_files_but(dir.path(), &["s.shard-0-of-1.csv", "sub"]);
+    }
+}
+
 /// A column one or two edits from a response channel the file lacks is most likely a typo:
 /// still ignored (the contract), but `fit.json` says so (it was dropped without a word) —
 /// also when that column holds a dropout (a NaN: ignored for it, without the warning).

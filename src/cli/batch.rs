@@ -305,6 +305,16 @@ pub struct MergeArgs {
 
 /// Runs `roadsim batch-merge`.
 pub fn merge(args: MergeArgs) -> roadsim::Result<()> {
+    roadsim::ident::batch::check_prefix_name(&args.out)
+        .map_err(|e| roadsim::Error::Usage(format!("--out {e}")))?;
+    if args.out.is_dir() {
+        return Err(roadsim::Error::Usage(format!(
+            "--out {}: is a folder (the option is a prefix of the files <prefix>.csv and \
+             <prefix>.parquet, e.g. {})",
+            args.out.display(),
+            args.out.join("batch_summary").display()
+        )));
+    }
     let tags: Vec<(&PathBuf, Option<Shard>)> = args
         .summaries
         .iter()

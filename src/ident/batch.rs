@@ -292,21 +292,31 @@ pub fn parse_manifest(text: &str, path: &Path) -> Result<Manifest, IdentError> {
         });
     }
     let given = m.summary.as_deref().unwrap_or(Path::new("batch_summary"));
-    // The prefix's last segment names the files (`<it>.csv`): not empty (`""`, `out/`), not
-    // `.` or `..`.
-    let text = given.to_string_lossy();
-    let last = text
-        .rsplit(['/', std::path::MAIN_SEPARATOR])
-        .next()
-        .unwrap_or("");
-    if matches!(last, "" | "." | "..") {
-        return Err(IdentError::Invalid(format!(
-            "{file}: key `summary` must end in a file name prefix (e.g. \"out/batch_summary\"), \
-             got \"{text}\""
-        )));
-    }
+    check_prefix_name(given)
+        .map_err(|e| IdentError::Invalid(format!("{file}: key `summary` {e}")))?;
     let summary = resolve(&summary_prefix(given));
     Ok(Manifest { summary, jobs })
+}
+
+/// Checks that a summary prefix ends in a file name (the files are `<prefix>.csv` and
+/// `<prefix>.parquet`, a trailing `.csv`/`.parquet` dropped): not empty (`""`, `out/`), not
+/// `.` or `..` — which would write hidden `..csv` files or files beside the folder meant.
+pub fn check_prefix_name(prefix: &Path) -> Result<(), String> {
+    let stripped = summary_prefix(prefix);
+    let text = prefix.to_string_lossy();
+    let last = stripped
+        .to_string_lossy()
+        .rsplit(['/', std::path::MAIN_SEPARATOR])
+        .next()
+        .unwrap_or("")
+        .to_string();
+    let ends_in_sep = text.ends_with('/') || text.ends_with(std::path::MAIN_SEPARATOR);
+    if ends_in_sep || matches!(last.as_str(), "" | "." | "..") || last.ends_with('.') {
+        return Err(format!(
+            "must end in a file name prefix (e.g. \"out/batch_summary\"), got \"{text}\""
+        ));
+    }
+    Ok(())
 }
 
 /// The most global-start candidates a job may ask for (`starts`), as `roadsim fit --starts`.

@@ -1425,7 +1425,14 @@ mod tests {
         let mut f = m151();
         f.corners[0].tire_stiffness = Some(1e308);
         let e = TerrainModel::new(&f).unwrap_err().to_string();
-        assert!(e.contains("not a number") && e.contains("overflows"), "{e}");
+        assert!(e.contains("overflows"), "{e}");
         assert!(!e.contains("CG outside"), "{e}");
+        // So does a body mass of 1e300 kg (it read "the corners cannot balance the body's
+        // weight about the CG").
+        let mut f = m151();
+        f.body.mass = 1e300;
+        let e = TerrainModel::new(&f).unwrap_err().to_string();
+        assert!(e.contains("body.mass") && e.contains("overflows"), "{e}");
+        assert!(!e.contains("cannot balance"), "{e}");
     }
 }

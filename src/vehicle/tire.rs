@@ -216,6 +216,17 @@ fn static_loads(vehicle: &VehicleFile, unilateral: bool) -> Result<Vec<f64>, Ter
     let loads = set_loads(&geo, &all, &q);
     let worst = pulling(&geo, &all, &loads);
     let balanced = balances(&geo, &loads, weight);
+    // A weight or rates near f64's ends overflow the balance (its squares): say so rather
+    // than blame the geometry.
+    if !(weight.is_finite() && weight < 1e150 && loads.iter().all(|l| l.is_finite())) {
+        return Err(TerrainError::Parameter {
+            key: "body.mass".into(),
+            msg: format!(
+                "the body's weight {weight:e} N (or the corner rates) overflows the static load \
+                 balance: is the mass in kg and are the rates in N/m?"
+            ),
+        });
+    }
     match worst {
         None if balanced => return Ok(loads),
         // Every load positive yet unbalanced: the corners span too little (e.g. all on one
