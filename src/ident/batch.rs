@@ -891,6 +891,22 @@ mod tests {
                 );
             }
         }
+        // A symbolic link to a folder that does not exist yet is that folder (helper h36: two
+        // jobs shared it on the first run).
+        #[cfg(unix)]
+        {
+            std::fs::create_dir_all(dir.path().join("real")).unwrap();
+            std::os::unix::fs::symlink(dir.path().join("real/sub"), dir.path().join("link"))
+                .unwrap();
+            let e = parse_manifest(&text("out = \"real/sub\"", "out = \"link\""), &path)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("`b`") && e.contains("job a's"), "{e}");
+            // A relative link too, and a folder beside it is not the same.
+            std::os::unix::fs::symlink("real/sub2", dir.path().join("rel")).unwrap();
+            assert!(parse_manifest(&text("out = \"real/sub2\"", "out = \"rel\""), &path).is_err());
+            assert!(parse_manifest(&text("out = \"real/sub3\"", "out = \"rel\""), &path).is_ok());
+        }
         for name in [".", ".."] {
             let m = format!(
                 "[defaults]\nvehicle = \"v.toml\"\n[[job]]\nname = \"{name}\"\ndata = [\"a.csv\"]\n"

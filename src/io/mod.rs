@@ -360,22 +360,39 @@ pub fn resolved_path(path: &Path) -> std::path::PathBuf {
             Err(_) => path.to_path_buf(),
         }
     };
-    let mut base = absolute.as_path();
-    let mut rest = Vec::new();
+    let mut base = absolute;
+    let mut rest: Vec<std::ffi::OsString> = Vec::new();
+    // Symbolic links whose target does not exist yet are followed by hand (at most 40, as
+    // the kernel does), so that a link to a folder still to be made names that folder.
+    let mut links = 0;
     let canonical = loop {
-        if let Ok(c) = std::fs::canonicalize(base) {
+        if let Ok(c) = std::fs::canonicalize(&base) {
             break c;
         }
-        match (base.parent(), base.components().next_back()) {
+        if links < 40 {
+            if let Ok(target) = std::fs::read_link(&base) {
+                links += 1;
+                base = match base.parent() {
+                    Some(parent) if target.is_relative() => parent.join(target),
+                    _ => target,
+                };
+                continue;
+            }
+        }
+        let last = base
+            .components()
+            .next_back()
+            .map(|c| c.as_os_str().to_os_string());
+        match (base.parent().map(Path::to_path_buf), last) {
             (Some(parent), Some(last)) => {
                 rest.push(last);
                 base = parent;
             }
-            _ => break base.to_path_buf(),
+            _ => break base,
         }
     };
     let mut out = canonical;
-    for c in rest.into_iter().rev() {
+    for c in rest.iter().rev().map(Path::new).flat_map(Path::components) {
         match c {
             Component::CurDir => {}
             Component::ParentDir => {
