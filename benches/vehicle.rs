@@ -3,7 +3,7 @@
 //! parameters. Run: `cargo bench --bench vehicle`.
 //!
 //! Implementation (see `Simulator`'s docs): everything that does not carry a state from
-//! sample to sample — the input-window forcing, u̇, the accelerations, the outputs, the
+//! sample to sample — the slopes u̇, the interval forcing, the accelerations, the outputs, the
 //! sensitivity forcing and output sensitivities — runs time-vectorised (AVX-512 or AVX2 with
 //! FMA, chosen at run time) over chunks of 128 samples; only the 6-state recursion is serial,
 //! and the sensitivity recursions run in the body's modal basis (three 2 × 2 blocks).

@@ -75,15 +75,12 @@ fn run_job(job: &Job, force: bool) -> Outcome {
             // The folder must not go on claiming a finished fit (a rerun would take the
             // outdated fit.json as this job's result).
             let note = outdated.then(|| match std::fs::remove_file(&fit_json) {
-                Ok(()) => format!("its outdated {} was removed", fit_json.display()),
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                    format!("its outdated {} was removed", fit_json.display())
-                }
-                Err(e) => format!(
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => format!(
                     "its outdated {} could not be removed ({})",
                     fit_json.display(),
                     super::one_line(&e.to_string())
                 ),
+                _ => format!("its outdated {} was removed", fit_json.display()),
             });
             Outcome::Failed(
                 SummaryRow::failed(job.index, &job.name, &e.to_string()),

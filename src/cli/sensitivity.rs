@@ -7,8 +7,8 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use roadsim::io::OutputSet;
 use roadsim::sensitivity::morris::MorrisSettings;
 use roadsim::sensitivity::sobol::SobolSettings;
-use roadsim::sensitivity::study::{run_study, StudySettings};
-use roadsim::sensitivity::vehicle::{iso8608_profile, terrain_study, ComfortIndex, Excitation};
+use roadsim::sensitivity::study::StudySettings;
+use roadsim::sensitivity::vehicle::{iso8608_profile, terrain_study, vehicle_study, Excitation};
 use roadsim::sensitivity::Progress;
 use roadsim::vehicle::params::ParamId;
 use roadsim::vehicle::terrain::{Profile, TerrainSettings};
@@ -361,17 +361,14 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         // A rig test: the model driven by the file's spindle motion.
         Source::Rig(excitation) => {
             warn_terrain_only(&vehicle, &params, "have zero sensitivity");
-            let index = ComfortIndex::new(&vehicle, &params, &args.sensor, excitation)?;
-            let mut report = run_study(
-                &index,
-                &index.nominal(),
-                &index.ranges()?,
-                index.sensor(),
+            vehicle_study(
+                &vehicle,
+                &params,
+                &args.sensor,
+                excitation,
                 &settings,
                 &progress,
-            )?;
-            report.rate_factor = vehicle.has_nonlinear_keys().then(|| index.rate_factor());
-            report
+            )?
         }
         // A road test: every evaluation drives the vehicle over the road again.
         Source::Terrain(profile, terrain) => terrain_study(

@@ -157,15 +157,17 @@ pub fn bisect_boundary<I: Index + ?Sized>(
     Ok(inside)
 }
 
-/// The minimum of J over parameter `i` in `[a, b]` (the others at `nominal`) by golden-section
-/// search to `tol` (absolute): `(value, J)`, the better end when J is monotone there.
+/// The minimum of J over parameter `i` in `[a, b]` (the others at `nominal`; J at the ends
+/// known, `(a, J(a))`, `(b, J(b))`) by golden-section search to `tol` (absolute): `(value,
+/// J)`, the better end when J is monotone there.
 fn golden_minimum<I: Index + ?Sized>(
     index: &I,
     nominal: &[f64],
     i: usize,
-    (mut a, mut b): (f64, f64),
+    ((mut a, ja), (mut b, jb)): ((f64, f64), (f64, f64)),
     tol: f64,
 ) -> Result<(f64, f64), SensitivityError> {
+    let ends = [(a, ja), (b, jb)];
     let mut p = nominal.to_vec();
     let mut eval = |x: f64| -> Result<f64, SensitivityError> {
         p[i] = x;
@@ -195,8 +197,8 @@ fn golden_minimum<I: Index + ?Sized>(
             fd = eval(d)?;
         }
     }
-    let (fa, fb) = (eval(a)?, eval(b)?);
-    Ok([(a, fa), (c, fc), (d, fd), (b, fb)]
+    // The bracket's inner points, or an end of the search interval (J there is known).
+    Ok([(c, fc), (d, fd), ends[0], ends[1]]
         .into_iter()
         .min_by(|x, y| x.1.total_cmp(&y.1))
         .unwrap_or((c, fc)))
@@ -239,8 +241,10 @@ pub fn acceptable_interval<I: Index + ?Sized>(
                 // No sweep point is acceptable, but the sweep may step over a dip: J's minimum
                 // between the best point's neighbours (golden section) decides.
                 Some(k) => {
-                    let (a, b) = (v[k.saturating_sub(1)], v[(k + 1).min(v.len() - 1)]);
-                    let (xm, jm) = golden_minimum(index, nominal, i, (a, b), tol)?;
+                    let (ka, kb) = (k.saturating_sub(1), (k + 1).min(v.len() - 1));
+                    let (a, b) = (v[ka], v[kb]);
+                    let ends = ((a, f[ka]), (b, f[kb]));
+                    let (xm, jm) = golden_minimum(index, nominal, i, ends, tol)?;
                     if jm > limit {
                         return Ok(None);
                     }

@@ -1,7 +1,7 @@
 //! Time-vectorised kernels of the rig-mode simulation.
 //!
 //! Everything in a simulation that does not carry a state from one sample to the next — the
-//! input-window forcing of the state update, the input derivative, the accelerations, the
+//! interval forcing of the state update (inputs and their slopes), the accelerations, the
 //! output channels, the sensitivity forcing and output sensitivities — is a small matrix
 //! times a set of signals ("rows", each contiguous in time). These kernels evaluate such
 //! products for `W · L` consecutive samples at a time, so that the multiply-adds run on full

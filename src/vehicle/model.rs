@@ -575,6 +575,21 @@ impl SlopeWeights {
         Self { len, ends }
     }
 
+    /// `given` when there is one (slopes from elsewhere, e.g. a coarser record's
+    /// interpolant), else [`SlopeWeights::slopes`], into `out`.
+    pub(crate) fn slopes_or_given(
+        &self,
+        u: &[f64],
+        dt: f64,
+        given: Option<&[f64]>,
+        out: &mut [f64],
+    ) {
+        match given {
+            Some(m) => out.copy_from_slice(m),
+            None => self.slopes(u, dt, out),
+        }
+    }
+
     /// `out[k]` = u̇ at sample k of `u` (`len` samples at interval `dt`, s), in u's unit per s.
     pub(crate) fn slopes(&self, u: &[f64], dt: f64, out: &mut [f64]) {
         let len = self.len;
@@ -639,10 +654,7 @@ pub(crate) fn interleaved_inputs(u: &[&[f64]], dt: f64, slopes: Option<&[&[f64]]
     let mut slope = vec![0.0; len];
     let mut w = vec![0.0; 2 * n * len];
     for (c, col) in u.iter().enumerate() {
-        match slopes {
-            Some(m) => slope.copy_from_slice(m[c]),
-            None => sw.slopes(col, dt, &mut slope),
-        }
+        sw.slopes_or_given(col, dt, slopes.map(|m| m[c]), &mut slope);
         for k in 0..len {
             w[k * 2 * n + c] = col[k];
             w[k * 2 * n + n + c] = slope[k];
@@ -811,8 +823,9 @@ unsafe fn out_fma(m: &[f64], u: &[f64], ud: &[f64], x: &[f64; 6]) -> [f64; 3] {
 }
 
 /// `[W | Φ] (features, x)` for a column-major 6-row matrix: the interval's feature columns
-/// `(u_k, u̇_k, u_{k+1}, u̇_{k+1})` first, then the six state columns (so the state enters the accumulation last). Same arithmetic as the
-/// [`Simulator`] loop (see [`fma_available`]).
+/// `(u_k, u̇_k, u_{k+1}, u̇_{k+1})` first, then the six state columns (so the state enters
+/// the accumulation last). Same arithmetic as the [`Simulator`] loop (see
+/// [`fma_available`]).
 #[inline]
 pub(crate) fn step_mv(m: &[f64], win: &[f64], x: &[f64; 6]) -> [f64; 6] {
     #[cfg(target_arch = "x86_64")]
@@ -895,9 +908,10 @@ pub(crate) fn base_matrices(
 /// Implementation: per sample the state update is `x ← [W | Φ] (features, x)` and every
 /// group's `s ← [W_p | Φ_p] (features, x) + Φ s`, the features being the interval's
 /// `(u_k, u̇_k, u_{k+1}, u̇_{k+1})` with u̇ the record's slopes, computed once per run
-/// (block-triangular: x never depends on s, so each block of samples runs the state pass first and then the groups, in parallel with
-/// rayon, each writing its own Jacobian rows; results do not depend on the thread count).
-/// Everything without a sample-to-sample dependency — the window forcing, u̇, the
+/// (block-triangular: x never depends on s, so each block of samples runs the state pass
+/// first and then the groups, in parallel with rayon, each writing its own Jacobian rows;
+/// results do not depend on the thread count).
+/// Everything without a sample-to-sample dependency — the slopes u̇, the window forcing, the
 /// accelerations, the outputs, the sensitivity forcing and output sensitivities — runs
 /// time-vectorised over chunks of 128 samples (AVX-512 or AVX2 with fused multiply–add where
 /// the CPU has them, detected at run time); only the recursions are serial:
@@ -1185,10 +1199,7 @@ impl Simulator {
         let q0 = model.equilibrium(&u0)?;
         for (c, col) in u.iter().enumerate() {
             let dst = &mut self.slopes[c * len..(c + 1) * len];
-            match slopes {
-                Some(m) => dst.copy_from_slice(m[c]),
-                None => self.sw.slopes(col, dt, dst),
-            }
+            self.sw.slopes_or_given(col, dt, slopes.map(|m| m[c]), dst);
         }
 
         // Channel selection vectors: (s, acceleration?, sensor?).
@@ -2063,29 +2074,29 @@ pub fn simulate(
     u: &[&[f64]],
     channels: &[Channel],
 ) -> Result<Vec<Vec<f64>>, VehicleError> {
-    if !vehicle.is_linear() {
-        return super::nonlinear::simulate(vehicle, dt, u, channels);
-    }
-    let len = u.first().map_or(0, |c| c.len());
-    let mut sim = Simulator::new(vehicle, dt, len, channels, &[])?;
-    let mut out = vec![0.0; sim.outputs_len()];
-    sim.run(vehicle, u, &mut out, None)?;
-    Ok(out.chunks(len).map(<[f64]>::to_vec).collect())
+    simulate_with_slopes(vehicle, dt, u, None, channels)
 }
 
-/// [`simulate`] of a linear vehicle with the input slopes given (see
-/// [`Simulator::run_with_slopes`]).
+/// [`simulate`] with the input slopes at the samples given (m/s, one slice per corner;
+/// `None`: from the samples, [`SlopeWeights`]), e.g. the exact slopes of a coarser record's
+/// interpolant ([`super::nonlinear::refined_inputs`]).
 pub(crate) fn simulate_with_slopes(
     vehicle: &Vehicle,
     dt: f64,
     u: &[&[f64]],
-    slopes: &[&[f64]],
+    slopes: Option<&[&[f64]]>,
     channels: &[Channel],
 ) -> Result<Vec<Vec<f64>>, VehicleError> {
+    if !vehicle.is_linear() {
+        return super::nonlinear::simulate_with_slopes(vehicle, dt, u, slopes, channels);
+    }
     let len = u.first().map_or(0, |c| c.len());
     let mut sim = Simulator::new(vehicle, dt, len, channels, &[])?;
     let mut out = vec![0.0; sim.outputs_len()];
-    sim.run_with_slopes(vehicle, u, slopes, &mut out)?;
+    match slopes {
+        Some(m) => sim.run_with_slopes(vehicle, u, m, &mut out)?,
+        None => sim.run(vehicle, u, &mut out, None)?,
+    }
     Ok(out.chunks(len).map(<[f64]>::to_vec).collect())
 }
 

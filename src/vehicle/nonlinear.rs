@@ -295,12 +295,7 @@ pub fn simulate_refined(
     let factor = fine.factor;
     let u: Vec<&[f64]> = fine.u.iter().map(Vec::as_slice).collect();
     let m: Vec<&[f64]> = fine.slopes.iter().map(Vec::as_slice).collect();
-    let h = dt / factor as f64;
-    let out = if vehicle.is_linear() {
-        model::simulate_with_slopes(vehicle, h, &u, &m, channels)?
-    } else {
-        simulate_impl(vehicle, h, &u, Some(&m), channels)?
-    };
+    let out = model::simulate_with_slopes(vehicle, dt / factor as f64, &u, Some(&m), channels)?;
     if factor == 1 {
         return Ok(out);
     }
@@ -361,11 +356,11 @@ pub fn simulate(
     u: &[&[f64]],
     channels: &[Channel],
 ) -> Result<Vec<Vec<f64>>, VehicleError> {
-    simulate_impl(vehicle, dt, u, None, channels)
+    simulate_with_slopes(vehicle, dt, u, None, channels)
 }
 
 /// [`simulate`] with the input slopes given (`None`: from the samples, [`model::SlopeWeights`]).
-fn simulate_impl(
+pub(crate) fn simulate_with_slopes(
     vehicle: &Vehicle,
     dt: f64,
     u: &[&[f64]],
