@@ -27,6 +27,17 @@
 //! reached: the sensitivity pass does about 215 multiply-adds per group and sample (132 of
 //! them the exact forcing `[W_p | Φ_p]`) at roughly 65 % of this core's FMA peak, and the
 //! state recursion keeps the arithmetic every other simulation path shares bit for bit.
+//!
+//! Later, same host (A/B, one core, best of three runs each): the input slopes and the
+//! finiteness check of the inputs run with 256-bit vectors (their arithmetic has no
+//! multiply–add, so the result is the same bit for bit): M151 1.39–1.41 ms against 1.46–1.47
+//! ms; 10 sensitivities streamed unchanged within the noise (12.2–12.5 ms). Where the M151's
+//! time goes (parts switched off one at a time): the serial 6 × 6 state recursion 0.49 ms —
+//! its 36 scalar multiply–adds per sample keep both FMA pipes busy (about 18 cycles a sample),
+//! so it is throughput-bound, not latency-bound —, the interval forcing 0.33 ms, q̈ 0.24 ms,
+//! the output channels 0.21 ms, the slopes 0.12 ms (before vectorising), the rest 0.2 ms. A
+//! prototype recursion in the modal basis (three 2 × 2 blocks, then x = T z) was only 8 %
+//! faster overall, and would give up the bit-for-bit agreement with the per-sample paths.
 
 use std::hint::black_box;
 use std::path::Path;

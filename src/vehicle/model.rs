@@ -602,13 +602,7 @@ impl SlopeWeights {
                 CENTRAL_SLOPE[4] * inv,
                 CENTRAL_SLOPE[5] * inv,
             ];
-            let cnt = len - 6;
-            let (a, b, c) = (&u[0..cnt], &u[1..cnt + 1], &u[2..cnt + 2]);
-            let (d, e, f) = (&u[4..cnt + 4], &u[5..cnt + 5], &u[6..cnt + 6]);
-            let dst = &mut out[3..3 + cnt];
-            for i in 0..cnt {
-                dst[i] = w[0] * (d[i] - c[i]) + w[1] * (e[i] - b[i]) + w[2] * (f[i] - a[i]);
-            }
+            central_slopes(&w, u, &mut out[3..len - 3]);
         }
         for (k, start, wt) in &self.ends {
             let mut acc = 0.0;
@@ -618,6 +612,35 @@ impl SlopeWeights {
             out[*k] = acc * inv;
         }
     }
+}
+
+/// `dst[i] = w₀ (u[i+4] − u[i+2]) + w₁ (u[i+5] − u[i+1]) + w₂ (u[i+6] − u[i])` for every `i` of
+/// `dst` (`u` holds `dst.len() + 6` values): with 256-bit vectors when the CPU has AVX2. The
+/// arithmetic has no multiply–add, so every instruction set rounds it alike.
+#[inline]
+fn central_slopes(w: &[f64; 3], u: &[f64], dst: &mut [f64]) {
+    #[inline(always)]
+    fn go(w: &[f64; 3], u: &[f64], dst: &mut [f64]) {
+        let cnt = dst.len();
+        let (a, b, c) = (&u[0..cnt], &u[1..cnt + 1], &u[2..cnt + 2]);
+        let (d, e, f) = (&u[4..cnt + 4], &u[5..cnt + 5], &u[6..cnt + 6]);
+        for i in 0..cnt {
+            dst[i] = w[0] * (d[i] - c[i]) + w[1] * (e[i] - b[i]) + w[2] * (f[i] - a[i]);
+        }
+    }
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn go_avx2(w: &[f64; 3], u: &[f64], dst: &mut [f64]) {
+        go(w, u, dst)
+    }
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 was detected just above.
+        return unsafe { go_avx2(w, u, dst) };
+    }
+    go(w, u, dst)
 }
 
 /// The derivative at node `at` of the Lagrange interpolant through the `w` unit-spaced nodes
@@ -680,18 +703,45 @@ pub(crate) fn fma_available() -> bool {
 }
 
 /// The index of the first NaN or infinite value of `v`, scanning branch-free blocks (the
-/// early-exit `position` does not vectorise and cost a tenth of a simulation).
+/// early-exit `position` does not vectorise and cost a tenth of a simulation). A value is
+/// NaN or infinite exactly when its exponent field is all ones, i.e. when adding one unit of
+/// the exponent's last bit to that field carries into the sign bit: integer and, add and
+/// or, which vectorise (256-bit with AVX2, detected at run time).
 pub(crate) fn first_non_finite(v: &[f64]) -> Option<usize> {
     const EXP: u64 = 0x7ff0_0000_0000_0000;
-    for (b, block) in v.chunks(256).enumerate() {
-        let bad = block
+    const ONE: u64 = 0x0010_0000_0000_0000;
+    #[inline(always)]
+    fn any_bad(block: &[f64]) -> bool {
+        block
             .iter()
-            .fold(false, |acc, x| acc | (x.to_bits() & EXP == EXP));
+            .fold(0u64, |acc, x| acc | ((x.to_bits() & EXP) + ONE))
+            >> 63
+            == 1
+    }
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn any_bad_avx2(block: &[f64]) -> bool {
+        any_bad(block)
+    }
+    #[cfg(target_arch = "x86_64")]
+    let avx2 = std::arch::is_x86_feature_detected!("avx2");
+    for (b, block) in v.chunks(1024).enumerate() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: only called when AVX2 was detected.
+        let bad = if avx2 {
+            unsafe { any_bad_avx2(block) }
+        } else {
+            any_bad(block)
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let bad = any_bad(block);
         if bad {
             return block
                 .iter()
                 .position(|x| !x.is_finite())
-                .map(|i| b * 256 + i);
+                .map(|i| b * 1024 + i);
         }
     }
     None
@@ -2316,6 +2366,34 @@ pub fn simulate_states(
 mod tests {
     use super::*;
     use std::path::Path;
+
+    /// NaN and both infinities are found at any position (block edges included) and nothing
+    /// else is (the largest finite values, subnormals, −0).
+    #[test]
+    fn first_non_finite_finds_every_kind_at_any_position() {
+        let mut v: Vec<f64> = (0..3000)
+            .map(|i| match i % 5 {
+                0 => f64::MAX,
+                1 => -f64::MAX,
+                2 => f64::MIN_POSITIVE / 8.0, // subnormal
+                3 => -0.0,
+                _ => -1.5e300,
+            })
+            .collect();
+        assert_eq!(first_non_finite(&v), None);
+        assert_eq!(first_non_finite(&[]), None);
+        for at in [0, 1, 1023, 1024, 1025, 2999] {
+            for bad in [f64::NAN, -f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                let keep = v[at];
+                v[at] = bad;
+                assert_eq!(first_non_finite(&v), Some(at), "{bad} at {at}");
+                v[2999.min(at + 7)] = f64::NAN; // a later one does not matter
+                assert_eq!(first_non_finite(&v), Some(at));
+                v[2999.min(at + 7)] = 1.0;
+                v[at] = keep;
+            }
+        }
+    }
 
     /// The slopes are exact for polynomials of degree 6 (the window's degree) at every sample,
     /// the shifted end windows included, and for degree len − 1 on records shorter than 7; the
