@@ -1672,8 +1672,10 @@ fn limits_met_nowhere_or_everywhere_are_reported() {
 /// own step does not resolve (`tests/reference/ident_nonlinear.py`: scipy DOP853 of a half
 /// car in its bump stops 18–25 % of the time, at 200 Hz). The index runs the model as finely
 /// as the nominal design needs (here 4 times the rate), so its a_w matches the a_w of the
-/// record's exact seat acceleration through the same weighting filter to 7e-5; at the
-/// record's rate it was 2.3e-3 low (0.5 % on a helper's harder record).
+/// record's exact seat acceleration through the same weighting filter to 1.3e-4 (7e-5
+/// before the step corrected for the kinks within it, whose errors then partly cancelled
+/// over a contact; see `vehicle::nonlinear`); at the record's rate it was 2.3e-3 low (0.5 %
+/// on a helper's harder record).
 #[test]
 fn nonlinear_comfort_index_runs_as_finely_as_the_stops_need() {
     use roadsim::sensitivity::problem::Index;

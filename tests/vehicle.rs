@@ -147,9 +147,10 @@ fn simulator_agrees_with_generic_cubic_hold_and_beats_naive_difference() {
 }
 
 /// The non-linear corners (cubic springs, bump stops that engage, asymmetric dampers) against
-/// DOP853 on the same model. Measured at 500 Hz: 1.4e-4 to 1.7e-4 on displacements, 2.9e-4 to
-/// 4.0e-4 on accelerations (printed with --nocapture); the bound is 2e-3
-/// relative rms (the scheme is first order at the bump-stop and damper kinks).
+/// DOP853 on the same model. Measured at 500 Hz: 2.6e-4 to 3.2e-4 on displacements, 5.3e-4 to
+/// 5.7e-4 on accelerations (printed with --nocapture; 1.4e-4 to 4.0e-4 before the step
+/// corrected for the kinks within it, see `vehicle::nonlinear`); the bound is 2e-3 relative
+/// rms.
 #[test]
 fn nonlinear_matches_scipy_reference() {
     let v = load("vehicle_rk_nonlinear.toml");
@@ -196,14 +197,16 @@ fn nonlinear_matches_scipy_reference() {
 }
 
 /// Stiff bump stops (120 times the springs, 11 mm deep) against DOP853
-/// (`tests/reference/vehicle_stiff_stop.py`): the record's 500 Hz step is 15 % off on bounce,
-/// which `simulate` wrote without a word; `simulate` now doubles the rate until the solution
-/// agrees with its refinement (16 times here) and says so, and every channel is within 5e-4
-/// (measured 5.2e-5 to 3.1e-4). The fixed step is first order where a stop engages or a
-/// damper switches, and its error is not monotone in the rate: bounce_acc reads 3.1e-4,
-/// 2.1e-4, 2.9e-4 and 7.6e-5 at 16, 32, 64 and 128 times (1.0e-4 at 16 times with the
-/// former Lagrange hold, whose inputs put the kinks elsewhere). A record the step resolves
-/// (the reference car above) is left at its own rate, bit for bit.
+/// (`tests/reference/vehicle_stiff_stop.py`): the record's 500 Hz step is 9 % off on bounce,
+/// which `simulate` once wrote without a word; `simulate` doubles the rate until the
+/// solution agrees with its refinement (32 times here) and says so. With the kinks of the
+/// stops and dampers corrected for within the step, the step is second order throughout:
+/// bounce_acc reads 1.9e-3, 5.0e-4, 1.6e-4 and 6.7e-5 at 16, 32, 64 and 128 times (it read
+/// 3.1e-4, 2.1e-4, 2.9e-4 and 7.6e-5 before: first order at the kinks, and not monotone).
+/// So the estimate — the difference from the solution at twice the rate — is about 3/4 of
+/// the error, and a resolved result is within 4/3 of the tolerance: both are checked
+/// (measured: every channel 8.2e-5 to 5.3e-4, the estimate 0.69 of the worst). A record
+/// the step resolves (the reference car above) is left at its own rate, bit for bit.
 #[test]
 fn stiff_bump_stops_are_resolved_by_raising_the_rate() {
     let v = load("vehicle_stiff_stop.toml");
@@ -217,8 +220,9 @@ fn stiff_bump_stops_are_resolved_by_raising_the_rate() {
         "the case no longer needs a finer step"
     );
     let (y, res) = nonlinear::simulate_resolved(&v, dt, &u, &channels).unwrap();
-    assert!(res.resolved && res.factor == 16, "{res:?}");
+    assert!(res.resolved && res.factor == 32, "{res:?}");
     assert!(res.estimated_error <= nonlinear::RESOLVED_TOLERANCE);
+    let mut worst: f64 = 0.0;
     for (i, ch) in channels.iter().enumerate() {
         let name = ch.name(&v);
         if name.starts_with("roll") {
@@ -226,8 +230,11 @@ fn stiff_bump_stops_are_resolved_by_raising_the_rate() {
         }
         let e = rel_rms(&y[i], col(&names, &cols, &name));
         eprintln!("resolved vs DOP853: {name:12} {e:.3e}");
-        assert!(e < 5e-4, "{name}: {e}");
+        assert!(e < 4.0 / 3.0 * nonlinear::RESOLVED_TOLERANCE, "{name}: {e}");
+        worst = worst.max(e);
     }
+    let honesty = res.estimated_error / worst;
+    assert!((0.5..=1.0).contains(&honesty), "estimate / error {honesty}");
     // The CLI writes the resolved response at the record's samples and says how.
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sim.csv");
@@ -243,7 +250,7 @@ fn stiff_bump_stops_are_resolved_by_raising_the_rate() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     assert!(
-        err.contains("needed 16 times the record's rate (8000 Hz)"),
+        err.contains("needed 32 times the record's rate (16000 Hz)"),
         "{err}"
     );
     let (sn, sc) = support::read_csv(&out);
@@ -257,6 +264,81 @@ fn stiff_bump_stops_are_resolved_by_raising_the_rate() {
     let (ry, rres) = nonlinear::simulate_resolved(&rk, rdt, &ru, &rch).unwrap();
     assert_eq!(rres.factor, 1, "{rres:?}");
     assert_eq!(ry, nonlinear::simulate(&rk, rdt, &ru, &rch).unwrap());
+}
+
+/// The parameter derivatives of a non-linear response converge as the rate rises, onto
+/// DOP853's (`tests/reference/vehicle_nonlinear_gradient.py`: central differences of
+/// event-split DOP853 solutions of the continuous model). The index is J = r.m.s. of seat_az
+/// of `vehicle_rk_nonlinear` (bump stops engaged, asymmetric dampers), its elasticities
+/// (p/J) ∂J/∂p by central differences at the relative step 1e-6 of the sensitivity study
+/// of the discrete model run at 1, 2, 4 and 16 times the record's 500 Hz. Before the step
+/// corrected for the kinks within it, the elasticities wandered as the rate rose (the
+/// fl damper's read −3.70e-2, −3.62e-2, −3.62e-2, −3.67e-2 at 1, 2, 4, 8 times; the body
+/// mass's 5.3e-3, 4.7e-3 and 3.0e-3 of the largest elasticity off at 1, 2, 4 times): the
+/// error of a kink's step depended on where in the step the kink fell. Errors are counted
+/// beyond the reference's own uncertainty (its `error_estimate`) as fractions of the largest
+/// elasticity; measured (printed with --nocapture) at the bounds.
+#[test]
+fn nonlinear_elasticities_converge_to_dop853_differences() {
+    let v = load("vehicle_rk_nonlinear.toml");
+    let (names, cols) = read_csv("vehicle_rk_nonlinear.csv");
+    let (u, dt) = record_inputs(&v, &names, &cols);
+    let text = std::fs::read_to_string(data_path("vehicle_nonlinear_gradient.json")).unwrap();
+    let reference: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let j_ref = reference["j"].as_f64().unwrap();
+    let params: Vec<(String, f64, f64)> = reference["params"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| {
+            (
+                p["name"].as_str().unwrap().to_string(),
+                p["elasticity"].as_f64().unwrap(),
+                p["error_estimate"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    let largest = params.iter().fold(0.0_f64, |m, p| m.max(p.1.abs()));
+    let ch = [Channel::SensorAz(0)];
+    let rms = |a: &[f64]| (a.iter().map(|x| x * x).sum::<f64>() / a.len() as f64).sqrt();
+    let mut worst = Vec::new();
+    for factor in [1usize, 2, 4, 16] {
+        let fine = nonlinear::refined_inputs(&u, dt, factor);
+        let j = |veh: &Vehicle| rms(&nonlinear::simulate_refined(veh, dt, &fine, &ch).unwrap()[0]);
+        let j0 = j(&v);
+        let mut w: f64 = 0.0;
+        for (name, e_ref, e_err) in &params {
+            let id = v.param(name).unwrap();
+            let x = v.get(id);
+            let h = 1e-6 * x.abs();
+            let at = |d: f64| {
+                let mut a = v.clone();
+                a.set(id, x + d).unwrap();
+                j(&a)
+            };
+            let e = (at(h) - at(-h)) / (2.0 * h) * x / j0;
+            // Beyond the reference's own uncertainty, as a fraction of the largest elasticity.
+            let err = ((e - e_ref).abs() - e_err).max(0.0) / largest;
+            eprintln!(
+                "{factor}x {name:30} {e:+.6e} reference {e_ref:+.6e} (± {e_err:.1e}): {err:.2e} of the largest"
+            );
+            w = w.max(err);
+        }
+        let j_err = (j0 - j_ref).abs() / j_ref;
+        eprintln!("{factor}x J {j0:.10e} ({j_err:.1e} off); worst elasticity error {w:.2e}");
+        if factor == 16 {
+            assert!(j_err < 1e-6, "J {j_err}");
+        }
+        worst.push(w);
+    }
+    // Measured 1.2e-3, 5.6e-4, 1.0e-4 and 8.9e-6 of the largest elasticity (0.30) at 1, 2, 4
+    // and 16 times; before the kink correction 7.3e-3, 4.8e-3, 2.9e-3 and 1.1e-3.
+    assert!(worst[0] < 2e-3, "{worst:?}");
+    assert!(
+        worst[1] < worst[0] && worst[2] < 0.5 * worst[1],
+        "{worst:?}"
+    );
+    assert!(worst[2] < 2e-4 && worst[3] < 2e-5, "{worst:?}");
 }
 
 /// With every non-linear key present but zero (rebound = bump), the non-linear integrator

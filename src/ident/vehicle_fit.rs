@@ -268,9 +268,9 @@ impl VehicleFitProblem {
 
     /// Integrates the non-linear model of experiment `e` at `factors[e]` times its record's
     /// rate, its inputs from the record's cubic Hermite interpolant
-    /// ([`crate::vehicle::nonlinear::simulate_refined`]): the fixed step is first order
-    /// where a bump stop engages, and a fit at too coarse a step soaks the integration
-    /// error up into the parameters (0.5–3 % at 200 Hz). No effect on a linear model.
+    /// ([`crate::vehicle::nonlinear::simulate_refined`]): a stiff bump stop needs a finer
+    /// step than the record's, and a fit at too coarse a step soaks the integration error
+    /// up into the parameters (0.5–3 % at 200 Hz). No effect on a linear model.
     pub fn set_rate_factors(&mut self, factors: &[usize]) -> Result<(), IdentError> {
         if factors.len() != self.experiments.len() {
             return Err(IdentError::Invalid(format!(

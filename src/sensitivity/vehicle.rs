@@ -149,7 +149,7 @@ impl ComfortIndex {
         } else {
             (excitation.u.clone(), Some(w))
         };
-        // Non-linear corners: the fixed step is first order where a stop engages, so the
+        // Non-linear corners: a stiff stop needs a finer step than the excitation's, so the
         // model runs as finely as the nominal design needs (a_w 0.3 % off at 200 Hz before).
         let fine = if vehicle.has_nonlinear_keys() {
             let u: Vec<&[f64]> = excitation.u.iter().map(Vec::as_slice).collect();

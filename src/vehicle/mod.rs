@@ -40,6 +40,7 @@ use crate::signal::SignalError;
 
 pub mod file;
 pub(crate) mod kernels;
+pub(crate) mod kink;
 mod modal;
 pub mod model;
 pub mod nonlinear;

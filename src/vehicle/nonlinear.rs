@@ -24,14 +24,27 @@
 //! ```
 //!
 //! i.e. Q linear in time over the step, with `Q[k+1]` from a predictor (Q constant) and two
-//! corrector passes. When every corner is linear `Q ≡ 0` and the result is *bit-for-bit* the
-//! linear solution (the same linear step is used; the test checks equality). The scheme is
-//! second order in h for smooth laws (cubic spring) and first order around the kinks of the
-//! bump stop and the damper. Measured against scipy DOP853 on the same model with all three
-//! non-linearities active (bump stops engaged, `tests/data/vehicle_rk_nonlinear.*`, test
-//! `nonlinear_matches_scipy_reference`) at 500 Hz: relative r.m.s. error 1.4e-4 to 1.7e-4 on
-//! displacements and 3.0e-4 to 4.1e-4 on accelerations (the linear model is off by 0.56 to
-//! 0.70 on the same record).
+//! corrector passes. A step across which a bump stop engages or releases, or a damper
+//! changes between its bump and rebound rates, adds the exact effect of the kink within the
+//! step (`vehicle::kink`: the force's hinge about its linear interpolation, located at the
+//! crossing of the switch). When every corner is linear `Q ≡ 0` and the result is
+//! *bit-for-bit* the linear solution (the same linear step is used; the test checks
+//! equality).
+//!
+//! The scheme is second order in h, kinks included, and its error is a smooth function of
+//! the parameters. Without the kink correction the error of a kink's step depended on where
+//! in the step the kink fell: it was first order there, it did not fall steadily as the
+//! rate rose (a stiff stop read 3.1e-4, 2.1e-4, 2.9e-4, 7.6e-5 at 16 to 128 times 500 Hz; now
+//! 1.9e-3, 5.0e-4, 1.6e-4, 6.7e-5), and the parameter derivatives of J that the sensitivity
+//! study takes by differences wandered by 1–2 % (they now converge steadily, checked against
+//! DOP853 differences in `tests/vehicle.rs`). On `tests/data/vehicle_rk_nonlinear.*` (all
+//! three non-linearities active, bump stops engaged; test `nonlinear_matches_scipy_reference`)
+//! at 500 Hz the relative r.m.s. error against scipy DOP853 is 2.6e-4 to 3.2e-4 on
+//! displacements and 5.3e-4 to 5.7e-4 on accelerations, 6.5e-5 to 1.4e-4 at 1 kHz (the
+//! linear model is off by 0.56 to 0.70). Those are 1.5 to 2 times the uncorrected step's:
+//! over a whole contact the uncorrected kinks' errors largely cancelled the smooth part's
+//! (the trapezoidal error of `a·max(0, σ)` integrates to zero over an episode), a
+//! cancellation that came with the wandering and that grazing contacts break.
 //!
 //! The start state is static equilibrium under `u[0]`, solved by Newton's method on
 //! `K q − B_k u[0] − Σ g_i f_i(δ_i, 0) = 0`.
@@ -39,6 +52,7 @@
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
 use super::file::Corner;
+use super::kink::KinkCorrection;
 use super::model::{self, Channel, RigModel};
 use super::{Vehicle, VehicleError};
 
@@ -411,6 +425,16 @@ pub(crate) fn simulate_with_slopes(
     let mut out = vec![vec![0.0; len]; channels.len()];
     let minv: [f64; 3] = std::array::from_fn(|r| 1.0 / m.mass[r]);
     let mut qk = generalised(corners, &m.g, &x, &feat(0)[..n], &feat(0)[n..]);
+    let columns = DMatrix::from_fn(6, n, |r, i| {
+        if r < 3 {
+            0.0
+        } else {
+            bq[(r, r - 3)] * m.g[i][r - 3]
+        }
+    });
+    let kinks = KinkCorrection::new(&a, &columns, dt, corners);
+    let mut kink = [0.0; 6];
+    let (mut ext0, mut ext1) = (vec![(0.0, 0.0); n], vec![(0.0, 0.0); n]);
     for k in 0..len {
         let lin = model::out_mv(&bout, &feat(k)[..n], &feat(k)[n..], &x);
         let qdd: [f64; 3] = std::array::from_fn(|r| lin[r] + minv[r] * qk[r]);
@@ -427,20 +451,41 @@ pub(crate) fn simulate_with_slopes(
         let (u1, ud1) = feat(k + 1).split_at(n);
         // Predictor: Q constant over the step.
         // Then two corrector passes with Q linear in time; Q is re-evaluated at the result.
+        // Each pass also corrects for the kinks the step crosses (at the previous pass's
+        // end state; none in the predictor).
+        if kinks.is_some() {
+            extensions(&m.g, &x, feat(k).split_at(n), &mut ext0);
+        }
         let mut q1 = qk;
+        kink.fill(0.0);
         for _ in 0..3 {
             x = std::array::from_fn(|r| {
                 let mut acc = xl[r];
                 for c in 0..3 {
                     acc += p0[r][c] * qk[c] + p1[r][c] * q1[c];
                 }
-                acc
+                acc + kink[r]
             });
             q1 = generalised(corners, &m.g, &x, u1, ud1);
+            if let Some(kc) = &kinks {
+                extensions(&m.g, &x, (u1, ud1), &mut ext1);
+                kink.fill(0.0);
+                kc.add(&ext0, &ext1, &mut kink);
+            }
         }
         qk = q1;
     }
     Ok(out)
+}
+
+/// The corners' extensions and their rates `(δ_i, δ̇_i)` at state `x` with inputs (u, u̇).
+fn extensions(g: &[Vector3<f64>], x: &[f64; 6], (u, ud): (&[f64], &[f64]), out: &mut [(f64, f64)]) {
+    for (i, (gi, o)) in g.iter().zip(out.iter_mut()).enumerate() {
+        *o = (
+            gi[0] * x[0] + gi[1] * x[1] + gi[2] * x[2] - u[i],
+            gi[0] * x[3] + gi[1] * x[4] + gi[2] * x[5] - ud[i],
+        );
+    }
 }
 
 fn selector(ch: &Channel, m: &RigModel) -> ([f64; 3], bool) {
