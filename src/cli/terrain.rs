@@ -89,10 +89,10 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     set.add_table(&name, &cols)?;
     set.add_text(name.with_extension("svg"), study.svg);
     set.commit(&dir)?;
-    let (corner, product) = &study.step_resolution;
+    let (mode, product) = &study.step_resolution;
     if *product > 1.0 {
         super::warn(&format!(
-            "the integration step resolves corner {corner}'s wheel hop coarsely (|λ h| = \
+            "the integration step resolves {mode} coarsely (|λ h| = \
              {product:.2}): spindle motion may be well off; a smaller --max-step (the default \
              is 2.5e-4 s) keeps |λ h| under 1"
         ));

@@ -62,7 +62,8 @@ pub struct TerrainStudy {
     pub record: SpindleRecord,
     /// The figure (profile, spindle signals, lift-off).
     pub svg: String,
-    /// The corner with the fastest wheel hop and |λ h| for it at the traverse's step: at
+    /// The fastest mode (`corner <name>'s wheel hop`, `the body's bounce`, …) and |λ h| for
+    /// it at the traverse's step: at
     /// the static equilibrium ([`TerrainModel::step_resolution`]) or, when progressive
     /// springs stiffen it further, along the traverse
     /// ([`crate::vehicle::terrain::SpindleRecord::peak_wheel_hop`]).
@@ -80,13 +81,17 @@ pub fn terrain_study(
         .traverse(profile, settings)
         .map_err(crate::vehicle::VehicleError::from)?;
     let svg = terrain_svg(profile, &record)?;
-    // The equilibrium's wheel hop, or a faster one the progressive springs met on the way.
-    let (corner, product) = model.step_resolution(settings);
+    // The equilibrium's fastest mode, or a faster wheel hop the progressive springs met on
+    // the way.
+    let (mode, product) = model.step_resolution(settings);
     let peak = record.peak_wheel_hop;
     let step_resolution = if peak.product > product {
-        (record.names[peak.corner].clone(), peak.product)
+        (
+            format!("corner {}'s wheel hop", record.names[peak.corner]),
+            peak.product,
+        )
     } else {
-        (corner, product)
+        (mode, product)
     };
     Ok(TerrainStudy {
         record,

@@ -79,19 +79,37 @@ fn stable_step(rate: f64) -> f64 {
     2.0 / rate.max(f64::MIN_POSITIVE)
 }
 
-/// What to do about corner `corner`'s wheel hop of rate `rate` (1/s) at output rate
+/// What to do about the fastest mode `mode` of rate `rate` (1/s) at output rate
 /// `out_rate` (Hz): a `--max-step` with |λ h| = 2, unless that step would need more than
 /// [`MAX_SUBSTEPS`] steps per sample (then no step the settings accept will do).
-fn step_advice(corner: &str, rate: f64, out_rate: f64) -> String {
+fn step_advice(mode: &FastMode, rate: f64, out_rate: f64) -> String {
     let stable = stable_step(rate);
     if 1.0 / (out_rate * stable) > MAX_SUBSTEPS {
         format!(
             "a stable step ({stable:.3e} s) would take more than {MAX_SUBSTEPS:.0} steps per \
-             sample at {out_rate} Hz: check corner {corner}'s unsprung_mass, tire and spring \
-             values (units?), or raise the rate"
+             sample at {out_rate} Hz: check {} (units?), or raise the rate",
+            mode.values
         )
     } else {
         format!("use a max_step (--max-step) below {stable:.3e} s")
+    }
+}
+
+/// The fastest mode of the terrain model: a corner's wheel hop or a body mode.
+#[derive(Debug, Clone, PartialEq)]
+struct FastMode {
+    /// What it is, e.g. `corner fl's wheel hop`, `the body's pitch`.
+    name: String,
+    /// The values that set it, for advice.
+    values: String,
+}
+
+impl FastMode {
+    fn wheel_hop(corner: &str) -> Self {
+        Self {
+            name: format!("corner {corner}'s wheel hop"),
+            values: format!("corner {corner}'s unsprung_mass, tire and spring values"),
+        }
     }
 }
 
@@ -149,14 +167,14 @@ pub enum TerrainError {
     },
     /// The fixed-step integration blew up (a mode too fast for the step).
     #[error(
-        "the traverse diverged at t = {t} s: corner {corner}'s wheel hop (|λ| ≈ {rate:.3e} 1/s) \
-         is too fast for the integration step {max_step} s; {advice}"
+        "the traverse diverged at t = {t} s: {mode} (|λ| ≈ {rate:.3e} 1/s) is too fast for \
+         the integration step {max_step} s; {advice}"
     )]
     Diverged {
         /// Time of the first non-finite state, s.
         t: f64,
-        /// The corner with the fastest unsprung mode.
-        corner: String,
+        /// The fastest mode: `corner <name>'s wheel hop` or `the body's bounce` (pitch, roll).
+        mode: String,
         /// Its rate estimate, 1/s.
         rate: f64,
         /// The step used, s.
@@ -171,16 +189,16 @@ pub enum TerrainError {
     /// this is also checked along the traverse (`at` the first sample past the limit).
     #[error(
         "the integration step {step:.3e} s (--max-step {max_step} s at the output rate) is \
-         beyond the stability limit of corner {corner}'s wheel hop (|λ| ≈ {rate:.3e} 1/s, \
-         |λ h| = {product:.2} > 2.78{at}); {advice}"
+         beyond the stability limit of {mode} (|λ| ≈ {rate:.3e} 1/s, |λ h| = {product:.2} > \
+         2.78{at}); {advice}"
     )]
     Unstable {
         /// The RK4 sub-step the settings give, s.
         step: f64,
         /// The step asked for, s.
         max_step: f64,
-        /// The corner with the fastest unsprung mode.
-        corner: String,
+        /// The fastest mode: `corner <name>'s wheel hop` or `the body's bounce` (pitch, roll).
+        mode: String,
         /// Its rate estimate, 1/s.
         rate: f64,
         /// |λ| times the step.
@@ -638,44 +656,68 @@ impl TerrainModel {
         self.corners.iter().map(|c| c.behind).collect()
     }
 
-    /// The corner with the fastest unsprung mode and |λ h| for it at the RK4 sub-step the
-    /// settings give: above about 1 the step resolves the wheel hop coarsely (RK4's phase
-    /// error grows like (λh)⁴/120 per step), above 2.78 (RK4's stability limit) the
-    /// traverse is refused.
+    /// The fastest mode (`corner <name>'s wheel hop`, or `the body's bounce`, `pitch` or
+    /// `roll`) and |λ h| for it at the RK4 sub-step the settings give: above about 1 the step
+    /// resolves it coarsely (RK4's phase error grows like (λh)⁴/120 per step), above 2.78
+    /// (RK4's stability limit) the traverse is refused.
     pub fn step_resolution(&self, settings: &TerrainSettings) -> (String, f64) {
-        let (corner, rate) = self.fastest_wheel_hop();
-        (corner, rate * sub_step(settings))
+        let (mode, rate) = self.fastest_mode();
+        (mode.name, rate * sub_step(settings))
     }
 
-    /// The corner with the fastest unsprung mode and that mode's rate (1/s), estimated as
-    /// `c/m_u + √(k/m_u)` with the suspension and tire (and bump stop) rates in parallel.
-    fn fastest_wheel_hop(&self) -> (String, f64) {
-        self.corners
-            .iter()
-            .zip(&self.names)
-            .map(|(c, name)| {
-                let k = c.k + c.bump_rate + c.tire.stiffness;
-                let damping = c.c_bump.max(c.c_rebound) + c.tire.damping;
-                (name, damping * c.inv_mu + (k * c.inv_mu).sqrt())
-            })
-            .fold((String::new(), 0.0_f64), |best, (n, r)| {
-                if r > best.1 {
-                    (n.clone(), r)
-                } else {
-                    best
-                }
-            })
+    /// The fastest mode and its rate (1/s), each mode's rate estimated as `c/m + √(k/m)`:
+    /// a wheel hop with the suspension and tire (and bump stop) rates in parallel on the
+    /// unsprung mass; a body mode with the suspensions (and bump stops) in parallel, levered
+    /// by the corners' positions, on the body's mass or inertia (the tires in series only
+    /// slow it). A body far lighter than its wheels (a mass in tonnes written in kg / 1000)
+    /// is then named as such, not as a wheel hop.
+    fn fastest_mode(&self) -> (FastMode, f64) {
+        let mut best = (FastMode::wheel_hop(""), 0.0_f64);
+        for (c, name) in self.corners.iter().zip(&self.names) {
+            let k = c.k + c.bump_rate + c.tire.stiffness;
+            let damping = c.c_bump.max(c.c_rebound) + c.tire.damping;
+            let r = damping * c.inv_mu + (k * c.inv_mu).sqrt();
+            if r > best.1 {
+                best = (FastMode::wheel_hop(name), r);
+            }
+        }
+        // Generalised stiffness and damping of each body mode: the corners' rates levered by
+        // 1, x² and y² (positions from the CG).
+        type Lever = fn(&CornerModel) -> f64;
+        let levers: [(&str, &str, f64, Lever); 3] = [
+            ("bounce", "body.mass", self.inv_mass, |_| 1.0),
+            ("pitch", "body.iyy", self.inv_iyy, |c| c.lx * c.lx),
+            ("roll", "body.ixx", self.inv_ixx, |c| c.ly * c.ly),
+        ];
+        for (mode, key, inv, lever) in levers {
+            let (mut k, mut damping) = (0.0, 0.0);
+            for c in &self.corners {
+                k += (c.k + c.bump_rate) * lever(c);
+                damping += c.c_bump.max(c.c_rebound) * lever(c);
+            }
+            let r = damping * inv + (k * inv).sqrt();
+            if r > best.1 {
+                best = (
+                    FastMode {
+                        name: format!("the body's {mode}"),
+                        values: format!("{key} and the corners' spring and damper values"),
+                    },
+                    r,
+                );
+            }
+        }
+        best
     }
 
-    /// The error of a traverse that blew up at `t`: names the corner with the fastest
-    /// unsprung mode ([`Self::fastest_wheel_hop`]) and a step with |λ h| = 2 for it (RK4's
-    /// real stability limit is 2.78; the margin covers the coupling to the body).
+    /// The error of a traverse that blew up at `t`: names the fastest mode
+    /// ([`Self::fastest_mode`]) and a step with |λ h| = 2 for it (RK4's real stability limit
+    /// is 2.78; the margin covers the modes' coupling).
     fn diverged(&self, t: f64, settings: &TerrainSettings) -> TerrainError {
-        let (corner, rate) = self.fastest_wheel_hop();
+        let (mode, rate) = self.fastest_mode();
         TerrainError::Diverged {
             t,
-            advice: step_advice(&corner, rate, settings.rate),
-            corner,
+            advice: step_advice(&mode, rate, settings.rate),
+            mode: mode.name,
             rate,
             max_step: settings.max_step,
         }
@@ -708,12 +750,12 @@ impl TerrainModel {
         if p.product <= RK4_LIMIT {
             return Ok(());
         }
-        let corner = self.names[p.corner].clone();
+        let mode = FastMode::wheel_hop(&self.names[p.corner]);
         Err(TerrainError::Unstable {
             step: hs,
             max_step: settings.max_step,
-            advice: step_advice(&corner, p.rate, settings.rate),
-            corner,
+            advice: step_advice(&mode, p.rate, settings.rate),
+            mode: mode.name,
             rate: p.rate,
             product: p.product,
             at: format!(
@@ -825,13 +867,13 @@ impl TerrainModel {
         let hs = h / sub as f64;
         // RK4's stability interval on the real axis ends at |λ h| = 2.785 (2.83 on the
         // imaginary one): a longer step for the fastest mode can only diverge.
-        let (corner, rate) = self.fastest_wheel_hop();
+        let (mode, rate) = self.fastest_mode();
         if rate * hs > RK4_LIMIT {
             return Err(TerrainError::Unstable {
                 step: hs,
                 max_step: settings.max_step,
-                advice: step_advice(&corner, rate, settings.rate),
-                corner,
+                advice: step_advice(&mode, rate, settings.rate),
+                mode: mode.name,
                 rate,
                 product: rate * hs,
                 at: String::new(),
@@ -1071,15 +1113,16 @@ mod tests {
             s
         };
         let e = model.traverse(&flat(), &at(3.0)).unwrap_err();
+        let hop = format!("corner {name}'s wheel hop");
         assert!(
-            matches!(&e, TerrainError::Unstable { corner, product, .. }
-                if *corner == name && (product - 3.0).abs() < 1e-9),
+            matches!(&e, TerrainError::Unstable { mode, product, .. }
+                if *mode == hop && (product - 3.0).abs() < 1e-9),
             "{e}"
         );
         assert!(e.to_string().contains("below"), "{e}");
         assert!(model.traverse(&flat(), &at(1.5)).is_ok());
-        let (corner, product) = model.step_resolution(&at(1.5));
-        assert_eq!(corner, name);
+        let (mode, product) = model.step_resolution(&at(1.5));
+        assert_eq!(mode, hop);
         assert!((product - 1.5).abs() < 1e-9, "{product}");
     }
 
@@ -1118,7 +1161,7 @@ mod tests {
         let want = (c.c_bump.max(c.c_rebound) + c.tire.damping) * c.inv_mu + (k * c.inv_mu).sqrt();
         let peak = rec.peak_wheel_hop;
         assert!((peak.rate / want - 1.0).abs() < 1e-9, "{peak:?} vs {want}");
-        assert!(peak.rate > 1.5 * model.fastest_wheel_hop().1);
+        assert!(peak.rate > 1.5 * model.fastest_mode().1);
         assert!((peak.product - peak.rate * 2.5e-4).abs() < 1e-12);
     }
 
@@ -1148,6 +1191,60 @@ mod tests {
             .traverse(&flat(), &TerrainSettings::new(10.0, 500.0).unwrap())
             .unwrap_err();
         assert!(e.to_string().contains("--max-step) below"), "{e}");
+    }
+
+    /// A body far lighter than its wheels (a mass or inertia slip of a thousandfold or more)
+    /// makes a body mode the fastest: the error names it and its key, where it used to
+    /// blame a wheel hop and the unsprung values. The rate is `c/m + √(k/m)` of the levered
+    /// suspensions: for the bounce, Σ c / m + √(Σ k / m).
+    #[test]
+    fn a_body_mode_too_fast_for_the_step_is_named() {
+        let settings = TerrainSettings::new(10.0, 500.0).unwrap();
+        for (key, mode) in [
+            ("body.mass", "bounce"),
+            ("body.iyy", "pitch"),
+            ("body.ixx", "roll"),
+        ] {
+            let mut f = m151();
+            match key {
+                "body.mass" => f.body.mass = 0.5,
+                "body.iyy" => f.body.iyy = 0.5,
+                _ => f.body.ixx = 0.2,
+            }
+            let model = TerrainModel::new(&f).unwrap();
+            let e = model.traverse(&flat(), &settings).unwrap_err();
+            let want = format!("the body's {mode}");
+            assert!(
+                matches!(&e, TerrainError::Unstable { mode, .. } if *mode == want),
+                "{key}: {e}"
+            );
+            assert!(e.to_string().contains(&want), "{e}");
+            if key == "body.mass" {
+                let (k, c) = f.corners.iter().fold((0.0, 0.0), |(k, c), x| {
+                    (
+                        k + x.spring,
+                        c + x.damper.max(x.damper_rebound.unwrap_or(0.0)),
+                    )
+                });
+                let rate = c / 0.5 + (k / 0.5_f64).sqrt();
+                assert!(
+                    matches!(&e, TerrainError::Unstable { rate: r, .. } if (r / rate - 1.0).abs() < 1e-12),
+                    "{e} vs {rate}"
+                );
+            }
+        }
+        // A thousandth of a kilogram: no usable step, and the advice names the body's mass.
+        let mut f = m151();
+        f.body.mass = 1e-3;
+        let e = TerrainModel::new(&f)
+            .unwrap()
+            .traverse(&flat(), &settings)
+            .unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("the body's bounce") && msg.contains("check body.mass"),
+            "{msg}"
+        );
     }
 
     #[test]
