@@ -669,8 +669,8 @@ impl TerrainModel {
     /// a wheel hop with the suspension and tire (and bump stop) rates in parallel on the
     /// unsprung mass; a body mode with the suspensions (and bump stops) in parallel, levered
     /// by the corners' positions, on the body's mass or inertia (the tires in series only
-    /// slow it). A body far lighter than its wheels (a mass in tonnes written in kg / 1000)
-    /// is then named as such, not as a wheel hop.
+    /// slow it). A body far lighter than its wheels (a mass or inertia a thousandth of what
+    /// it should be, say) is then named as such, not as a wheel hop.
     fn fastest_mode(&self) -> (FastMode, f64) {
         let mut best = (FastMode::wheel_hop(""), 0.0_f64);
         for (c, name) in self.corners.iter().zip(&self.names) {
