@@ -357,20 +357,7 @@ fn cli_terrain_error_paths() {
     // only diverge; it used to surface as a NaN point in the report), and that step does work
     // (with a warning that it resolves the wheel hop coarsely).
     let text = std::fs::read_to_string(&m151).unwrap();
-    let stiff: String = text
-        .split("[fit]")
-        .next()
-        .unwrap()
-        .lines()
-        .map(|l| {
-            if l.starts_with("damper =") {
-                "damper = 1000000.0".to_string()
-            } else {
-                l.to_string()
-            }
-        })
-        .collect::<Vec<_>>()
-        .join("\n");
+    let stiff = replace_lines(&text, "damper =", "damper = 1000000.0");
     let stiff = write(dir.path(), "stiff.toml", &stiff);
     let bump = fixture_path("belgian_block.csv");
     let out = dir.path().join("stiff.csv");
@@ -410,6 +397,32 @@ fn cli_terrain_error_paths() {
         err.starts_with("warning: the integration step resolves corner fl's wheel hop coarsely"),
         "{err}"
     );
+    // A body a million times too light (0.001 kg for 1050 kg): the body's bounce is the
+    // mode too fast for any usable step, and the error names it and its key (it blamed
+    // corner fl's wheel hop and its unsprung values).
+    let light = replace_lines(&text, "mass =", "mass = 0.001");
+    let light = write(dir.path(), "light.toml", &light);
+    let out = dir.path().join("light.csv");
+    let (code, _, err) = roadsim(&[
+        "terrain",
+        "--vehicle",
+        light.to_str().unwrap(),
+        "--profile",
+        bump.to_str().unwrap(),
+        "--speed",
+        "10",
+        "--rate",
+        "500",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("the body's bounce") && err.contains("check body.mass"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(!out.exists());
     // A missing vehicle file is named.
     let (code, _, err) = roadsim(&[
         "terrain",
@@ -775,4 +788,16 @@ fn rig_body_response_matches_the_ride_model() {
         let rel = (e / n).sqrt();
         assert!(rel < 2e-3, "{name}: relative rms difference {rel}");
     }
+}
+
+/// A vehicle file's text before its `[fit]` table with every line that starts with `start`
+/// replaced by `line`.
+fn replace_lines(text: &str, start: &str, line: &str) -> String {
+    text.split("[fit]")
+        .next()
+        .unwrap_or_default()
+        .lines()
+        .map(|l| if l.starts_with(start) { line } else { l })
+        .collect::<Vec<_>>()
+        .join("\n")
 }
