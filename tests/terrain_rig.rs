@@ -361,11 +361,11 @@ fn cli_terrain_error_paths() {
     let stiff = write(dir.path(), "stiff.toml", &stiff);
     let bump = fixture_path("belgian_block.csv");
     let out = dir.path().join("stiff.csv");
-    let run = |max_step: &str| {
+    let terrain = |vehicle: &Path, max_step: &str, out: &Path| {
         roadsim(&[
             "terrain",
             "--vehicle",
-            stiff.to_str().unwrap(),
+            vehicle.to_str().unwrap(),
             "--profile",
             bump.to_str().unwrap(),
             "--speed",
@@ -378,6 +378,7 @@ fn cli_terrain_error_paths() {
             out.to_str().unwrap(),
         ])
     };
+    let run = |max_step: &str| terrain(&stiff, max_step, &out);
     let (code, _, err) = run("2.5e-4");
     assert_eq!(code, 1, "{err}");
     assert!(
@@ -403,19 +404,7 @@ fn cli_terrain_error_paths() {
     let light = replace_lines(&text, "mass =", "mass = 0.001");
     let light = write(dir.path(), "light.toml", &light);
     let out = dir.path().join("light.csv");
-    let (code, _, err) = roadsim(&[
-        "terrain",
-        "--vehicle",
-        light.to_str().unwrap(),
-        "--profile",
-        bump.to_str().unwrap(),
-        "--speed",
-        "10",
-        "--rate",
-        "500",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (code, _, err) = terrain(&light, "2.5e-4", &out);
     assert_eq!(code, 1, "{err}");
     assert!(
         err.contains("the body's bounce") && err.contains("check body.mass"),

@@ -103,19 +103,11 @@ fn extra_stiffness(c: &Corner, delta: f64) -> f64 {
     d
 }
 
-/// Generalised non-linear force at state x with inputs u, u̇ (sample-major slices).
-fn generalised(
-    corners: &[Corner],
-    g: &[Vector3<f64>],
-    x: &[f64; 6],
-    u: &[f64],
-    ud: &[f64],
-) -> [f64; 3] {
+/// Generalised non-linear force of the corners at extensions and rates `ext` (of
+/// [`extensions`]).
+fn generalised(corners: &[Corner], g: &[Vector3<f64>], ext: &[(f64, f64)]) -> [f64; 3] {
     let mut q = [0.0; 3];
-    for (i, c) in corners.iter().enumerate() {
-        let gi = &g[i];
-        let delta = gi[0] * x[0] + gi[1] * x[1] + gi[2] * x[2] - u[i];
-        let rate = gi[0] * x[3] + gi[1] * x[4] + gi[2] * x[5] - ud[i];
+    for ((c, gi), &(delta, rate)) in corners.iter().zip(g).zip(ext) {
         let f = extra_force(c, delta, rate);
         if f != 0.0 {
             for r in 0..3 {
@@ -124,6 +116,16 @@ fn generalised(
         }
     }
     q
+}
+
+/// The corners' extensions and their rates `(δ_i, δ̇_i)` at state `x` with inputs (u, u̇).
+fn extensions(g: &[Vector3<f64>], x: &[f64; 6], (u, ud): (&[f64], &[f64]), out: &mut [(f64, f64)]) {
+    for (i, (gi, o)) in g.iter().zip(out.iter_mut()).enumerate() {
+        *o = (
+            gi[0] * x[0] + gi[1] * x[1] + gi[2] * x[2] - u[i],
+            gi[0] * x[3] + gi[1] * x[4] + gi[2] * x[5] - ud[i],
+        );
+    }
 }
 
 /// Static equilibrium of the non-linear model under `u0` (Newton, from the linear solution).
@@ -340,17 +342,27 @@ fn refine(x: &[f64], dt: f64, factor: usize) -> (Vec<f64>, Vec<f64>) {
     model::SlopeWeights::new(len).slopes(x, dt, &mut m);
     let c = model::hermite_coefficients(dt);
     let fine = (len - 1) * factor + 1;
+    // The basis values and derivatives at the interior fractions s = j / factor, the same
+    // for every interval.
+    let basis: Vec<([f64; 4], [f64; 4])> = (1..factor)
+        .map(|j| {
+            let s = j as f64 / factor as f64;
+            (
+                std::array::from_fn(|i| c[i][0] + s * (c[i][1] + s * (c[i][2] + s * c[i][3]))),
+                std::array::from_fn(|i| c[i][1] + s * (2.0 * c[i][2] + s * 3.0 * c[i][3])),
+            )
+        })
+        .collect();
     let (mut out, mut slope) = (Vec::with_capacity(fine), Vec::with_capacity(fine));
     for k in 0..len - 1 {
         let f = [x[k], m[k], x[k + 1], m[k + 1]];
         out.push(x[k]);
         slope.push(m[k]);
-        for j in 1..factor {
-            let s = j as f64 / factor as f64;
+        for (bv, bd) in &basis {
             let (mut v, mut d) = (0.0, 0.0);
             for i in 0..4 {
-                v += (c[i][0] + s * (c[i][1] + s * (c[i][2] + s * c[i][3]))) * f[i];
-                d += (c[i][1] + s * (2.0 * c[i][2] + s * 3.0 * c[i][3])) * f[i];
+                v += bv[i] * f[i];
+                d += bd[i] * f[i];
             }
             out.push(v);
             slope.push(d / dt);
@@ -424,23 +436,26 @@ pub(crate) fn simulate_with_slopes(
     let corners = vehicle.corners();
     let mut out = vec![vec![0.0; len]; channels.len()];
     let minv: [f64; 3] = std::array::from_fn(|r| 1.0 / m.mass[r]);
-    let mut qk = generalised(corners, &m.g, &x, &feat(0)[..n], &feat(0)[n..]);
+    // The corners' extensions at the step's start and (the estimate of) its end.
+    let (mut ext0, mut ext1) = (vec![(0.0, 0.0); n], vec![(0.0, 0.0); n]);
+    extensions(&m.g, &x, feat(0).split_at(n), &mut ext0);
+    let mut qk = generalised(corners, &m.g, &ext0);
+    // The corners' forcing columns [0; M⁻¹ g_i] for the kinks' correction.
     let columns = DMatrix::from_fn(6, n, |r, i| {
         if r < 3 {
             0.0
         } else {
-            bq[(r, r - 3)] * m.g[i][r - 3]
+            minv[r - 3] * m.g[i][r - 3]
         }
     });
     let kinks = KinkCorrection::new(&a, &columns, dt, corners);
     let mut kink = [0.0; 6];
-    let (mut ext0, mut ext1) = (vec![(0.0, 0.0); n], vec![(0.0, 0.0); n]);
+    let sel: Vec<([f64; 3], bool)> = channels.iter().map(|ch| selector(ch, &m)).collect();
     for k in 0..len {
         let lin = model::out_mv(&bout, &feat(k)[..n], &feat(k)[n..], &x);
         let qdd: [f64; 3] = std::array::from_fn(|r| lin[r] + minv[r] * qk[r]);
         let qv = [x[0], x[1], x[2]];
-        for (ci, ch) in channels.iter().enumerate() {
-            let (s, acc) = selector(ch, &m);
+        for (ci, &(s, acc)) in sel.iter().enumerate() {
             let v = if acc { &qdd } else { &qv };
             out[ci][k] = s[0] * v[0] + s[1] * v[1] + s[2] * v[2];
         }
@@ -453,9 +468,6 @@ pub(crate) fn simulate_with_slopes(
         // Then two corrector passes with Q linear in time; Q is re-evaluated at the result.
         // Each pass also corrects for the kinks the step crosses (at the previous pass's
         // end state; none in the predictor).
-        if kinks.is_some() {
-            extensions(&m.g, &x, feat(k).split_at(n), &mut ext0);
-        }
         let mut q1 = qk;
         kink.fill(0.0);
         for _ in 0..3 {
@@ -466,26 +478,17 @@ pub(crate) fn simulate_with_slopes(
                 }
                 acc + kink[r]
             });
-            q1 = generalised(corners, &m.g, &x, u1, ud1);
+            extensions(&m.g, &x, (u1, ud1), &mut ext1);
+            q1 = generalised(corners, &m.g, &ext1);
             if let Some(kc) = &kinks {
-                extensions(&m.g, &x, (u1, ud1), &mut ext1);
                 kink.fill(0.0);
                 kc.add(&ext0, &ext1, &mut kink);
             }
         }
         qk = q1;
+        std::mem::swap(&mut ext0, &mut ext1);
     }
     Ok(out)
-}
-
-/// The corners' extensions and their rates `(δ_i, δ̇_i)` at state `x` with inputs (u, u̇).
-fn extensions(g: &[Vector3<f64>], x: &[f64; 6], (u, ud): (&[f64], &[f64]), out: &mut [(f64, f64)]) {
-    for (i, (gi, o)) in g.iter().zip(out.iter_mut()).enumerate() {
-        *o = (
-            gi[0] * x[0] + gi[1] * x[1] + gi[2] * x[2] - u[i],
-            gi[0] * x[3] + gi[1] * x[4] + gi[2] * x[5] - ud[i],
-        );
-    }
 }
 
 fn selector(ch: &Channel, m: &RigModel) -> ([f64; 3], bool) {
