@@ -38,6 +38,19 @@
 //! the output channels 0.21 ms, the slopes 0.12 ms (before vectorising), the rest 0.2 ms. A
 //! prototype recursion in the modal basis (three 2 × 2 blocks, then x = T z) was only 8 %
 //! faster overall, and would give up the bit-for-bit agreement with the per-sample paths.
+//!
+//! Later still, same host (A/B, one core, alternating runs): the state pass now runs in the
+//! modal basis too, with the recursion written for AVX2 (state in two registers, rows read
+//! and written two samples at a time; profiling showed the dense recursion latency-bound at
+//! about 19 cycles a sample, not throughput-bound as thought above), and the output
+//! channels come straight from (u, u̇, z) in channel tiles instead of through q, q̈ and a
+//! selection pass. Two rounds: M151 0.97 and 0.93 ms (1.38 and 1.35 ms before), 8 corners
+//! 1.48 and 1.51 ms (1.90 and 1.81 ms); with 10 sensitivities, streamed, 12.3 ms both times
+//! (12.6 ms), 8 corners 16.6–16.9 ms (16.4–17.3 ms, unchanged within the noise). The
+//! 1 ms aim is met on this host; the 10 ms aim is not: the sensitivity pass is dominated by
+//! its exact forcing (132 multiply-adds per group and sample, already at the FMA peak) and
+//! its output tiles. The price: the linear and the non-linear integrator (physical basis)
+//! now agree to rounding (5e-14 of each channel's peak), no longer bit for bit.
 
 use std::hint::black_box;
 use std::path::Path;

@@ -342,7 +342,7 @@ fn nonlinear_elasticities_converge_to_dop853_differences() {
 }
 
 /// With every non-linear key present but zero (rebound = bump), the non-linear integrator
-/// returns bit-for-bit the linear exact solution.
+/// returns the linear exact solution, to rounding.
 #[test]
 fn nonlinear_reduces_exactly_to_linear() {
     let lin = load("vehicle_rk.toml");
@@ -366,7 +366,22 @@ fn nonlinear_reduces_exactly_to_linear() {
     let channels = Channel::all(&lin);
     let a = model::simulate(&lin, dt, &u, &channels).unwrap();
     let b = nonlinear::simulate(&nl, dt, &u, &channels).unwrap();
-    assert_eq!(a, b);
+    // The two evaluate the same discretisation in different bases (the linear simulator's
+    // recursion runs in the body's modal basis), so they agree to rounding: measured 1e-14
+    // to 6e-14 of each channel's peak. Any difference of scheme (the hold, Q, the kink
+    // correction) would show at 1e-6 or more.
+    for (ch, (x, y)) in channels.iter().zip(a.iter().zip(&b)) {
+        let scale = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let err = x
+            .iter()
+            .zip(y)
+            .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+        assert!(
+            err <= 1e-12 * scale,
+            "{}: {err:e} of {scale:e}",
+            ch.name(&lin)
+        );
+    }
 }
 
 // ---------------------------------------------------------------------------------------

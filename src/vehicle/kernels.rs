@@ -9,9 +9,9 @@
 //! independent accumulators (`W > 1` for products with few rows, so that enough
 //! multiply-adds are in flight), and only the short recursions themselves remain serial.
 //!
-//! Every output element is accumulated in the same order (row `j = 0, 1, …`, from zero) as
-//! the scalar step kernels of [`super::model`], so the vectorised and the per-sample paths
-//! (e.g. the non-linear integrator with linear corners) agree bit for bit on one machine.
+//! Every output element is accumulated in the same order (row `j = 0, 1, …`, from zero) for
+//! every `L` and `W`, so a result does not depend on the instruction set's vector width or
+//! on how a record falls into chunks.
 
 /// Which instruction set the kernels run with (detected once per call at run time).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -183,14 +183,5 @@ impl<'a> Rows<'a> {
         } else {
             &self.extra
         }
-    }
-}
-
-/// `out[i] = s0 a[i] + s1 b[i] + s2 c[i]` (plain arithmetic, left to right) for `i < cnt`.
-#[inline(always)]
-pub(crate) fn dot3(s: &[f64; 3], src: [&[f64]; 3], out: &mut [f64], cnt: usize) {
-    let [a, b, c] = src;
-    for i in 0..cnt {
-        out[i] = s[0] * a[i] + s[1] * b[i] + s[2] * c[i];
     }
 }

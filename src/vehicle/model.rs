@@ -688,8 +688,8 @@ pub(crate) fn interleaved_inputs(u: &[&[f64]], dt: f64, slopes: Option<&[&[f64]]
 
 /// Whether the simulation kernels use fused multiply–add with 256-bit vectors (AVX2 + FMA,
 /// detected at run time on x86-64; never on other targets). Results differ from the plain
-/// kernels in the last bits only; on one machine every path (linear, non-linear, states,
-/// sensitivities) uses the same kernels, so they stay bit-for-bit consistent and repeatable.
+/// kernels in the last bits only; on one machine every path uses the same kernels, so its
+/// results are repeatable bit for bit.
 #[inline]
 pub(crate) fn fma_available() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -822,6 +822,176 @@ fn recurse6<const FMA: bool>(
     *x = s;
 }
 
+/// The modal recursion over a chunk, with [`recurse6`]'s conventions: for `i < steps`
+/// stores `s` into `sr[r·SS + i]` and steps `s ← M s + f_i` (`f_i = fr[r·FS + i]`, rows
+/// `r < 6`), `M` the three 2 × 2 blocks `bl` (row-major); when `steps < cnt` the final state
+/// is stored at `i = steps` too. Per block `M s = diag ⊙ s + off ⊙ (s with each pair
+/// swapped)`; two samples per turn, `s₂ = M² s + (M f₀ + f₁)` on the serial path (two
+/// multiply-adds for two samples) and `s₁ = M s + f₀` beside it.
+///
+/// With `FMA` (only ever set on CPUs with AVX2 and FMA) this runs
+/// [`modal_recurse_avx2`], the same arithmetic with the state in registers.
+#[inline(always)]
+fn modal_recurse<const FMA: bool, const FS: usize, const SS: usize>(
+    bl: &[[f64; 4]; 3],
+    fr: &[f64],
+    sr: &mut [f64],
+    (cnt, steps): (usize, usize),
+    state: &mut [f64; 6],
+) {
+    assert!(cnt <= FS && cnt <= SS && fr.len() >= 5 * FS + cnt && sr.len() >= 5 * SS + cnt);
+    #[cfg(target_arch = "x86_64")]
+    if FMA {
+        // SAFETY: `FMA` is only set on CPUs with AVX2 and FMA (`Isa::Avx2`, `Isa::Avx512`);
+        // the lengths are checked above.
+        unsafe { modal_recurse_avx2::<FS, SS>(bl, fr, sr, (cnt, steps), state) };
+        return;
+    }
+    modal_recurse_portable::<FMA>(bl, (fr, FS), (sr, SS), (cnt, steps), state);
+}
+
+/// The 2 × 2 blocks of `M²`.
+fn blocks_squared(bl: &[[f64; 4]; 3]) -> [[f64; 4]; 3] {
+    bl.map(|[a, p, q, d]| [a * a + p * q, p * (a + d), q * (a + d), q * p + d * d])
+}
+
+/// The portable [`modal_recurse`] (row strides given at run time).
+#[inline(always)]
+fn modal_recurse_portable<const FMA: bool>(
+    bl: &[[f64; 4]; 3],
+    (fr, fs): (&[f64], usize),
+    (sr, ss): (&mut [f64], usize),
+    (cnt, steps): (usize, usize),
+    state: &mut [f64; 6],
+) {
+    let pick = |m: &[[f64; 4]; 3], i: usize, j: usize| {
+        [m[0][i], m[0][j], m[1][i], m[1][j], m[2][i], m[2][j]]
+    };
+    let bl2 = blocks_squared(bl);
+    let (diag, off) = (pick(bl, 0, 3), pick(bl, 1, 2));
+    let (diag2, off2) = (pick(&bl2, 0, 3), pick(&bl2, 1, 2));
+    let mv = |d: &[f64; 6], o: &[f64; 6], x: &[f64; 6], f: &[f64; 6]| -> [f64; 6] {
+        let t: [f64; 6] = std::array::from_fn(|r| madd::<FMA>(d[r], x[r], f[r]));
+        let sw = [x[1], x[0], x[3], x[2], x[5], x[4]];
+        std::array::from_fn(|r| madd::<FMA>(o[r], sw[r], t[r]))
+    };
+    let steps = steps.min(cnt);
+    let f = |i: usize| -> [f64; 6] { std::array::from_fn(|r| fr[r * fs + i]) };
+    let mut s = *state;
+    let mut i = 0;
+    while i + 1 < steps {
+        let (f0, f1) = (f(i), f(i + 1));
+        let g = mv(&diag, &off, &f0, &f1);
+        let s1 = mv(&diag, &off, &s, &f0);
+        for r in 0..6 {
+            sr[r * ss + i] = s[r];
+            sr[r * ss + i + 1] = s1[r];
+        }
+        s = mv(&diag2, &off2, &s, &g);
+        i += 2;
+    }
+    if i < steps {
+        for r in 0..6 {
+            sr[r * ss + i] = s[r];
+        }
+        s = mv(&diag, &off, &s, &f(i));
+        i += 1;
+    }
+    if i < cnt {
+        for r in 0..6 {
+            sr[r * ss + i] = s[r];
+        }
+    }
+    *state = s;
+}
+
+/// [`modal_recurse`] with fused multiply–add and the state in two vector registers
+/// (`(s₀, s₁, s₂, s₃)`, `(s₄, s₅)`): the same operations element by element as
+/// [`modal_recurse_portable`], so the same result bit for bit. Rows are read and written
+/// two samples at a time, at compile-time strides (two pointers and one index in the loop).
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA; `cnt ≤ FS, SS`, `fr` holds `5·FS + cnt` values and
+/// `sr` `5·SS + cnt`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn modal_recurse_avx2<const FS: usize, const SS: usize>(
+    bl: &[[f64; 4]; 3],
+    fr: &[f64],
+    sr: &mut [f64],
+    (cnt, steps): (usize, usize),
+    state: &mut [f64; 6],
+) {
+    use std::arch::x86_64::*;
+    let bl2 = blocks_squared(bl);
+    // Lanes (s₀ s₁ s₂ s₃) and (s₄ s₅): diag = (b₀₀, b₁₁, …), off = (b₀₁, b₁₀, …).
+    let lanes = |m: &[[f64; 4]; 3], i: usize, j: usize| {
+        (
+            _mm256_setr_pd(m[0][i], m[0][j], m[1][i], m[1][j]),
+            _mm_setr_pd(m[2][i], m[2][j]),
+        )
+    };
+    let (d_lo, d_hi) = lanes(bl, 0, 3);
+    let (o_lo, o_hi) = lanes(bl, 1, 2);
+    let (d2_lo, d2_hi) = lanes(&bl2, 0, 3);
+    let (o2_lo, o2_hi) = lanes(&bl2, 1, 2);
+    // M x + f per element: fma(off, swap(x), fma(diag, x, f)), as the portable kernel.
+    let mv_lo = |d: __m256d, o: __m256d, x: __m256d, f: __m256d| {
+        _mm256_fmadd_pd(o, _mm256_permute_pd::<0b0101>(x), _mm256_fmadd_pd(d, x, f))
+    };
+    let mv_hi = |d: __m128d, o: __m128d, x: __m128d, f: __m128d| {
+        _mm_fmadd_pd(o, _mm_permute_pd::<0b01>(x), _mm_fmadd_pd(d, x, f))
+    };
+    let steps = steps.min(cnt);
+    let (fp, sp) = (fr.as_ptr(), sr.as_mut_ptr());
+    let mut lo = _mm256_loadu_pd(state.as_ptr());
+    let mut hi = _mm_loadu_pd(state.as_ptr().add(4));
+    let mut i = 0;
+    while i + 1 < steps {
+        // SAFETY (all pointer accesses): r·FS + i + 1 < 5·FS + cnt and likewise for SS.
+        let r: [__m128d; 6] = std::array::from_fn(|q| _mm_loadu_pd(fp.add(q * FS + i)));
+        let f0_lo = _mm256_set_m128d(_mm_unpacklo_pd(r[2], r[3]), _mm_unpacklo_pd(r[0], r[1]));
+        let f1_lo = _mm256_set_m128d(_mm_unpackhi_pd(r[2], r[3]), _mm_unpackhi_pd(r[0], r[1]));
+        let (f0_hi, f1_hi) = (_mm_unpacklo_pd(r[4], r[5]), _mm_unpackhi_pd(r[4], r[5]));
+        let g_lo = mv_lo(d_lo, o_lo, f0_lo, f1_lo);
+        let g_hi = mv_hi(d_hi, o_hi, f0_hi, f1_hi);
+        let n1_lo = mv_lo(d_lo, o_lo, lo, f0_lo);
+        let n1_hi = mv_hi(d_hi, o_hi, hi, f0_hi);
+        // Row r gets (s_r, s₁_r) at samples (i, i + 1).
+        let a = _mm256_unpacklo_pd(lo, n1_lo); // (s₀ s₁₀ | s₂ s₁₂)
+        let b = _mm256_unpackhi_pd(lo, n1_lo); // (s₁ s₁₁ | s₃ s₁₃)
+        _mm_storeu_pd(sp.add(i), _mm256_castpd256_pd128(a));
+        _mm_storeu_pd(sp.add(SS + i), _mm256_castpd256_pd128(b));
+        _mm_storeu_pd(sp.add(2 * SS + i), _mm256_extractf128_pd::<1>(a));
+        _mm_storeu_pd(sp.add(3 * SS + i), _mm256_extractf128_pd::<1>(b));
+        _mm_storeu_pd(sp.add(4 * SS + i), _mm_unpacklo_pd(hi, n1_hi));
+        _mm_storeu_pd(sp.add(5 * SS + i), _mm_unpackhi_pd(hi, n1_hi));
+        lo = mv_lo(d2_lo, o2_lo, lo, g_lo);
+        hi = mv_hi(d2_hi, o2_hi, hi, g_hi);
+        i += 2;
+    }
+    let mut s = [0.0; 6];
+    _mm256_storeu_pd(s.as_mut_ptr(), lo);
+    _mm_storeu_pd(s.as_mut_ptr().add(4), hi);
+    if i < steps {
+        for (r, v) in s.iter().enumerate() {
+            sr[r * SS + i] = *v;
+        }
+        // diag = b₀₀ or b₁₁, off = b₀₁ or b₁₀ of the element's block.
+        let t: [f64; 6] =
+            std::array::from_fn(|q| bl[q / 2][3 * (q % 2)].mul_add(s[q], fr[q * FS + i]));
+        let sw = [s[1], s[0], s[3], s[2], s[5], s[4]];
+        s = std::array::from_fn(|q| bl[q / 2][1 + q % 2].mul_add(sw[q], t[q]));
+        i += 1;
+    }
+    if i < cnt {
+        for (r, v) in s.iter().enumerate() {
+            sr[r * SS + i] = *v;
+        }
+    }
+    *state = s;
+}
+
 /// `acc += M z` for a column-major 3-row `m`.
 #[inline(always)]
 fn acc3<const FMA: bool>(acc: &mut [f64; 3], m: &[f64], z: &[f64]) {
@@ -900,8 +1070,8 @@ pub(crate) fn out_mv(m: &[f64], u: &[f64], ud: &[f64], x: &[f64; 6]) -> [f64; 3]
 
 /// Discretises the base model at `dt` into the column-major step matrix `[W | Φ]`
 /// (6 × (4n + 6), W on the features (u_k, u̇_k, u_{k+1}, u̇_{k+1})) and the acceleration
-/// matrix `M⁻¹[B_k B_c −K −C]` (3 × (2n + 6)); returns A. Shared by every simulation path so
-/// that they agree bit for bit.
+/// matrix `M⁻¹[B_k B_c −K −C]` (3 × (2n + 6)); returns A. Shared by every simulation path, so
+/// that they all discretise alike.
 pub(crate) fn base_matrices(
     model: &RigModel,
     dt: f64,
@@ -956,8 +1126,9 @@ pub(crate) fn base_matrices(
 /// sensitivity; vehicles with non-linear corner keys are refused (see [`super::nonlinear`]).
 ///
 /// Implementation: per sample the state update is `x ← [W | Φ] (features, x)` and every
-/// group's `s ← [W_p | Φ_p] (features, x) + Φ s`, the features being the interval's
-/// `(u_k, u̇_k, u_{k+1}, u̇_{k+1})` with u̇ the record's slopes, computed once per run
+/// group's `s ← [W_p | Φ_p] (features, x) + Φ s`, both in the body's modal basis when it is
+/// accurate (`z = T⁻¹ x`, `vehicle::modal`; else the physical one), the features being the
+/// interval's `(u_k, u̇_k, u_{k+1}, u̇_{k+1})` with u̇ the record's slopes, computed once per run
 /// (block-triangular: x never depends on s, so each block of samples runs the state pass
 /// first and then the groups, in parallel with rayon, each writing its own Jacobian rows;
 /// results do not depend on the thread count).
@@ -965,16 +1136,17 @@ pub(crate) fn base_matrices(
 /// accelerations, the outputs, the sensitivity forcing and output sensitivities — runs
 /// time-vectorised over chunks of 128 samples (AVX-512 or AVX2 with fused multiply–add where
 /// the CPU has them, detected at run time); only the recursions are serial:
-/// * the state recursion keeps the state in registers, its columns split over two
-///   accumulators (a dependency chain of three multiply-adds), with the same arithmetic as
-///   every other simulation path (non-linear integrator, rig plant), which therefore agree
-///   with it bit for bit;
-/// * the sensitivity recursions run in the body's modal basis (three 2 × 2 blocks), two
-///   samples per turn (`s₂ = M² s + (M f₀ + f₁)` on the serial path).
+/// * the state and the sensitivity recursions run in the modal basis (three 2 × 2 blocks),
+///   two samples per turn (`s₂ = M² s + (M f₀ + f₁)` on the serial path), the state in two
+///   vector registers (AVX2); in the physical basis, a dense 6 × 6 product with its columns
+///   split over two accumulators;
+/// * the output channels come straight from (u, u̇, z), a tile of up to four channels at a
+///   time with the selections and `T` folded into the matrices (q and q̈ themselves are
+///   formed only for the sensitivity pass).
 ///
 /// Output sensitivities are computed a tile of up to four channels at a time, with the
 /// channel selection folded into the matrices; the direct part of ∂q̈,
-/// `[∂A_l | ∂B_l | ∂E_l] (x, u, u̇)`, is split by its rank (one or two for most
+/// `[∂A_l T | ∂B_l | ∂E_l] (z, u, u̇)`, is split by its rank (one or two for most
 /// parameters, which act through one corner force or one inertia), so that an acceleration
 /// channel needs 6 + rank sources instead of 12 + 2n.
 #[derive(Debug, Clone)]
@@ -991,7 +1163,14 @@ pub struct Simulator {
     bstep: Vec<f64>,
     /// Base acceleration matrix, column-major 3 × (6 + 2n).
     bout: Vec<f64>,
-    /// State and q̈ trajectories of a block (6 and 3 rows of [`BLOCK`]).
+    /// The window part of `bstep` in the recursion's basis, `T⁻¹ W` (6 × 4n).
+    bstep_z: Vec<f64>,
+    /// `bout` with its state columns in the recursion's basis, `[B_k B_c A_l T]`.
+    bout_z: Vec<f64>,
+    /// The output tiles' matrices of the state pass ([`BasePass`]'s `out_m`).
+    bout_m: Vec<f64>,
+    /// State trajectory of a block: 6 rows of the state in the recursion's basis, then the
+    /// 3 rows of q (rows of [`BLOCK`]); q̈ likewise (3 rows).
     xs: Vec<f64>,
     qdds: Vec<f64>,
     /// The input slopes u̇ of the record (n rows of `len`, [`SlopeWeights`]).
@@ -1066,7 +1245,10 @@ impl Simulator {
             sw: SlopeWeights::new(len),
             bstep: vec![0.0; 6 * cs],
             bout: vec![0.0; 3 * co],
-            xs: vec![0.0; 6 * rows],
+            bstep_z: vec![0.0; 24 * n],
+            bout_z: vec![0.0; 3 * co],
+            bout_m: vec![0.0; channels.len() * co],
+            xs: vec![0.0; 9 * rows],
             qdds: vec![0.0; 3 * rows],
             slopes: vec![0.0; n * len],
             wf: vec![0.0; 6 * CHUNK],
@@ -1273,35 +1455,84 @@ impl Simulator {
         let tiles = out_tiles(&sel);
         let need_acc = sel.iter().any(|s| s.1);
         let phi: Vec<f64> = self.bstep[24 * n..24 * n + 36].to_vec();
+
+        // The recursions' basis: modal when it is accurate (else physical), shared by the
+        // state and the sensitivity recursions.
+        let a6 = nalgebra::Matrix6::from_fn(|r, c| a[(r, c)]);
+        let phi6 = nalgebra::Matrix6::from_fn(|r, c| phi[c * 6 + r]);
+        let modal = super::modal::modal_form(&model, &a6, &phi6);
+        #[cfg(test)]
+        let modal = modal.filter(|_| !self.force_dense);
+        let (t, tinv, rec) = match modal {
+            Some(m) => (m.t, m.tinv, Recursion::Modal(m.blocks)),
+            None => {
+                let id: [[f64; 6]; 6] =
+                    std::array::from_fn(|r| std::array::from_fn(|c| f64::from(u8::from(r == c))));
+                let mut dense = [0.0; 36];
+                dense.copy_from_slice(&phi);
+                (id, id, Recursion::Dense(dense))
+            }
+        };
+        // The state pass in that basis, z = T⁻¹ x: forcing T⁻¹ W, accelerations A_l T on z,
+        // positions q = T_q z.
+        let w4 = 4 * n;
+        self.bstep_z.resize(6 * w4, 0.0);
+        for (dst, src) in self
+            .bstep_z
+            .chunks_exact_mut(6)
+            .zip(self.bstep.chunks_exact(6))
+        {
+            for (d, ti) in dst.iter_mut().zip(&tinv) {
+                *d = ti.iter().zip(src).map(|(a, b)| a * b).sum();
+            }
+        }
+        self.bout_z.copy_from_slice(&self.bout);
+        let state_col = |m: &[f64], r: usize, c: usize| -> f64 {
+            (0..6).map(|j| m[(2 * n + j) * 3 + r] * t[j][c]).sum()
+        };
+        for c in 0..6 {
+            for r in 0..3 {
+                self.bout_z[(2 * n + c) * 3 + r] = state_col(&self.bout, r, c);
+            }
+        }
+        let tq: [f64; 18] = std::array::from_fn(|i| t[i % 3][i / 3]);
+        self.bout_m.clear();
+        for tile in &tiles {
+            let k = if tile.acc { 2 * n + 6 } else { 6 };
+            let rows = tile.chans.len();
+            let o = self.bout_m.len();
+            self.bout_m.resize(o + rows * k, 0.0);
+            // Entry (q, c) of the matrix the selections act on: [M⁻¹B_k | M⁻¹B_c | A_l T] or T_q.
+            let src = |q: usize, c: usize| {
+                if tile.acc {
+                    self.bout_z[c * 3 + q]
+                } else {
+                    t[q][c]
+                }
+            };
+            for (r, &ci) in tile.chans.iter().enumerate() {
+                let sc = sel[ci].0;
+                for c in 0..k {
+                    self.bout_m[o + c * rows + r] = (0..3).map(|q| sc[q] * src(q, c)).sum();
+                }
+            }
+        }
         let base = BasePass {
             len,
             need_acc,
-            sel: &sel,
+            need_q: with_jac,
+            tiles: &tiles,
+            out_m: &self.bout_m,
             u,
             slopes: &self.slopes,
-            wrm: &self.bstep,
-            phi: &phi,
-            arm: &self.bout,
+            wrm: &self.bstep_z,
+            rec: &rec,
+            tq: &tq,
+            arm: &self.bout_z,
         };
 
-        // The groups' matrices, in the modal basis when it is accurate (else physical).
-        let rec = if with_jac {
-            let a6 = nalgebra::Matrix6::from_fn(|r, c| a[(r, c)]);
-            let phi6 = nalgebra::Matrix6::from_fn(|r, c| phi[c * 6 + r]);
-            let modal = super::modal::modal_form(&model, &a6, &phi6);
-            #[cfg(test)]
-            let modal = modal.filter(|_| !self.force_dense);
-            let (t, tinv, rec) = match modal {
-                Some(m) => (m.t, m.tinv, Recursion::Modal(m.blocks)),
-                None => {
-                    let id: [[f64; 6]; 6] = std::array::from_fn(|r| {
-                        std::array::from_fn(|c| f64::from(u8::from(r == c)))
-                    });
-                    let mut dense = [0.0; 36];
-                    dense.copy_from_slice(&phi);
-                    (id, id, Recursion::Dense(dense))
-                }
-            };
+        // The groups' matrices, in the same basis.
+        if with_jac {
             let al: [[f64; 6]; 3] = std::array::from_fn(|r| std::array::from_fn(|j| a[(r + 3, j)]));
             let prepared: Result<Vec<()>, VehicleError> = self
                 .gdata
@@ -1315,10 +1546,7 @@ impl Simulator {
                 })
                 .collect();
             prepared?;
-            rec
-        } else {
-            Recursion::Dense([0.0; 36])
-        };
+        }
         let nch = self.channels.len();
         for (gs, gd) in self.gstate.iter_mut().zip(&self.gdata) {
             *gs = gd.s0;
@@ -1326,7 +1554,8 @@ impl Simulator {
 
         // Block by block: the state pass, then every group (independent given the state)
         // in parallel.
-        let mut x = [q0[0], q0[1], q0[2], 0.0, 0.0, 0.0];
+        let x0 = [q0[0], q0[1], q0[2], 0.0, 0.0, 0.0];
+        let mut x: [f64; 6] = std::array::from_fn(|r| (0..6).map(|j| tinv[r][j] * x0[j]).sum());
         let mut b0 = 0;
         while b0 < len {
             let b1 = (b0 + BLOCK).min(len);
@@ -1466,6 +1695,12 @@ impl GroupData {
         out: (&[Sel], &[OutTile]),
     ) {
         let w4 = 4 * n;
+        // The base state enters in the recursion's basis too (x = T z): Φ_p T, ∂A_l T.
+        let fold = |m: &[f64; 6]| -> [f64; 6] {
+            std::array::from_fn(|c| (0..6).map(|j| m[j] * t[j][c]).sum())
+        };
+        let phi_pt: [[f64; 6]; 6] = std::array::from_fn(|j| fold(&p.phi_p[j]));
+        let dal_t: [[f64; 6]; 3] = std::array::from_fn(|r| fold(&p.dal[r]));
         let fk = &mut self.forcing;
         fk.resize(6 * (w4 + 6), 0.0);
         for r in 0..6 {
@@ -1475,7 +1710,7 @@ impl GroupData {
                     let v = if c < w4 {
                         p.w[j * w4 + c]
                     } else {
-                        p.phi_p[j][c - w4]
+                        phi_pt[j][c - w4]
                     };
                     acc += ti * v;
                 }
@@ -1485,7 +1720,7 @@ impl GroupData {
         let cd = 12 + 2 * n;
         let mut dacc = vec![0.0; 3 * cd];
         for (r, alr) in al.iter().enumerate() {
-            for (c, dal) in p.dal[r].iter().enumerate() {
+            for (c, dal) in dal_t[r].iter().enumerate() {
                 dacc[c * 3 + r] = alr.iter().zip(t).map(|(a, tj)| a * tj[c]).sum();
                 dacc[(6 + c) * 3 + r] = *dal;
             }
@@ -1495,7 +1730,7 @@ impl GroupData {
             }
         }
         self.s0 = std::array::from_fn(|r| (0..6).map(|j| tinv[r][j] * p.s0[j]).sum());
-        // The direct part D = [∂A_l | ∂B_l | ∂E_l] of ∂q̈ as Σ_k a_k ψ_k, ψ_k = b_kᵀ (x, u, u̇):
+        // The direct part D = [∂A_l T | ∂B_l | ∂E_l] of ∂q̈ as Σ_k a_k ψ_k, ψ_k = b_kᵀ (z, u, u̇):
         // most parameters act through one corner force or one inertia, so D has rank one or
         // two and the channels need only that many signals ψ. Full rank keeps a_k = e_k.
         let kd = cd - 6;
@@ -1669,12 +1904,13 @@ pub const STREAM_BLOCK: usize = BLOCK;
 /// The matrices of one group's sensitivity pass.
 #[derive(Debug, Clone, Default)]
 struct GroupData {
-    /// Forcing `T⁻¹ [W_p | Φ_p]` (column-major 6 × (4n + 6)), in the recursion's basis.
+    /// Forcing `T⁻¹ [W_p | Φ_p T]` (column-major 6 × (4n + 6)) on the features and the
+    /// base state z, in the recursion's basis.
     forcing: Vec<f64>,
     /// Start state in the recursion's basis.
     s0: [f64; 6],
     /// `[b_1 … b_r]ᵀ`, column-major r × (6 + 2n): the signals ψ of the direct part of ∂q̈
-    /// from (x, u, u̇) (see [`low_rank`]).
+    /// from (z, u, u̇) (see [`low_rank`]).
     psi_m: Vec<f64>,
     /// The output tiles' matrices (column-major, rows × sources), one after another.
     out_m: Vec<f64>,
@@ -1713,20 +1949,29 @@ fn rows_mut<const R: usize>(
 struct BasePass<'a> {
     len: usize,
     need_acc: bool,
-    sel: &'a [Sel],
+    /// Whether q and q̈ are wanted (by the sensitivity pass).
+    need_q: bool,
+    /// The output channels in tiles, and their matrices one after another (column-major
+    /// rows × sources): `sel · T_q` on z for positions, `sel · [M⁻¹B_k | M⁻¹B_c | A_l T]`
+    /// on (u, u̇, z) for accelerations.
+    tiles: &'a [OutTile],
+    out_m: &'a [f64],
     u: &'a [&'a [f64]],
     /// The input slopes, n rows of `len` ([`SlopeWeights`]).
     slopes: &'a [f64],
-    /// Step matrix `[W | Φ]`, column-major 6 × (4n + 6).
+    /// Window matrix `T⁻¹ W`, column-major 6 × 4n (the recursion's basis).
     wrm: &'a [f64],
-    /// Φ, column-major 6 × 6.
-    phi: &'a [f64],
-    /// Acceleration matrix `M⁻¹[B_k B_c −K −C]`, column-major 3 × (2n + 6).
+    /// The state recursion (modal blocks, or Φ when the basis is physical).
+    rec: &'a Recursion,
+    /// `T_q`, the position rows of the basis `T`, column-major 3 × 6.
+    tq: &'a [f64; 18],
+    /// Acceleration matrix `M⁻¹[B_k B_c] | A_l T`, column-major 3 × (2n + 6).
     arm: &'a [f64],
 }
 
-/// Buffers of the state pass: the state `xs` (6 rows) and q̈ `qdds` (3 rows) of a block
-/// (rows [`BLOCK`] long); the window forcing `wf` (6 rows of [`CHUNK`]).
+/// Buffers of the state pass: the state `xs` (6 rows in the recursion's basis, then 3 rows
+/// of q) and q̈ `qdds` (3 rows) of a block (rows [`BLOCK`] long); the window forcing `wf`
+/// (6 rows of [`CHUNK`]).
 struct BaseBuffers<'a> {
     xs: &'a mut [f64],
     qdds: &'a mut [f64],
@@ -1844,34 +2089,70 @@ impl BasePass<'_> {
             }
             // The state recursion (the only serial part): a step from every sample but the last.
             {
-                let xr = rows_mut::<6>(b.xs, st, off, cnt);
-                let wr: [&[f64]; 6] = std::array::from_fn(|r| &b.wf[r * CHUNK..r * CHUNK + cnt]);
                 let steps = if k1 == len { cnt - 1 } else { cnt };
-                recurse6::<FMA>(self.phi, wr, xr, steps, &mut x);
-            }
-            // Accelerations and outputs.
-            let xs: &[f64] = b.xs;
-            let xrow = |r: usize| &xs[r * st + off..r * st + off + cnt];
-            if self.need_acc {
-                let mut rows = kernels::Rows::new();
-                for uc in self.u {
-                    rows.push(&uc[k0..k1]);
+                match self.rec {
+                    Recursion::Modal(bl) => {
+                        let (f, s) = (&b.wf[..], &mut b.xs[off..]);
+                        modal_recurse::<FMA, CHUNK, BLOCK>(bl, f, s, (cnt, steps), &mut x);
+                    }
+                    Recursion::Dense(phi) => {
+                        let xr = rows_mut::<6>(b.xs, st, off, cnt);
+                        let wr: [&[f64]; 6] =
+                            std::array::from_fn(|r| &b.wf[r * CHUNK..r * CHUNK + cnt]);
+                        recurse6::<FMA>(phi, wr, xr, steps, &mut x);
+                    }
                 }
-                for c in 0..self.u.len() {
-                    rows.push(&self.slopes[c * len + k0..c * len + k1]);
+            }
+            // Positions q = T_q z (in the physical basis T = I: a copy), for the groups.
+            if self.need_q {
+                let (zs, qs) = b.xs.split_at_mut(6 * st);
+                match self.rec {
+                    Recursion::Modal(_) => {
+                        let mut rows = kernels::Rows::new();
+                        for r in 0..6 {
+                            rows.push(&zs[r * st + off..r * st + off + cnt]);
+                        }
+                        kernels::gemm::<FMA, 3, L, 1>(self.tq, rows.as_slice(), qs, st, off, cnt);
+                    }
+                    Recursion::Dense(_) => {
+                        for r in 0..3 {
+                            qs[r * st + off..r * st + off + cnt]
+                                .copy_from_slice(&zs[r * st + off..r * st + off + cnt]);
+                        }
+                    }
+                }
+            }
+            // Accelerations q̈ for the groups, and the output channels straight from the
+            // state and the inputs, a tile of channels at a time.
+            let xs: &[f64] = b.xs;
+            // The sources (u, u̇, z) of an acceleration, or z alone.
+            let sources = |inputs: bool| {
+                let mut rows = kernels::Rows::new();
+                if inputs {
+                    for uc in self.u {
+                        rows.push(&uc[k0..k1]);
+                    }
+                    for c in 0..self.u.len() {
+                        rows.push(&self.slopes[c * len + k0..c * len + k1]);
+                    }
                 }
                 for r in 0..6 {
-                    rows.push(xrow(r));
+                    rows.push(&xs[r * st + off..r * st + off + cnt]);
                 }
+                rows
+            };
+            if self.need_q && self.need_acc {
+                let rows = sources(true);
                 kernels::gemm::<FMA, 3, L, 1>(self.arm, rows.as_slice(), b.qdds, st, off, cnt);
             }
-            for (ci, (s, acc, _)) in self.sel.iter().enumerate() {
-                let src: [&[f64]; 3] = if *acc {
-                    std::array::from_fn(|r| &b.qdds[r * st + off..r * st + off + cnt])
-                } else {
-                    std::array::from_fn(xrow)
-                };
-                kernels::dot3(s, src, &mut outputs[ci * len + k0..ci * len + k1], cnt);
+            let mut moff = 0;
+            for tile in self.tiles {
+                let rows = sources(tile.acc);
+                let rows = rows.as_slice();
+                let size = tile.chans.len() * rows.len();
+                let m = &self.out_m[moff..moff + size];
+                tile_gemm::<FMA, L>(m, rows, outputs, (&tile.chans[..], len, k0), cnt);
+                moff += size;
             }
             k0 = k1;
         }
@@ -1986,90 +2267,28 @@ impl GroupPass<'_> {
             }
             // The recursion (serial in the samples; batches run one group after another).
             for job in batch.iter_mut() {
-                let mut s = *job.s;
-                let f: [&[f64]; 6] = std::array::from_fn(|r| &job.f[r * CHUNK..r * CHUNK + cnt]);
-                let (sv0, rest) = job.sv.split_at_mut(CHUNK);
-                let (sv1, rest) = rest.split_at_mut(CHUNK);
-                let (sv2, rest) = rest.split_at_mut(CHUNK);
-                let (sv3, rest) = rest.split_at_mut(CHUNK);
-                let (sv4, sv5) = rest.split_at_mut(CHUNK);
-                let sv: [&mut [f64]; 6] = [
-                    &mut sv0[..cnt],
-                    &mut sv1[..cnt],
-                    &mut sv2[..cnt],
-                    &mut sv3[..cnt],
-                    &mut sv4[..cnt],
-                    &mut sv5[..cnt],
-                ];
                 let steps = if k1 == len { cnt - 1 } else { cnt };
                 match self.rec {
                     Recursion::Modal(bl) => {
-                        // Per 2 × 2 block M = [[b0, b1], [b2, b3]]: M s = diag ⊙ s + off ⊙ (s
-                        // with each pair swapped), a pair swap within 128-bit lanes. Two
-                        // samples per turn: s₂ = M² s + (M f₀ + f₁) on the serial path (two
-                        // multiply-adds for two samples), s₁ = M s + f₀ beside it.
-                        let pick = |m: &[[f64; 4]; 3], i: usize, j: usize| {
-                            [m[0][i], m[0][j], m[1][i], m[1][j], m[2][i], m[2][j]]
-                        };
-                        let sq = |b: &[f64; 4]| {
-                            let [a, p, q, d] = *b;
-                            [a * a + p * q, p * (a + d), q * (a + d), q * p + d * d]
-                        };
-                        let bl2 = [sq(&bl[0]), sq(&bl[1]), sq(&bl[2])];
-                        let (diag, off) = (pick(bl, 0, 3), pick(bl, 1, 2));
-                        let (diag2, off2) = (pick(&bl2, 0, 3), pick(&bl2, 1, 2));
-                        let mv = |d: &[f64; 6], o: &[f64; 6], x: &[f64; 6], f: &[f64; 6]| {
-                            let t: [f64; 6] =
-                                std::array::from_fn(|r| madd::<FMA>(d[r], x[r], f[r]));
-                            let sw = [x[1], x[0], x[3], x[2], x[5], x[4]];
-                            std::array::from_fn(|r| madd::<FMA>(o[r], sw[r], t[r]))
-                        };
-                        let mut i = 0;
-                        while i + 1 < steps {
-                            let f0: [f64; 6] = std::array::from_fn(|r| f[r][i]);
-                            let f1: [f64; 6] = std::array::from_fn(|r| f[r][i + 1]);
-                            let g = mv(&diag, &off, &f0, &f1);
-                            let s1 = mv(&diag, &off, &s, &f0);
-                            for r in 0..6 {
-                                sv[r][i] = s[r];
-                                sv[r][i + 1] = s1[r];
-                            }
-                            s = mv(&diag2, &off2, &s, &g);
-                            i += 2;
-                        }
-                        if i < steps {
-                            let f0: [f64; 6] = std::array::from_fn(|r| f[r][i]);
-                            for r in 0..6 {
-                                sv[r][i] = s[r];
-                            }
-                            s = mv(&diag, &off, &s, &f0);
-                        }
+                        let (f, sv) = (&job.f[..], &mut job.sv[..]);
+                        modal_recurse::<FMA, CHUNK, CHUNK>(bl, f, sv, (cnt, steps), job.s);
                     }
                     Recursion::Dense(phi) => {
-                        for i in 0..steps {
-                            for r in 0..6 {
-                                sv[r][i] = s[r];
-                            }
-                            let w: [f64; 6] = std::array::from_fn(|r| f[r][i]);
-                            s = acc6x6::<FMA>(w, phi, &s);
-                        }
+                        let f: [&[f64]; 6] =
+                            std::array::from_fn(|r| &job.f[r * CHUNK..r * CHUNK + cnt]);
+                        let sv = rows_mut::<6>(job.sv, CHUNK, 0, cnt);
+                        recurse6::<FMA>(phi, f, sv, steps, job.s);
                     }
                 }
-                if steps < cnt {
-                    for r in 0..6 {
-                        sv[r][steps] = s[r];
-                    }
-                }
-                *job.s = s;
             }
             // Output sensitivities, a tile of channels at a time: sel · T_q s̃ for positions,
-            // sel · [A_l T | ∂A_l | ∂B_l | ∂E_l] (s̃, x, u, u̇) for accelerations, plus the
+            // sel · [A_l T | ∂A_l T | ∂B_l | ∂E_l] (s̃, z, u, u̇) for accelerations, plus the
             // sensor geometry terms ∂sel · q or ∂sel · q̈ where the parameter moves sensors.
             for job in batch.iter_mut() {
                 let g = job.g;
                 let rank = g.psi_m.len() / (6 + 2 * n);
                 if rank > 0 && self.tiles.iter().any(|t| t.acc) {
-                    // ψ = [b_1 … b_r]ᵀ (x, u, u̇), into the forcing rows (free by now).
+                    // ψ = [b_1 … b_r]ᵀ (z, u, u̇), into the forcing rows (free by now).
                     let mut rows = kernels::Rows::new();
                     for r in 0..6 {
                         rows.push(xrow(r, k0, k1));
@@ -2102,7 +2321,7 @@ impl GroupPass<'_> {
                         }
                     } else {
                         for r in (0..3).filter(|_| geo) {
-                            rows.push(xrow(r, k0, k1));
+                            rows.push(xrow(6 + r, k0, k1));
                         }
                     }
                     let rows = rows.as_slice();
@@ -2606,8 +2825,63 @@ mod tests {
         }
     }
 
-    /// The streamed Jacobian equals the buffered one bit for bit, and both equal the
-    /// physical-basis (dense) recursion to rounding.
+    /// The AVX2 modal recursion is the portable one bit for bit, for odd and even chunk
+    /// lengths, with and without the final step.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_modal_recursion_matches_the_portable_one_bit_for_bit() {
+        if !fma_available() {
+            return;
+        }
+        let bl = [
+            [0.99, 0.013, -0.021, 0.985],
+            [0.97, -0.04, 0.05, 0.96],
+            [0.9, 0.0, 0.0, 0.7],
+        ];
+        const S: usize = 128;
+        for cnt in [1usize, 2, 3, 7, 8, 128] {
+            for steps in [cnt, cnt - 1] {
+                let f: Vec<f64> = (0..6 * S).map(|i| ((i * 17) as f64).sin()).collect();
+                let run = |avx: bool| {
+                    let mut out = vec![f64::NAN; 6 * S];
+                    let mut s = [0.3, -0.2, 0.1, 0.7, -0.5, 0.25];
+                    if avx {
+                        // SAFETY: checked above; the rows hold `S ≥ cnt` values each.
+                        unsafe {
+                            modal_recurse_avx2::<S, S>(&bl, &f, &mut out, (cnt, steps), &mut s)
+                        };
+                    } else {
+                        modal_recurse_portable::<true>(
+                            &bl,
+                            (&f, S),
+                            (&mut out, S),
+                            (cnt, steps),
+                            &mut s,
+                        );
+                    }
+                    (out, s)
+                };
+                let (a, b) = (run(true), run(false));
+                let bits = |v: &(Vec<f64>, [f64; 6])| -> Vec<u64> {
+                    v.0.iter().chain(&v.1).map(|x| x.to_bits()).collect()
+                };
+                assert_eq!(bits(&a), bits(&b), "cnt {cnt} steps {steps}");
+                for r in 0..6 {
+                    assert!(
+                        a.0[r * S..r * S + cnt].iter().all(|x| x.is_finite()),
+                        "cnt {cnt}"
+                    );
+                    assert!(
+                        a.0[r * S + cnt..(r + 1) * S].iter().all(|x| x.is_nan()),
+                        "cnt {cnt}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// The streamed Jacobian equals the buffered one bit for bit, and both (and the outputs)
+    /// equal the physical-basis (dense) recursion to rounding.
     #[test]
     fn streamed_and_modal_sensitivities_match_buffered_and_dense() {
         let v = m151();
@@ -2660,6 +2934,16 @@ mod tests {
         dense.force_dense = true;
         let mut jd = vec![0.0; jac.len()];
         dense.run(&v, &u, &mut out2, Some(&mut jd)).unwrap();
+        // The outputs too: the modal state pass against the physical-basis one.
+        for c in 0..nch {
+            let r = c * len..(c + 1) * len;
+            let scale = out2[r.clone()].iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            let err = out[r.clone()]
+                .iter()
+                .zip(&out2[r])
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            assert!(err <= 1e-12 * scale, "channel {c}: {err} of {scale}");
+        }
         for g in 0..groups.len() {
             for c in 0..nch {
                 let r = (g * nch + c) * len..(g * nch + c + 1) * len;

@@ -27,9 +27,10 @@
 //! corrector passes. A step across which a bump stop engages or releases, or a damper
 //! changes between its bump and rebound rates, adds the exact effect of the kink within the
 //! step (`vehicle::kink`: the force's hinge about its linear interpolation, located at the
-//! crossing of the switch). When every corner is linear `Q ≡ 0` and the result is
-//! *bit-for-bit* the linear solution (the same linear step is used; the test checks
-//! equality).
+//! crossing of the switch). When every corner is linear `Q ≡ 0` and the scheme is exactly
+//! the linear one (the same `Φ`, `W` and hold). The linear simulator evaluates it in the
+//! body's modal basis, this integrator in the physical one, so the two agree to rounding
+//! (5e-14 of each channel's peak; the test checks 1e-12).
 //!
 //! The scheme is second order in h, kinks included, and its error is a smooth function of
 //! the parameters. Without the kink correction the error of a kink's step depended on where
