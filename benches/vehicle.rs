@@ -5,8 +5,8 @@
 //! Implementation (see `Simulator`'s docs): everything that does not carry a state from
 //! sample to sample — the slopes u̇, the interval forcing, the accelerations, the outputs, the
 //! sensitivity forcing and output sensitivities — runs time-vectorised (AVX-512 or AVX2 with
-//! FMA, chosen at run time) over chunks of 128 samples; only the 6-state recursion is serial,
-//! and the sensitivity recursions run in the body's modal basis (three 2 × 2 blocks).
+//! FMA, chosen at run time) over chunks of 128 samples; only the recursions are serial, the
+//! state's and the sensitivities' alike in the body's modal basis (three 2 × 2 blocks).
 //! Per sample the 4-corner state pass is about 190 multiply-adds; each sensitivity group
 //! about 250 (132 for its exact forcing `[W_p | Φ_p]`).
 //!

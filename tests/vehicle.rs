@@ -342,7 +342,9 @@ fn nonlinear_elasticities_converge_to_dop853_differences() {
 }
 
 /// With every non-linear key present but zero (rebound = bump), the non-linear integrator
-/// returns the linear exact solution, to rounding.
+/// takes exactly the linear step: its positions are bit for bit those of the linear model's
+/// per-sample path (`simulate_states`, the physical basis), and every channel is the linear
+/// simulator's to rounding.
 #[test]
 fn nonlinear_reduces_exactly_to_linear() {
     let lin = load("vehicle_rk.toml");
@@ -366,6 +368,15 @@ fn nonlinear_reduces_exactly_to_linear() {
     let channels = Channel::all(&lin);
     let a = model::simulate(&lin, dt, &u, &channels).unwrap();
     let b = nonlinear::simulate(&nl, dt, &u, &channels).unwrap();
+    let states = simulate_states(&lin, dt, &u).unwrap();
+    for (i, ch) in [Channel::Bounce, Channel::Pitch, Channel::Roll]
+        .iter()
+        .enumerate()
+    {
+        let at = channels.iter().position(|c| c == ch).unwrap();
+        let q: Vec<f64> = states.iter().map(|x| x[i]).collect();
+        assert_eq!(b[at], q, "{}", ch.name(&lin));
+    }
     // The two evaluate the same discretisation in different bases (the linear simulator's
     // recursion runs in the body's modal basis), so they agree to rounding: measured 1e-14
     // to 6e-14 of each channel's peak. Any difference of scheme (the hold, Q, the kink

@@ -63,9 +63,9 @@ pub struct TerrainStudy {
     /// The figure (profile, spindle signals, lift-off).
     pub svg: String,
     /// The fastest mode (`corner <name>'s wheel hop`, `the body's bounce`, …) and |λ h| for
-    /// it at the traverse's step: at
-    /// the static equilibrium ([`TerrainModel::step_resolution`]) or, when progressive
-    /// springs stiffen it further, along the traverse
+    /// it at the traverse's step: at the static equilibrium
+    /// ([`TerrainModel::step_resolution`]) or, when progressive springs stiffen it further,
+    /// along the traverse
     /// ([`crate::vehicle::terrain::SpindleRecord::peak_wheel_hop`]).
     pub step_resolution: (String, f64),
 }
@@ -87,7 +87,7 @@ pub fn terrain_study(
     let peak = record.peak_wheel_hop;
     let step_resolution = if peak.product > product {
         (
-            format!("corner {}'s wheel hop", record.names[peak.corner]),
+            crate::vehicle::terrain::wheel_hop_name(&record.names[peak.corner]),
             peak.product,
         )
     } else {

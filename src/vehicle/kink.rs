@@ -95,9 +95,7 @@ impl KinkCorrection {
             return None;
         }
         let ah = a * h;
-        let norm1 = (0..ah.ncols())
-            .map(|c| ah.column(c).iter().map(|v| v.abs()).sum::<f64>())
-            .fold(0.0, f64::max);
+        let norm1 = super::model::norm1(&ah);
         if norm1.is_nan() || norm1 > KINK_SERIES_LIMIT {
             return None;
         }
@@ -176,25 +174,23 @@ mod tests {
     use crate::vehicle::Vehicle;
     use std::path::Path;
 
-    fn m151() -> (Vehicle, String) {
+    fn m151() -> Vehicle {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/m151.toml");
         let text = std::fs::read_to_string(&path).unwrap();
-        (Vehicle::from_toml(&text, &path).unwrap(), text)
+        Vehicle::from_toml(&text, &path).unwrap()
+    }
+
+    /// A bump stop of 2e5 N/m that engages after 10 mm of compression.
+    fn bump_stop(c: &mut Corner) {
+        c.bumpstop_rate = Some(2.0e5);
+        c.bumpstop_clearance = Some(0.01);
     }
 
     /// A and the columns `[0; M⁻¹] g_i` of the rig-mode model of `v`.
     fn model(v: &Vehicle) -> (DMatrix<f64>, DMatrix<f64>) {
         let m = RigModel::new(v);
         let (a, _, _) = m.state_space();
-        let n = v.corners().len();
-        let cols = DMatrix::from_fn(6, n, |r, i| {
-            if r < 3 {
-                0.0
-            } else {
-                m.g[i][r - 3] / m.mass[r - 3]
-            }
-        });
-        (a, cols)
+        (a, m.force_columns())
     }
 
     /// The series equals the integral it stands for, `a |s| ∫₀ʰ e^{A(h−τ)} b_i w(τ) dτ` with
@@ -205,16 +201,12 @@ mod tests {
     /// the series' limit. Measured 4e-15 relative; bound 1e-10.
     #[test]
     fn series_matches_quadrature_of_the_hinge() {
-        let (v, _) = m151();
-        let mut f = v.file().clone();
-        f.corners[1].bumpstop_rate = Some(2.0e5);
-        f.corners[1].bumpstop_clearance = Some(0.01);
+        let mut f = m151().file().clone();
+        bump_stop(&mut f.corners[1]);
         f.corners[2].damper_rebound = Some(1.7 * f.corners[2].damper);
         let v = Vehicle::new(f, Path::new("kinks.toml")).unwrap();
         let (a, cols) = model(&v);
-        let norm1 = (0..6)
-            .map(|c| a.column(c).iter().map(|v| v.abs()).sum::<f64>())
-            .fold(0.0, f64::max);
+        let norm1 = crate::vehicle::model::norm1(&a);
         let nodes = [
             (0.0, 128.0 / 225.0),
             (-0.538_469_310_105_683, 0.478_628_670_499_366_5),
@@ -269,10 +261,9 @@ mod tests {
     /// is beyond the series' limit.
     #[test]
     fn no_crossing_no_correction() {
-        let (lin, _) = m151();
+        let lin = m151();
         let mut f = lin.file().clone();
-        f.corners[0].bumpstop_rate = Some(2.0e5);
-        f.corners[0].bumpstop_clearance = Some(0.01);
+        bump_stop(&mut f.corners[0]);
         let v = Vehicle::new(f, Path::new("stop.toml")).unwrap();
         let (a, cols) = model(&v);
         let kc = KinkCorrection::new(&a, &cols, 0.002, v.corners()).unwrap();

@@ -277,6 +277,18 @@ impl RigModel {
         (a, b, e)
     }
 
+    /// The columns `[0; M⁻¹ g_i]` (6 × corners) through which a force `f_i` (N) between
+    /// corner i's spindle and the body enters `ẋ = A x + …` (the non-linear corner forces).
+    pub(crate) fn force_columns(&self) -> DMatrix<f64> {
+        DMatrix::from_fn(6, self.corners(), |r, i| {
+            if r < 3 {
+                0.0
+            } else {
+                self.g[i][r - 3] / self.mass[r - 3]
+            }
+        })
+    }
+
     /// The frequency of the fastest body mode, Hz: the largest |λ| of the state matrix A
     /// over 2π (for an underdamped mode its undamped natural frequency).
     pub fn highest_mode_hz(&self) -> f64 {
@@ -375,6 +387,13 @@ fn supported(file: &VehicleFile) -> bool {
     sub.iter().all(|v| v.is_finite()) && sub.symmetric_eigenvalues().iter().all(|&l| l > 1e-9)
 }
 
+/// The 1-norm ‖A‖₁ of a matrix: its largest column sum of magnitudes.
+pub(crate) fn norm1(a: &DMatrix<f64>) -> f64 {
+    a.column_iter()
+        .map(|c| c.iter().map(|v| v.abs()).sum::<f64>())
+        .fold(0.0, f64::max)
+}
+
 /// The Van Loan integrals of `ẋ = A x + G f(σ)` with `f` a cubic in σ = (t − t_k)/h:
 /// returns `Φ = e^{Ah}` and `Γ_j = ∫₀¹ e^{Ah(1−σ)} G h σʲ dσ`, j = 0..3.
 ///
@@ -395,10 +414,7 @@ pub(crate) fn van_loan(
     if a.iter().chain(g.iter()).any(|v| !v.is_finite()) || !h.is_finite() {
         return Err(VehicleError::Model("non-finite model matrices".into()));
     }
-    let norm1 = (0..n)
-        .map(|c| (0..n).map(|r| a[(r, c)].abs()).sum::<f64>())
-        .fold(0.0, f64::max)
-        * h;
+    let norm1 = norm1(a) * h;
     let mut s = 0u32;
     while norm1 / 2f64.powi(s as i32) > 0.5 && s < 1000 {
         s += 1;
@@ -970,26 +986,16 @@ unsafe fn modal_recurse_avx2<const FS: usize, const SS: usize>(
         hi = mv_hi(d2_hi, o2_hi, hi, g_hi);
         i += 2;
     }
-    let mut s = [0.0; 6];
-    _mm256_storeu_pd(s.as_mut_ptr(), lo);
-    _mm_storeu_pd(s.as_mut_ptr().add(4), hi);
-    if i < steps {
-        for (r, v) in s.iter().enumerate() {
-            sr[r * SS + i] = *v;
-        }
-        // diag = b₀₀ or b₁₁, off = b₀₁ or b₁₀ of the element's block.
-        let t: [f64; 6] =
-            std::array::from_fn(|q| bl[q / 2][3 * (q % 2)].mul_add(s[q], fr[q * FS + i]));
-        let sw = [s[1], s[0], s[3], s[2], s[5], s[4]];
-        s = std::array::from_fn(|q| bl[q / 2][1 + q % 2].mul_add(sw[q], t[q]));
-        i += 1;
-    }
-    if i < cnt {
-        for (r, v) in s.iter().enumerate() {
-            sr[r * SS + i] = *v;
-        }
-    }
-    *state = s;
+    _mm256_storeu_pd(state.as_mut_ptr(), lo);
+    _mm_storeu_pd(state.as_mut_ptr().add(4), hi);
+    // The odd last step, if any, and the final store: the portable kernel from sample i.
+    modal_recurse_portable::<true>(
+        bl,
+        (&fr[i..], FS),
+        (&mut sr[i..], SS),
+        (cnt - i, steps - i),
+        state,
+    );
 }
 
 /// `acc += M z` for a column-major 3-row `m`.
@@ -1454,7 +1460,7 @@ impl Simulator {
         let with_jac = !matches!(jac, Jac::None) && ng > 0;
         let tiles = out_tiles(&sel);
         let need_acc = sel.iter().any(|s| s.1);
-        let phi: Vec<f64> = self.bstep[24 * n..24 * n + 36].to_vec();
+        let phi: [f64; 36] = std::array::from_fn(|i| self.bstep[24 * n + i]);
 
         // The recursions' basis: modal when it is accurate (else physical), shared by the
         // state and the sensitivity recursions.
@@ -1468,9 +1474,7 @@ impl Simulator {
             None => {
                 let id: [[f64; 6]; 6] =
                     std::array::from_fn(|r| std::array::from_fn(|c| f64::from(u8::from(r == c))));
-                let mut dense = [0.0; 36];
-                dense.copy_from_slice(&phi);
-                (id, id, Recursion::Dense(dense))
+                (id, id, Recursion::Dense(phi))
             }
         };
         // The state pass in that basis, z = T⁻¹ x: forcing T⁻¹ W, accelerations A_l T on z,
@@ -2934,24 +2938,25 @@ mod tests {
         dense.force_dense = true;
         let mut jd = vec![0.0; jac.len()];
         dense.run(&v, &u, &mut out2, Some(&mut jd)).unwrap();
+        // (largest |a − b|, largest |b|) over one channel's samples.
+        let gap = |a: &[f64], b: &[f64]| {
+            let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            let err = a
+                .iter()
+                .zip(b)
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            (err, scale)
+        };
         // The outputs too: the modal state pass against the physical-basis one.
         for c in 0..nch {
             let r = c * len..(c + 1) * len;
-            let scale = out2[r.clone()].iter().fold(0.0f64, |m, x| m.max(x.abs()));
-            let err = out[r.clone()]
-                .iter()
-                .zip(&out2[r])
-                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            let (err, scale) = gap(&out[r.clone()], &out2[r]);
             assert!(err <= 1e-12 * scale, "channel {c}: {err} of {scale}");
         }
         for g in 0..groups.len() {
             for c in 0..nch {
                 let r = (g * nch + c) * len..(g * nch + c + 1) * len;
-                let scale = jd[r.clone()].iter().fold(0.0f64, |m, x| m.max(x.abs()));
-                let err = jac[r.clone()]
-                    .iter()
-                    .zip(&jd[r])
-                    .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+                let (err, scale) = gap(&jac[r.clone()], &jd[r]);
                 assert!(
                     err <= 1e-9 * scale,
                     "group {g} channel {c}: {err} of {scale}"

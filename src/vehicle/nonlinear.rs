@@ -441,15 +441,7 @@ pub(crate) fn simulate_with_slopes(
     let (mut ext0, mut ext1) = (vec![(0.0, 0.0); n], vec![(0.0, 0.0); n]);
     extensions(&m.g, &x, feat(0).split_at(n), &mut ext0);
     let mut qk = generalised(corners, &m.g, &ext0);
-    // The corners' forcing columns [0; M⁻¹ g_i] for the kinks' correction.
-    let columns = DMatrix::from_fn(6, n, |r, i| {
-        if r < 3 {
-            0.0
-        } else {
-            minv[r - 3] * m.g[i][r - 3]
-        }
-    });
-    let kinks = KinkCorrection::new(&a, &columns, dt, corners);
+    let kinks = KinkCorrection::new(&a, &m.force_columns(), dt, corners);
     let mut kink = [0.0; 6];
     let sel: Vec<([f64; 3], bool)> = channels.iter().map(|ch| selector(ch, &m)).collect();
     for k in 0..len {
@@ -467,11 +459,11 @@ pub(crate) fn simulate_with_slopes(
         let (u1, ud1) = feat(k + 1).split_at(n);
         // Predictor: Q constant over the step.
         // Then two corrector passes with Q linear in time; Q is re-evaluated at the result.
-        // Each pass also corrects for the kinks the step crosses (at the previous pass's
-        // end state; none in the predictor).
+        // Each corrector pass also corrects for the kinks the step crosses (at the previous
+        // pass's end state; none in the predictor, none needed after the last).
         let mut q1 = qk;
         kink.fill(0.0);
-        for _ in 0..3 {
+        for pass in 0..3 {
             x = std::array::from_fn(|r| {
                 let mut acc = xl[r];
                 for c in 0..3 {
@@ -481,7 +473,7 @@ pub(crate) fn simulate_with_slopes(
             });
             extensions(&m.g, &x, (u1, ud1), &mut ext1);
             q1 = generalised(corners, &m.g, &ext1);
-            if let Some(kc) = &kinks {
+            if let Some(kc) = kinks.as_ref().filter(|_| pass < 2) {
                 kink.fill(0.0);
                 kc.add(&ext0, &ext1, &mut kink);
             }

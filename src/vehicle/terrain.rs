@@ -104,10 +104,16 @@ struct FastMode {
     values: String,
 }
 
+/// How corner `corner`'s wheel hop is named in errors and in
+/// [`TerrainModel::step_resolution`].
+pub(crate) fn wheel_hop_name(corner: &str) -> String {
+    format!("corner {corner}'s wheel hop")
+}
+
 impl FastMode {
     fn wheel_hop(corner: &str) -> Self {
         Self {
-            name: format!("corner {corner}'s wheel hop"),
+            name: wheel_hop_name(corner),
             values: format!("corner {corner}'s unsprung_mass, tire and spring values"),
         }
     }
