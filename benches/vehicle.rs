@@ -51,6 +51,19 @@
 //! its exact forcing (132 multiply-adds per group and sample, already at the FMA peak) and
 //! its output tiles. The price: the linear and the non-linear integrator (physical basis)
 //! now agree to rounding (5e-14 of each channel's peak), no longer bit for bit.
+//!
+//! Later again, same host (A/B, one core, eight alternating rounds each, minimum; the host
+//! was noisier, ±20 %): the direct part of the acceleration sensitivities now comes from
+//! physical sources (`Λ q̈` for a mass or inertia, a spring's or damper's ψ from its corner's
+//! deflection: four terms instead of fourteen, `GroupData::set`), and the position geometry
+//! terms use only the rows of q the CG moves: 10 sensitivities streamed 11.96 ms against
+//! 13.23 ms (−9.6 %; on the quieter host of the round above that is about 11.2 ms). The
+//! exact method's multiply–adds now come to about 1900 per sample for the ten groups (132
+//! of each group's ~190 the forcing `[W_p | Φ_p]`), so at this core's FMA peak (8 a cycle)
+//! the groups alone take 5.8 ms; with the state pass (0.8 ms at peak), the eleven
+//! recursions (shuffle- and latency-bound, about 5 cycles a sample each: 1.35 ms), the
+//! per-run discretisation (0.4 ms) and the bench's consumer (0.3–0.65 ms) the floor is
+//! about 9 ms: the 10 ms aim would need about 90 % of peak throughout.
 
 use std::hint::black_box;
 use std::path::Path;

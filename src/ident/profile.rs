@@ -11,7 +11,11 @@
 //! without the quadratic approximation behind the standard error.
 //!
 //! Each end is found from the Student-t end by secant steps on `|τ| − t` (exact in one step
-//! for a linear model), bracketing, then Illinois regula falsi. Every pinned fit starts from
+//! for a linear model), bracketing, then Illinois regula falsi, safeguarded: bisection while
+//! the inner end of the bracket is on a flat part of the profile, and the secant of the last
+//! two fits where τ rises steeply past one (a kink, where regula falsi keeps a far end and
+//! creeps). A trial point where the model cannot be evaluated is not tried again: later
+//! trials stop halfway to it. Every pinned fit starts from
 //! the nearest solution already found, moved along the profile trace (the other parameters
 //! as functions of the pinned one: first the fit's covariance slope `Σᵢⱼ / Σⱼⱼ`, then the
 //! secant of the last two solutions) when that start has the lower cost: along a valley
@@ -375,8 +379,13 @@ fn profile_end<P: LeastSquaresProblem>(
     let mut resid = vec![0.0; problem.n_residuals()];
     let mut v = theta + step;
     let mut fits = 0;
-    // The model could not be evaluated at some trial point on this side.
-    let mut failed = false;
+    // The failed trial point nearest θ̂: the model could not be evaluated there, so no
+    // later trial goes that far again (they stop halfway to it).
+    let mut wall: Option<f64> = None;
+    // The last two fits' (v, τ), for the secant steps once the bracket is found.
+    let mut recent: [Option<(f64, f64)>; 2] = [None, None];
+    // Failures came back to within rounding of the inner point.
+    let mut stuck = false;
     // Illinois: the bracket ends' values of |τ| − t, the retained end's halved each time
     // the same end is kept again.
     let (mut g_inner, mut g_outer) = (-t, 0.0_f64);
@@ -389,6 +398,11 @@ fn profile_end<P: LeastSquaresProblem>(
         if past(v) {
             v = bound;
         }
+        if let Some(w) = wall {
+            if (v - w) * step >= 0.0 {
+                v = 0.5 * (inner.v + w);
+            }
+        }
         fits += 1;
         let near = match &outer {
             Some(o) if (v - o.v).abs() < (v - inner.v).abs() => o,
@@ -400,13 +414,16 @@ fn profile_end<P: LeastSquaresProblem>(
         let fit = match minimize(&pinned, &start, &settings.solver) {
             Ok(f) => f,
             Err(IdentError::ModelFailure(_) | IdentError::StartFailure(_)) => {
-                failed = true;
+                if wall.is_none_or(|w| (v - w) * step < 0.0) {
+                    wall = Some(v);
+                }
                 // the model cannot be evaluated here: treat as beyond reach, come back
                 match &outer {
                     Some(o) => v = 0.5 * (inner.v + o.v),
                     None => v = 0.5 * (inner.v + v),
                 }
                 if (v - inner.v).abs() <= 1e-12 * theta.abs().max(step.abs()) {
+                    stuck = true;
                     break;
                 }
                 continue;
@@ -434,6 +451,7 @@ fn profile_end<P: LeastSquaresProblem>(
             }
         }
         last = here.clone();
+        recent = [recent[1], Some((v, tau))];
         if (tau - t).abs() <= settings.tolerance * t {
             return Ok(ProfileEnd {
                 value: v,
@@ -477,8 +495,26 @@ fn profile_end<P: LeastSquaresProblem>(
             Some(o) => {
                 let (ga, gb) = (g_inner, g_outer);
                 let width = (o.v - inner.v).abs();
-                let flat = inner.tau < 0.01 * t && kept_outer >= 1;
-                let x = if flat || (widths[0] > 0.0 && width > 0.5 * widths[0]) {
+                // A fitted inner point (not θ̂ itself) with τ ≈ 0 is on a flat part, where
+                // regula falsi would creep from it: bisect.
+                let flat = inner.tau < 0.01 * t && (kept_outer >= 1 || inner.v != theta);
+                // Where τ rises steeply past a flat part (a kink of the profile), regula
+                // falsi keeps a far bracket end and creeps; the secant of the last two fits,
+                // both on the rising part, converges superlinearly. It is taken when it stays
+                // inside the bracket and at most halves the last step (Brent's safeguard).
+                let secant = match recent {
+                    [Some((v0, t0)), Some((v1, t1))]
+                        if t0 > 0.01 * t && t1 > 0.01 * t && t1 != t0 && v1 != v0 =>
+                    {
+                        let x = v1 - (t1 - t) * (v1 - v0) / (t1 - t0);
+                        let inside = (x - inner.v) * (x - o.v) < 0.0;
+                        (inside && (x - v1).abs() <= 0.5 * (v1 - v0).abs()).then_some(x)
+                    }
+                    _ => None,
+                };
+                let x = if let Some(x) = secant {
+                    x
+                } else if flat || (widths[0] > 0.0 && width > 0.5 * widths[0]) {
                     // Regula falsi creeps where the profile is flat and then rises steeply
                     // (a parameter the data fix only through the other parameters' bounds):
                     // bisect there, and whenever two fits have not halved the bracket.
@@ -499,10 +535,12 @@ fn profile_end<P: LeastSquaresProblem>(
     }
     Ok(ProfileEnd {
         value: inner.v,
-        kind: if fits >= settings.max_fits && !failed {
-            EndKind::OutOfFits
-        } else {
+        // Not reached when a failed evaluation is what stopped the walk before any trial
+        // passed t; with a bracket, the fit budget ran out.
+        kind: if stuck || (wall.is_some() && outer.is_none()) {
             EndKind::NotReached
+        } else {
+            EndKind::OutOfFits
         },
     })
 }
@@ -816,6 +854,10 @@ mod tests {
         scale: Vec<f64>,
         /// The model cannot be evaluated for a above this.
         fail_above: f64,
+        /// Nor for a at or below this.
+        fail_at_or_below: f64,
+        /// The model is y = (a·b)^power·x.
+        power: i32,
     }
 
     impl LeastSquaresProblem for Product {
@@ -824,21 +866,25 @@ mod tests {
         }
         data_accessors!();
         fn residuals(&self, p: &[f64], r: &mut [f64]) -> Result<(), IdentError> {
-            if p[0] > self.fail_above {
-                return Err(IdentError::ModelFailure("a is too large".into()));
+            if p[0] > self.fail_above || p[0] <= self.fail_at_or_below {
+                return Err(IdentError::ModelFailure("a is out of range".into()));
             }
             for i in 0..self.x.len() {
-                r[i] = p[0] * p[1] * self.x[i] - self.y[i];
+                r[i] = (p[0] * p[1]).powi(self.power) * self.x[i] - self.y[i];
             }
             Ok(())
         }
         fn linearize(&self, p: &[f64], sink: &mut dyn JacobianSink) -> Result<(), IdentError> {
-            if p[0] > self.fail_above {
-                return Err(IdentError::ModelFailure("a is too large".into()));
+            if p[0] > self.fail_above || p[0] <= self.fail_at_or_below {
+                return Err(IdentError::ModelFailure("a is out of range".into()));
             }
+            let k = f64::from(self.power);
+            let ab = p[0] * p[1];
+            let dk = k * ab.powi(self.power - 1);
             for i in 0..self.x.len() {
                 let x = self.x[i];
-                sink.push(&[p[0] * p[1] * x - self.y[i]], &[p[1] * x, p[0] * x]);
+                let r = ab.powi(self.power) * x - self.y[i];
+                sink.push(&[r], &[dk * p[1] * x, dk * p[0] * x]);
             }
             Ok(())
         }
@@ -858,6 +904,8 @@ mod tests {
             hi: vec![100.0, 2.0],
             scale: vec![1.0, 1.0],
             fail_above,
+            fail_at_or_below: f64::NEG_INFINITY,
+            power: 1,
         }
     }
 
@@ -889,6 +937,49 @@ mod tests {
         assert!((prof.lower.value - lo).abs() < 1e-4 * d, "{prof:?} vs {lo}");
         assert!((prof.upper.value - hi).abs() < 1e-4 * d, "{prof:?} vs {hi}");
         assert!(prof.lower_cost.is_none(), "{prof:?}");
+    }
+
+    /// The flat-then-steep profile again, y = (a·b)³·x, with a's lower bound at 0 where the
+    /// model cannot be evaluated (a mass is "must be positive"), and b's range narrow, so that
+    /// beyond the flat part τ rises, curving, by many times t within a short distance (the
+    /// ends are a = (c ∓ t s / √Σx²)^⅓ / b_bound) — the profile of the M151's mass
+    /// when masses, inertias, springs and dampers are all free. The walk must not return to
+    /// the failing bound once it failed there, and must not creep from the flat side of the
+    /// bracket (bisection there, secant steps where τ rises): the M151's profile spent its 30
+    /// fits that way and reported the end as not reached.
+    #[test]
+    fn steep_end_past_a_failing_bound_is_crossed_in_few_fits() {
+        let mut prob = product(f64::INFINITY);
+        prob.lo = vec![0.0, 0.1];
+        prob.hi = vec![100.0, 20.0];
+        prob.fail_at_or_below = 0.0;
+        prob.power = 3;
+        let (p, cost, st) = fit_and_stats(&prob, &[5.0, 0.288]);
+        let sxx: f64 = prob.x.iter().map(|x| x * x).sum();
+        let sxy: f64 = prob.x.iter().zip(&prob.y).map(|(x, y)| x * y).sum();
+        let c = sxy / sxx;
+        let s_min: f64 = prob
+            .x
+            .iter()
+            .zip(&prob.y)
+            .map(|(x, y)| (y - c * x).powi(2))
+            .sum();
+        let d = st.t95 * (s_min / st.dof as f64).sqrt() / sxx.sqrt();
+        let (lo, hi) = ((c - d).cbrt() / 20.0, (c + d).cbrt() / 0.1);
+        // An unidentifiable a: its standard error is unbounded, so the first trials are half
+        // its value away.
+        // The walk as it was used 29 fits on the lower end here, six of them failing at
+        // a = 0 and seven creeping from the flat side; it now needs 16 (one failing).
+        let settings = ProfileSettings {
+            max_fits: 20,
+            ..ProfileSettings::default()
+        };
+        let prof =
+            profile_interval(&prob, &p, cost, 0, st.dof, st.t95, 1e9, None, &settings).unwrap();
+        assert_eq!(prof.lower.kind, EndKind::Crossed, "{prof:?}");
+        assert_eq!(prof.upper.kind, EndKind::Crossed, "{prof:?}");
+        assert!((prof.lower.value - lo).abs() < 1e-4 * d, "{prof:?} vs {lo}");
+        assert!((prof.upper.value - hi).abs() < 1e-4 * d, "{prof:?} vs {hi}");
     }
 
     /// Where the pinned fit cannot even start (the model fails there), the end is reported

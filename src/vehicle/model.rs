@@ -1152,9 +1152,11 @@ pub(crate) fn base_matrices(
 ///
 /// Output sensitivities are computed a tile of up to four channels at a time, with the
 /// channel selection folded into the matrices; the direct part of ∂q̈,
-/// `[∂A_l T | ∂B_l | ∂E_l] (z, u, u̇)`, is split by its rank (one or two for most
-/// parameters, which act through one corner force or one inertia), so that an acceleration
-/// channel needs 6 + rank sources instead of 12 + 2n.
+/// `[∂A_l | ∂B_l | ∂E_l] (x, u, u̇)`, is written in physical sources as `Λ q̈ + M⁻¹ ∂F`, a
+/// multiple of q̈ for a mass or inertia plus the derivative of the generalised forces, and
+/// `∂F` is split by its rank (one for a spring or a damper, which moves one corner force)
+/// into signals ψ with few terms (a spring's is its corner's deflection), so that an
+/// acceleration channel needs 6 + rank (+ the q̈ rows of Λ) sources instead of 12 + 2n.
 #[derive(Debug, Clone)]
 pub struct Simulator {
     n: usize,
@@ -1176,7 +1178,7 @@ pub struct Simulator {
     /// The output tiles' matrices of the state pass ([`BasePass`]'s `out_m`).
     bout_m: Vec<f64>,
     /// State trajectory of a block: 6 rows of the state in the recursion's basis, then the
-    /// 3 rows of q (rows of [`BLOCK`]); q̈ likewise (3 rows).
+    /// 6 rows of the physical state (q, q̇) (rows of [`BLOCK`]); q̈ likewise (3 rows).
     xs: Vec<f64>,
     qdds: Vec<f64>,
     /// The input slopes u̇ of the record (n rows of `len`, [`SlopeWeights`]).
@@ -1254,7 +1256,7 @@ impl Simulator {
             bstep_z: vec![0.0; 24 * n],
             bout_z: vec![0.0; 3 * co],
             bout_m: vec![0.0; channels.len() * co],
-            xs: vec![0.0; 9 * rows],
+            xs: vec![0.0; 12 * rows],
             qdds: vec![0.0; 3 * rows],
             slopes: vec![0.0; n * len],
             wf: vec![0.0; 6 * CHUNK],
@@ -1499,7 +1501,7 @@ impl Simulator {
                 self.bout_z[(2 * n + c) * 3 + r] = state_col(&self.bout, r, c);
             }
         }
-        let tq: [f64; 18] = std::array::from_fn(|i| t[i % 3][i / 3]);
+        let tx: [f64; 36] = std::array::from_fn(|i| t[i % 6][i / 6]);
         self.bout_m.clear();
         for tile in &tiles {
             let k = if tile.acc { 2 * n + 6 } else { 6 };
@@ -1531,7 +1533,7 @@ impl Simulator {
             slopes: &self.slopes,
             wrm: &self.bstep_z,
             rec: &rec,
-            tq: &tq,
+            tx: &tx,
             arm: &self.bout_z,
         };
 
@@ -1545,7 +1547,7 @@ impl Simulator {
                 .map(|(gd, group)| {
                     let d = GroupDerivative::new(&model, vehicle, group);
                     let p = sensitivity::discretise(&model, &a, &d, dt, &q0, &u0)?;
-                    gd.set(&p, &d, (&t, &tinv), &al, n, (&sel, &tiles));
+                    gd.set(&p, &d, (&t, &tinv), (&al, &model.mass), (&sel, &tiles));
                     Ok(())
                 })
                 .collect();
@@ -1687,24 +1689,23 @@ impl JacobianBlock<'_> {
 
 impl GroupData {
     /// Fills the matrices from a group's discretisation `p` and derivatives `d` in the basis
-    /// `t` (inverse `tinv`); `al` are the acceleration rows of A; `out` the channels'
-    /// selections and their tiles.
+    /// `t` (inverse `tinv`); `al` are the acceleration rows of A and `mass` the diagonal of
+    /// M; `out` the channels' selections and their tiles.
     fn set(
         &mut self,
         p: &sensitivity::Prepared,
         d: &GroupDerivative,
         (t, tinv): (&[[f64; 6]; 6], &[[f64; 6]; 6]),
-        al: &[[f64; 6]; 3],
-        n: usize,
+        (al, mass): (&[[f64; 6]; 3], &[f64; 3]),
         out: (&[Sel], &[OutTile]),
     ) {
+        let n = d.dbk.ncols();
         let w4 = 4 * n;
-        // The base state enters in the recursion's basis too (x = T z): Φ_p T, ∂A_l T.
+        // The base state enters in the recursion's basis too (x = T z): Φ_p T.
         let fold = |m: &[f64; 6]| -> [f64; 6] {
             std::array::from_fn(|c| (0..6).map(|j| m[j] * t[j][c]).sum())
         };
         let phi_pt: [[f64; 6]; 6] = std::array::from_fn(|j| fold(&p.phi_p[j]));
-        let dal_t: [[f64; 6]; 3] = std::array::from_fn(|r| fold(&p.dal[r]));
         let fk = &mut self.forcing;
         fk.resize(6 * (w4 + 6), 0.0);
         for r in 0..6 {
@@ -1721,36 +1722,35 @@ impl GroupData {
                 fk[c * 6 + r] = acc;
             }
         }
-        let cd = 12 + 2 * n;
-        let mut dacc = vec![0.0; 3 * cd];
-        for (r, alr) in al.iter().enumerate() {
-            for (c, dal) in dal_t[r].iter().enumerate() {
-                dacc[c * 3 + r] = alr.iter().zip(t).map(|(a, tj)| a * tj[c]).sum();
-                dacc[(6 + c) * 3 + r] = *dal;
-            }
-            for c in 0..n {
-                dacc[(12 + c) * 3 + r] = p.dbl[r * n + c];
-                dacc[(12 + n + c) * 3 + r] = p.del[r * n + c];
-            }
-        }
+        // The accelerations' state rows in the recursion's basis, A_l T.
+        let alt: [[f64; 3]; 6] = std::array::from_fn(|c| {
+            std::array::from_fn(|r| al[r].iter().zip(t).map(|(a, tj)| a * tj[c]).sum())
+        });
         self.s0 = std::array::from_fn(|r| (0..6).map(|j| tinv[r][j] * p.s0[j]).sum());
-        // The direct part D = [∂A_l T | ∂B_l | ∂E_l] of ∂q̈ as Σ_k a_k ψ_k, ψ_k = b_kᵀ (z, u, u̇):
-        // most parameters act through one corner force or one inertia, so D has rank one or
-        // two and the channels need only that many signals ψ. Full rank keeps a_k = e_k.
-        let kd = cd - 6;
-        let dm = DMatrix::from_fn(3, kd, |r, c| dacc[(6 + c) * 3 + r]);
-        let (a_k, b_k) = low_rank(&dm);
+        // The direct part of ∂q̈, [∂A_l | ∂B_l | ∂E_l] (x, u, u̇), in physical sources: with
+        // M⁻¹F = q̈ (F the generalised forces, F = −K q − C q̇ + B_k u + B_c u̇), it is
+        // Λ q̈ + M⁻¹ ∂F (x, u, u̇), Λ = −diag(∂m / m), ∂F = [−∂K | −∂C | ∂B_k | ∂B_c]. A mass
+        // or inertia needs q̈ alone; ∂F = Σ_k a_k ψ_k with ψ_k = b_kᵀ (x, u, u̇) has the rank of
+        // the corner forces the parameter moves (one for a spring or damper) and sparse b_k
+        // (a spring's ψ is its corner's deflection: q and one u), so an acceleration channel
+        // needs 6 + rank sources and each ψ_k only the non-zero entries of b_k.
+        let (lam, a_k, b_k) = direct_split(d, mass);
         let rank = a_k.len();
-        self.psi_m.clear();
-        self.psi_m.resize(rank * kd, 0.0);
-        for (k, b) in b_k.iter().enumerate() {
-            for (c, v) in b.iter().enumerate() {
-                self.psi_m[c * rank + k] = *v;
+        self.psi_src.clear();
+        self.psi_coef.clear();
+        self.psi_len.clear();
+        for b in &b_k {
+            let before = self.psi_src.len();
+            for (c, &v) in b.iter().enumerate().filter(|(_, v)| **v != 0.0) {
+                self.psi_src.push(c);
+                self.psi_coef.push(v);
             }
+            self.psi_len.push(self.psi_src.len() - before);
         }
-        // The channels' rows: sel · T_q on (s̃) for positions, sel · [A_l T | a_1 … a_r] on
-        // (s̃, ψ) for accelerations, then ∂sel on (q) or (q̈) for sensor channels when the
-        // parameter moves the sensors.
+        // The channels' rows: sel · T_q on s̃ for positions, sel · [A_l T | a_1 … a_r] on
+        // (s̃, ψ) for accelerations, then, on the rows of q (positions) or q̈ (accelerations)
+        // that some channel of the tile needs, sel_r Λ_r (accelerations) and ∂sel_r for
+        // sensor channels when the parameter moves the sensors.
         let (sel, tiles) = out;
         let moves = d.dsel != [0.0; 3];
         self.out_m.clear();
@@ -1758,34 +1758,63 @@ impl GroupData {
         for tile in tiles {
             let geo = moves && tile.sensor;
             let kb = if tile.acc { 6 + rank } else { 6 };
-            let k = kb + if geo { 3 } else { 0 };
+            let extra = |ci: usize, q: usize| -> f64 {
+                let (sc, _, sensor) = sel[ci];
+                let own = if tile.acc { sc[q] * lam[q] } else { 0.0 };
+                own + if geo && sensor { d.dsel[q] } else { 0.0 }
+            };
+            let mask: [bool; 3] =
+                std::array::from_fn(|q| tile.chans.iter().any(|&ci| extra(ci, q) != 0.0));
+            let k = kb + mask.iter().filter(|m| **m).count();
             let rows = tile.chans.len();
             let off = self.out_m.len();
             self.out_m.resize(off + rows * k, 0.0);
             let m = &mut self.out_m[off..];
             for (r, &ci) in tile.chans.iter().enumerate() {
-                let (sc, _, sensor) = sel[ci];
+                let sc = sel[ci].0;
                 for c in 0..kb {
                     m[c * rows + r] = (0..3)
                         .map(|q| {
                             sc[q]
                                 * match (tile.acc, c) {
-                                    (true, 0..6) => dacc[c * 3 + q],
+                                    (true, 0..6) => alt[c][q],
                                     (true, _) => a_k[c - 6][q],
                                     (false, _) => t[q][c],
                                 }
                         })
                         .sum();
                 }
-                if geo && sensor {
-                    for (q, dq) in d.dsel.iter().enumerate() {
-                        m[(kb + q) * rows + r] = *dq;
-                    }
+                for (j, q) in (0..3).filter(|&q| mask[q]).enumerate() {
+                    m[(kb + j) * rows + r] = extra(ci, q);
                 }
             }
-            self.out_t.push((off, geo));
+            self.out_t.push((off, mask));
         }
     }
+}
+
+/// The direct part of ∂q̈ (see [`GroupData::set`]): `Λ` (the q̈ multiples) and the rank
+/// split `(a_k, b_k)` of `M⁻¹ ∂F` on (q, q̇, u, u̇), for the body masses `mass`.
+type DirectSplit = ([f64; 3], Vec<[f64; 3]>, Vec<Vec<f64>>);
+
+/// [`DirectSplit`] of the group derivative `d`.
+fn direct_split(d: &GroupDerivative, mass: &[f64; 3]) -> DirectSplit {
+    let n = d.dbk.ncols();
+    let lam: [f64; 3] = std::array::from_fn(|r| -d.dmass[r] / mass[r]);
+    let df = DMatrix::from_fn(3, 6 + 2 * n, |r, c| {
+        let v = if c < 3 {
+            -d.dk[(r, c)]
+        } else if c < 6 {
+            -d.dc[(r, c - 3)]
+        } else if c < 6 + n {
+            d.dbk[(r, c - 6)]
+        } else {
+            d.dbc[(r, c - 6 - n)]
+        };
+        v / mass[r]
+    });
+    let (a_k, b_k) = low_rank(&df);
+    (lam, a_k, b_k)
 }
 
 /// A channel's selection: (vector on q or q̈, acceleration?, sensor?).
@@ -1913,14 +1942,17 @@ struct GroupData {
     forcing: Vec<f64>,
     /// Start state in the recursion's basis.
     s0: [f64; 6],
-    /// `[b_1 … b_r]ᵀ`, column-major r × (6 + 2n): the signals ψ of the direct part of ∂q̈
-    /// from (z, u, u̇) (see [`low_rank`]).
-    psi_m: Vec<f64>,
+    /// The signals ψ_k = b_kᵀ (x, u, u̇) of the direct part of ∂q̈ (see [`low_rank`]), by
+    /// their non-zero terms: source indices (x = (q, q̇) 0..6, u 6..6 + n, u̇ 6 + n..6 + 2n)
+    /// and coefficients, one ψ after another, `psi_len[k]` terms for ψ_k.
+    psi_src: Vec<usize>,
+    psi_coef: Vec<f64>,
+    psi_len: Vec<usize>,
     /// The output tiles' matrices (column-major, rows × sources), one after another.
     out_m: Vec<f64>,
-    /// Per output tile: offset into `out_m`, and whether the sensor geometry terms (extra
-    /// sources q or q̈) are included.
-    out_t: Vec<(usize, bool)>,
+    /// Per output tile: offset into `out_m`, and which rows of q (positions) or q̈
+    /// (accelerations) are extra sources.
+    out_t: Vec<(usize, [bool; 3])>,
 }
 
 /// The recursion matrix of the sensitivity states.
@@ -1953,7 +1985,7 @@ fn rows_mut<const R: usize>(
 struct BasePass<'a> {
     len: usize,
     need_acc: bool,
-    /// Whether q and q̈ are wanted (by the sensitivity pass).
+    /// Whether the physical state x = (q, q̇) and q̈ are wanted (by the sensitivity pass).
     need_q: bool,
     /// The output channels in tiles, and their matrices one after another (column-major
     /// rows × sources): `sel · T_q` on z for positions, `sel · [M⁻¹B_k | M⁻¹B_c | A_l T]`
@@ -1967,15 +1999,15 @@ struct BasePass<'a> {
     wrm: &'a [f64],
     /// The state recursion (modal blocks, or Φ when the basis is physical).
     rec: &'a Recursion,
-    /// `T_q`, the position rows of the basis `T`, column-major 3 × 6.
-    tq: &'a [f64; 18],
+    /// The basis `T`, column-major 6 × 6 (x = T z).
+    tx: &'a [f64; 36],
     /// Acceleration matrix `M⁻¹[B_k B_c] | A_l T`, column-major 3 × (2n + 6).
     arm: &'a [f64],
 }
 
-/// Buffers of the state pass: the state `xs` (6 rows in the recursion's basis, then 3 rows
-/// of q) and q̈ `qdds` (3 rows) of a block (rows [`BLOCK`] long); the window forcing `wf`
-/// (6 rows of [`CHUNK`]).
+/// Buffers of the state pass: the state `xs` (6 rows in the recursion's basis, then the 6
+/// rows of the physical state x = (q, q̇)) and q̈ `qdds` (3 rows) of a block (rows [`BLOCK`]
+/// long); the window forcing `wf` (6 rows of [`CHUNK`]).
 struct BaseBuffers<'a> {
     xs: &'a mut [f64],
     qdds: &'a mut [f64],
@@ -2107,7 +2139,8 @@ impl BasePass<'_> {
                     }
                 }
             }
-            // Positions q = T_q z (in the physical basis T = I: a copy), for the groups.
+            // The physical state x = T z (in the physical basis T = I: a copy), for the
+            // groups.
             if self.need_q {
                 let (zs, qs) = b.xs.split_at_mut(6 * st);
                 match self.rec {
@@ -2116,10 +2149,10 @@ impl BasePass<'_> {
                         for r in 0..6 {
                             rows.push(&zs[r * st + off..r * st + off + cnt]);
                         }
-                        kernels::gemm::<FMA, 3, L, 1>(self.tq, rows.as_slice(), qs, st, off, cnt);
+                        kernels::gemm::<FMA, 6, L, 1>(self.tx, rows.as_slice(), qs, st, off, cnt);
                     }
                     Recursion::Dense(_) => {
-                        for r in 0..3 {
+                        for r in 0..6 {
                             qs[r * st + off..r * st + off + cnt]
                                 .copy_from_slice(&zs[r * st + off..r * st + off + cnt]);
                         }
@@ -2286,45 +2319,51 @@ impl GroupPass<'_> {
                 }
             }
             // Output sensitivities, a tile of channels at a time: sel · T_q s̃ for positions,
-            // sel · [A_l T | ∂A_l T | ∂B_l | ∂E_l] (s̃, z, u, u̇) for accelerations, plus the
-            // sensor geometry terms ∂sel · q or ∂sel · q̈ where the parameter moves sensors.
+            // sel · (A_l T s̃ + Σ a_k ψ_k + Λ q̈) for accelerations, plus the sensor geometry
+            // terms ∂sel · q or ∂sel · q̈ where the parameter moves sensors.
+            let source = |c: usize| -> &[f64] {
+                if c < 6 {
+                    xrow(6 + c, k0, k1)
+                } else if c < 6 + n {
+                    &self.u[c - 6][k0..k1]
+                } else {
+                    let c = c - 6 - n;
+                    &self.slopes[c * len + k0..c * len + k1]
+                }
+            };
             for job in batch.iter_mut() {
                 let g = job.g;
-                let rank = g.psi_m.len() / (6 + 2 * n);
-                if rank > 0 && self.tiles.iter().any(|t| t.acc) {
-                    // ψ = [b_1 … b_r]ᵀ (z, u, u̇), into the forcing rows (free by now).
-                    let mut rows = kernels::Rows::new();
-                    for r in 0..6 {
-                        rows.push(xrow(r, k0, k1));
-                    }
-                    for uc in self.u {
-                        rows.push(&uc[k0..k1]);
-                    }
-                    for c in 0..n {
-                        rows.push(&self.slopes[c * len + k0..c * len + k1]);
-                    }
-                    let (m, rows, f) = (&g.psi_m[..], rows.as_slice(), &mut *job.f);
-                    match rank {
-                        1 => kernels::gemm::<FMA, 1, L, 4>(m, rows, f, CHUNK, 0, cnt),
-                        2 => kernels::gemm::<FMA, 2, L, 2>(m, rows, f, CHUNK, 0, cnt),
-                        _ => kernels::gemm::<FMA, 3, L, 2>(m, rows, f, CHUNK, 0, cnt),
+                let rank = g.psi_len.len();
+                if self.tiles.iter().any(|t| t.acc) {
+                    // ψ_k from its non-zero terms, into the forcing rows (free by now).
+                    let mut at = 0;
+                    for (k, &nk) in g.psi_len.iter().enumerate() {
+                        let mut rows = kernels::Rows::new();
+                        for &c in &g.psi_src[at..at + nk] {
+                            rows.push(source(c));
+                        }
+                        let m = &g.psi_coef[at..at + nk];
+                        let f = &mut *job.f;
+                        kernels::gemm::<FMA, 1, L, 4>(m, rows.as_slice(), f, CHUNK, k * CHUNK, cnt);
+                        at += nk;
                     }
                 }
                 let (sv, psi): (&[f64], &[f64]) = (job.sv, job.f);
-                for (tile, &(moff, geo)) in self.tiles.iter().zip(&g.out_t) {
+                for (tile, &(moff, mask)) in self.tiles.iter().zip(&g.out_t) {
                     let mut rows = kernels::Rows::new();
                     for r in 0..6 {
                         rows.push(&sv[r * CHUNK..r * CHUNK + cnt]);
                     }
+                    let rq = (0..3).filter(|&r| mask[r]);
                     if tile.acc {
                         for k in 0..rank {
                             rows.push(&psi[k * CHUNK..k * CHUNK + cnt]);
                         }
-                        for r in (0..3).filter(|_| geo) {
+                        for r in rq {
                             rows.push(&self.qdds[r * BLOCK + k0 - t0..r * BLOCK + k1 - t0]);
                         }
                     } else {
-                        for r in (0..3).filter(|_| geo) {
+                        for r in rq {
                             rows.push(xrow(6 + r, k0, k1));
                         }
                     }
@@ -2737,6 +2776,78 @@ mod tests {
         }
         // Every parameter moves most of the picked channels (roll is symmetric in cg_x).
         assert!(nonzero.iter().all(|&c| c >= 4), "{nonzero:?}");
+    }
+
+    /// The direct part of ∂q̈ in physical sources, `Λ q̈ + Σ a_k b_kᵀ (x, u, u̇)`, equals the
+    /// closed form `[∂A_l | ∂B_l | ∂E_l]` (with ∂M⁻¹ = −M⁻¹ ∂M M⁻¹, the module docs of
+    /// `sensitivity`) for every rig-mode parameter of the M151, to rounding; a mass or inertia
+    /// needs one row of q̈ and no ψ, a spring or damper one ψ of four terms (its corner's
+    /// deflection or deflection rate).
+    #[test]
+    fn direct_part_splits_exactly_into_few_sources() {
+        let v = m151();
+        let model = RigModel::new(&v);
+        let n = model.corners();
+        let (a, _, _) = model.state_space();
+        let mut names: Vec<String> = ["mass", "iyy", "ixx", "cg_x", "cg_y"]
+            .iter()
+            .map(|f| format!("body.{f}"))
+            .collect();
+        for c in v.corners() {
+            for f in ["spring", "damper", "x", "y"] {
+                names.push(format!("corner.{}.{f}", c.name));
+            }
+        }
+        for name in &names {
+            let d = GroupDerivative::new(&model, &v, &[v.param(name).unwrap()]);
+            let minv: [f64; 3] = std::array::from_fn(|r| 1.0 / model.mass[r]);
+            let dminv: [f64; 3] = std::array::from_fn(|r| -d.dmass[r] * minv[r] * minv[r]);
+            // Closed form: ∂(M⁻¹ [−K −C B_k B_c]) and the model's [A_l | M⁻¹B_k | M⁻¹B_c].
+            let full = |r: usize, c: usize| -> (f64, f64) {
+                let (m, dm) = match c {
+                    0..3 => (-model.k[(r, c)], -d.dk[(r, c)]),
+                    3..6 => (-model.c[(r, c - 3)], -d.dc[(r, c - 3)]),
+                    _ if c < 6 + n => (model.bk[(r, c - 6)], d.dbk[(r, c - 6)]),
+                    _ => (model.bc[(r, c - 6 - n)], d.dbc[(r, c - 6 - n)]),
+                };
+                (dminv[r] * m + minv[r] * dm, minv[r] * m)
+            };
+            let (lam, ak, bk) = direct_split(&d, &model.mass);
+            let mut top: f64 = 0.0;
+            let mut err: f64 = 0.0;
+            for r in 0..3 {
+                for c in 0..6 + 2 * n {
+                    let (want, q) = full(r, c);
+                    if c < 6 {
+                        assert_eq!(q, a[(r + 3, c)], "{name}: A_l");
+                    }
+                    let got =
+                        lam[r] * q + ak.iter().zip(&bk).map(|(a, b)| a[r] * b[c]).sum::<f64>();
+                    top = top.max(want.abs());
+                    err = err.max((got - want).abs());
+                }
+            }
+            assert!(
+                top > 0.0 && err <= 1e-13 * top,
+                "{name}: {err:e} of {top:e}"
+            );
+            let terms: Vec<usize> = bk
+                .iter()
+                .map(|b| b.iter().filter(|x| **x != 0.0).count())
+                .collect();
+            let field = name.rsplit('.').next().unwrap();
+            match field {
+                "mass" | "iyy" | "ixx" => {
+                    assert!(terms.is_empty(), "{name}: {terms:?}");
+                    assert_eq!(lam.iter().filter(|x| **x != 0.0).count(), 1, "{name}");
+                }
+                "spring" | "damper" => {
+                    assert_eq!(terms, [4], "{name}");
+                    assert_eq!(lam, [0.0; 3], "{name}");
+                }
+                _ => assert!(!terms.is_empty() && terms.len() <= 3, "{name}: {terms:?}"),
+            }
+        }
     }
 
     /// The low-rank split of ∂q̈'s direct part: rank one, two and three, and zero, each

@@ -134,9 +134,6 @@ impl GroupDerivative {
 pub(crate) struct Prepared {
     pub phi_p: [[f64; 6]; 6],
     pub w: Vec<f64>,
-    pub dal: [[f64; 6]; 3],
-    pub dbl: Vec<f64>,
-    pub del: Vec<f64>,
     pub s0: [f64; 6],
 }
 
@@ -157,14 +154,6 @@ pub(crate) fn discretise(
         for c in 0..3 {
             dal[r][c] = -(dminv[r] * model.k[(r, c)] + minv[r] * d.dk[(r, c)]);
             dal[r][c + 3] = -(dminv[r] * model.c[(r, c)] + minv[r] * d.dc[(r, c)]);
-        }
-    }
-    let mut dbl = vec![0.0; 3 * n];
-    let mut del = vec![0.0; 3 * n];
-    for r in 0..3 {
-        for c in 0..n {
-            dbl[r * n + c] = dminv[r] * model.bk[(r, c)] + minv[r] * d.dbk[(r, c)];
-            del[r * n + c] = dminv[r] * model.bc[(r, c)] + minv[r] * d.dbc[(r, c)];
         }
     }
     let mut aa = DMatrix::zeros(12, 12);
@@ -201,9 +190,6 @@ pub(crate) fn discretise(
     Ok(Prepared {
         phi_p,
         w,
-        dal,
-        dbl,
-        del,
         s0: [dq0[0], dq0[1], dq0[2], 0.0, 0.0, 0.0],
     })
 }
