@@ -56,8 +56,10 @@
 //! was noisier, ±20 %): the direct part of the acceleration sensitivities now comes from
 //! physical sources (`Λ q̈` for a mass or inertia, a spring's or damper's ψ from its corner's
 //! deflection: four terms instead of fourteen, `GroupData::set`), and the position geometry
-//! terms use only the rows of q the CG moves: 10 sensitivities streamed 11.96 ms against
-//! 13.23 ms (−9.6 %; on the quieter host of the round above that is about 11.2 ms). The
+//! terms use only the rows of q the CG moves: 10 sensitivities streamed 11.17 ms against
+//! 12.86 ms (−13 %; on the quieter host of the round above that is about 10.7 ms), into the
+//! full buffer 12.96 ms against 14.34 ms, 8 corners streamed 14.92 ms against 16.30 ms; the
+//! state pass alone unchanged (1.03 against 1.05 ms on this slower day). The
 //! exact method's multiply–adds now come to about 1900 per sample for the ten groups (132
 //! of each group's ~190 the forcing `[W_p | Φ_p]`), so at this core's FMA peak (8 a cycle)
 //! the groups alone take 5.8 ms; with the state pass (0.8 ms at peak), the eleven
