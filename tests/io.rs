@@ -209,6 +209,32 @@ fn nan_and_infinite_values_name_column_and_row() {
     }
 }
 
+/// A value beyond 1e100 in a column the command reads (a sentinel, a corrupted cell) is an
+/// error naming the column and row: its square overflows, and before, such a record made a
+/// fit wrong-footed ("channel is constant", "parameter has no effect") or, through its
+/// report's log axis, hang. 1e100 itself is read; an unread column may hold anything.
+#[test]
+fn values_beyond_1e100_name_column_and_row() {
+    let d = tmp();
+    for (i, bad) in ["1e101", "-1e140", "1.7e308"].iter().enumerate() {
+        let p = write(
+            d.path(),
+            &format!("big{i}.csv"),
+            &edit(&good_csv(30), 9, 2, bad),
+        );
+        check(
+            ts_err(&p, &["u_fl", "u_fr"]),
+            &p,
+            &["column 'u_fr'", "row 9", "out of range"],
+        );
+        let ts = io::read_timeseries(&p, &["u_fl"]).unwrap();
+        assert!(ts.column("u_fl").is_some());
+    }
+    let p = write(d.path(), "edge.csv", &edit(&good_csv(30), 9, 2, "-1e100"));
+    let ts = io::read_timeseries(&p, &["u_fl", "u_fr"]).unwrap();
+    assert_eq!(ts.column("u_fr").unwrap()[8], -1e100);
+}
+
 /// Digits of another script parse as nothing: the cell is named, not polars' inference
 /// advice (it said "try increasing `infer_schema_length`" and named no row).
 #[test]
@@ -514,14 +540,21 @@ fn header_names_are_trimmed() {
 }
 
 #[test]
-fn duplicate_header_is_an_error() {
+fn duplicate_header_is_an_error_where_read() {
     let d = tmp();
     let p = write(
         d.path(),
         "dup.csv",
         &good_csv(20).replacen("u_fr", "u_fl", 1),
     );
-    check(ts_err(&p, &[]), &p, &["duplicate", "u_fl"]);
+    check(ts_err(&p, &["u_fl"]), &p, &["duplicate", "u_fl"]);
+    // A repeated name no one reads is ignored (listed once).
+    let ts = io::read_timeseries(&p, &[]).unwrap();
+    assert!(
+        ts.ignored.iter().filter(|n| *n == "u_fl").count() == 1,
+        "{:?}",
+        ts.ignored
+    );
 }
 
 /// Writes a Parquet file straight through polars (so it can hold what roadsim refuses to
@@ -592,8 +625,10 @@ fn awkward(n: usize) -> Vec<f64> {
         -0.0,
         f64::MIN_POSITIVE,
         5e-324,
-        f64::MAX,
-        -f64::MAX,
+        // The largest magnitude a read column may hold (`io::MAX_VALUE`; f64::MAX is
+        // written exactly too, but refused when read).
+        1e100,
+        -1e100,
         1e-300,
         123_456_789.123_456_79,
         1.0 / 3.0,

@@ -1208,9 +1208,10 @@ fn implausible_cubic_spring_blames_the_vehicle() {
     assert!(!out.exists());
 }
 
-/// A response that blows up (here a sampling interval of 1e200 s for the non-linear car)
+/// A response that blows up (here a sampling interval of 1e50 s for the non-linear car)
 /// is an error naming the data file and the channel; it used to surface in the figure code
-/// ("report bounce: series 'bounce': point 249 … is not finite"), naming neither.
+/// ("report bounce: series 'bounce': point 249 … is not finite"), naming neither. (Times
+/// beyond 1e100 s are refused when the file is read.)
 #[test]
 fn a_response_that_blows_up_names_the_data() {
     let d = tempfile::tempdir().unwrap();
@@ -1219,7 +1220,7 @@ fn a_response_that_blows_up_names_the_data() {
     let mut out = format!("{}\n", lines.next().unwrap());
     for (k, line) in lines.enumerate() {
         let rest = line.split_once(',').unwrap().1;
-        out.push_str(&format!("{:e},{rest}\n", k as f64 * 1e200));
+        out.push_str(&format!("{:e},{rest}\n", k as f64 * 1e50));
     }
     let data = support::write(d.path(), "tbig.csv", &out);
     let o = support::simulate(

@@ -69,9 +69,10 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     .and_then(|v| serde_json::to_string_pretty(&v))
     .map_err(|e| roadsim::Error::Invalid(format!("encoding JSON: {e}")))?;
     let text = json + "\n";
+    // Standard output first: when it cannot be written the run fails with no file left.
+    super::to_stdout(text.as_bytes())?;
     if let Some(out) = &args.out {
         roadsim::io::write_atomic(out, text.as_bytes())?;
     }
-    print!("{text}");
     Ok(())
 }

@@ -388,10 +388,12 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     let out = build(&ctx, STEPS)?;
     let n = out.len();
     out.commit(&args.out)?;
-    println!(
-        "demo: wrote {n} files; open {}",
+    // The outputs are in place: a failure to say so does not fail the run.
+    let done = format!(
+        "demo: wrote {n} files; open {}\n",
         args.out.join("index.html").display()
     );
+    let _ = super::to_stdout(done.as_bytes());
     Ok(())
 }
 

@@ -4,7 +4,7 @@
 //! value out of its range, contradicting options — [`usage`]) exits 2, a failure that
 //! depends on what the files hold exits 1.
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::process::ExitCode;
 
 mod batch;
@@ -73,16 +73,30 @@ pub fn main() -> ExitCode {
             .map(|s| s.to_string())
             .or_else(|| info.payload().downcast_ref::<String>().cloned())
             .unwrap_or_else(|| "unknown".into());
-        eprintln!(
+        to_stderr(&format!(
             "error: internal error (a bug in roadsim): {}",
             one_line(&msg)
-        );
+        ));
     }));
-    let cli = match Cli::try_parse() {
+    let cli = match parse() {
         Ok(cli) => cli,
+        Err(e) if e.use_stderr() => {
+            // Bad usage is one line too: clap's message up to its first blank line (a list
+            // of missing options is indented below it), without the usage block and the
+            // `--help` hint that follow.
+            let text = e.render().to_string();
+            let body: Vec<&str> = text
+                .lines()
+                .skip_while(|l| l.trim().is_empty())
+                .take_while(|l| !l.trim().is_empty())
+                .map(str::trim)
+                .collect();
+            to_stderr(&body.join(" "));
+            return ExitCode::from(2);
+        }
         Err(e) => {
             let _ = e.print();
-            return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
+            return ExitCode::SUCCESS;
         }
     };
     roadsim::io::protect_inputs();
@@ -90,14 +104,14 @@ pub fn main() -> ExitCode {
     // run's unfinished outputs, say so in the contract's one line, and exit 1.
     let _ = ctrlc::set_handler(|| {
         roadsim::io::remove_unfinished();
-        eprintln!("error: interrupted by a signal; the outputs being written were removed");
+        to_stderr("error: interrupted by a signal; the outputs being written were removed");
         std::process::exit(1);
     });
     let result = std::panic::catch_unwind(|| run(cli.command));
     match result {
         Ok(Ok(())) => ExitCode::SUCCESS,
         Ok(Err(e)) => {
-            eprintln!("error: {}", one_line(&e.to_string()));
+            to_stderr(&format!("error: {}", one_line(&e.to_string())));
             ExitCode::from(if matches!(e, roadsim::Error::Usage(_)) {
                 2
             } else {
@@ -106,6 +120,25 @@ pub fn main() -> ExitCode {
         }
         Err(_) => ExitCode::from(1),
     }
+}
+
+/// The command line, parsed. Option values may be negative numbers (`--iterations -1`), so
+/// that the option's own range check names it instead of clap reading `-1` as an unknown
+/// flag.
+fn parse() -> Result<Cli, clap::Error> {
+    fn negatives(cmd: clap::Command) -> clap::Command {
+        cmd.mut_args(|a| {
+            if a.get_action().takes_values() {
+                a.allow_negative_numbers(true)
+            } else {
+                a
+            }
+        })
+        .mut_subcommands(negatives)
+    }
+    let mut cmd = negatives(Cli::command());
+    let matches = cmd.try_get_matches_from_mut(std::env::args_os())?;
+    Cli::from_arg_matches(&matches).map_err(|e| e.format(&mut cmd))
 }
 
 /// Reads the time series `path` for its signal column `column` (`--column` of `comfort`,
@@ -140,7 +173,26 @@ fn one_line(s: &str) -> String {
 
 /// Prints `warning: msg` as one line on stderr, numbers compacted like errors' (`one_line`).
 pub(crate) fn warn(msg: &str) {
-    eprintln!("warning: {}", one_line(msg));
+    to_stderr(&format!("warning: {}", one_line(msg)));
+}
+
+/// Writes `line` and a newline to stderr, ignoring a failure to write: `eprintln!` panics
+/// when stderr cannot be written (a log on a full disk), and a panic while reporting an
+/// error aborted the process (SIGABRT) with its outputs left in place.
+pub(crate) fn to_stderr(line: &str) {
+    use std::io::Write;
+    let mut err = std::io::stderr().lock();
+    let _ = writeln!(err, "{line}");
+    let _ = err.flush();
+}
+
+/// Writes `bytes` to stdout; a failure (a full disk, a closed pipe) is an error of the run.
+pub(crate) fn to_stdout(bytes: &[u8]) -> roadsim::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    out.write_all(bytes)
+        .and_then(|()| out.flush())
+        .map_err(|e| roadsim::Error::Invalid(format!("standard output: {e}")))
 }
 
 /// Longest plain decimal number always left as it is: 17 significant digits and a point,

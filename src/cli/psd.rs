@@ -55,11 +55,8 @@ pub fn run(args: Args) -> roadsim::Result<()> {
             set.commit(&dir)?;
         }
         None => {
-            use std::io::Write;
             let bytes = encode_table(std::path::Path::new("stdout.csv"), &cols)?;
-            std::io::stdout()
-                .write_all(&bytes)
-                .map_err(|e| roadsim::Error::Invalid(format!("standard output: {e}")))?;
+            super::to_stdout(&bytes)?;
         }
     }
     Ok(())

@@ -111,6 +111,9 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         roadsim::Error::Rig(RigError::Setting { name, msg }) => {
             roadsim::Error::Invalid(format!("{}: --{name}: {msg}", args.target.display()))
         }
+        roadsim::Error::Rig(RigError::Vehicle(msg)) => {
+            roadsim::Error::Invalid(format!("{}: {msg}", args.vehicle.display()))
+        }
         e => e,
     })?;
     // Time as in the target file.

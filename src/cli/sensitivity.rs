@@ -243,10 +243,15 @@ pub(crate) fn read_excitation(path: &Path, vehicle: &Vehicle) -> roadsim::Result
         })?;
         u.push(col.to_vec());
     }
-    if u.iter().flatten().all(|&v| v == 0.0) {
+    if u.iter().all(|c| c.iter().all(|&v| v == c[0])) {
+        let what = if u.iter().flatten().all(|&v| v == 0.0) {
+            "zero"
+        } else {
+            "constant (the body rests at its static equilibrium)"
+        };
         return Err(roadsim::Error::Invalid(format!(
-            "{}: every spindle input ({}) is zero: nothing excites the vehicle, so the comfort \
-             index is 0",
+            "{}: every spindle input ({}) is {what}: nothing excites the vehicle, so the \
+             comfort index is 0",
             path.display(),
             cols.join(", ")
         )));

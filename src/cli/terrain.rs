@@ -63,6 +63,29 @@ pub fn split_out(out: &Path) -> roadsim::Result<(PathBuf, PathBuf)> {
     Ok((dir, PathBuf::from(name)))
 }
 
+/// A failure of the traverse, naming where it comes from: the vehicle file for its
+/// parameters, loads and modes, the profile and the options for the traverse's length.
+fn name_source(e: roadsim::Error, args: &Args) -> roadsim::Error {
+    use roadsim::vehicle::terrain::TerrainError as T;
+    let terrain = match &e {
+        roadsim::Error::Vehicle(VehicleError::Terrain(t)) => t,
+        _ => return e,
+    };
+    let msg = match terrain {
+        T::Parameter { .. } | T::StaticLoad { .. } | T::Diverged { .. } | T::Unstable { .. } => {
+            format!("{}: {terrain}", args.vehicle.display())
+        }
+        T::TooLong { .. } | T::TooShort { .. } => format!(
+            "{} at --speed {} m/s and --rate {} Hz: {terrain}",
+            args.profile.display(),
+            args.speed,
+            args.rate
+        ),
+        _ => return e,
+    };
+    roadsim::Error::Invalid(msg)
+}
+
 /// Runs `roadsim terrain`.
 pub fn run(args: Args) -> roadsim::Result<()> {
     super::bode::check_table_out(&args.out)?;
@@ -76,7 +99,7 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     let vehicle = load_terrain_vehicle(&args.vehicle)?;
     let table = read_table_with(&args.profile, &["x"], Profile::COLUMNS)?;
     let profile = Profile::from_table(&table).map_err(VehicleError::from)?;
-    let study = terrain_study(&vehicle, &profile, &settings)?;
+    let study = terrain_study(&vehicle, &profile, &settings).map_err(|e| name_source(e, &args))?;
     let rec = &study.record;
     let mut cols = rec.contract_columns();
     if args.accelerations {

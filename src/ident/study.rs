@@ -803,7 +803,13 @@ fn poor_fit_warnings(
         } else {
             String::new()
         };
-        let label = format!("{}{file} ({:.1} %)", c.name, c.fit_percent);
+        // A response far from the data reads as a fit percent of many digits: compact.
+        let pct = if c.fit_percent.abs() < 1e6 {
+            format!("{:.1}", c.fit_percent)
+        } else {
+            format!("{:.2e}", c.fit_percent)
+        };
+        let label = format!("{}{file} ({pct} %)", c.name);
         if spread(yh) < QUIET_FRACTION * spread(y) {
             quiet.push(label);
         } else {

@@ -150,6 +150,41 @@ fn vehicle_err(e: crate::vehicle::VehicleError) -> IdentError {
 }
 
 impl VehicleFitProblem {
+    /// The error for a response that is not finite at residual `index` (experiments and
+    /// channels stacked): the vehicle file, the record, the channel and the time, and the
+    /// free parameters' values, so that the cause can be found.
+    fn not_finite(&self, v: &Vehicle, index: usize) -> IdentError {
+        let mut at = index;
+        for exp in &self.experiments {
+            let len = exp.len();
+            if at < len * exp.channels.len() {
+                let (c, k) = (at / len.max(1), at % len.max(1));
+                let params: Vec<String> = self
+                    .free
+                    .names()
+                    .iter()
+                    .zip(self.free.values(v))
+                    .map(|(n, x)| format!("{n} = {x:e}"))
+                    .collect();
+                return IdentError::ModelFailure(format!(
+                    "{}: the response of the model of {} is not finite in {} from t = {} s, \
+                     at {} (a bump stop or spring too stiff for the record's rate, or a \
+                     parameter far from physical values)",
+                    exp.label,
+                    v.path().display(),
+                    exp.channels[c].name(v),
+                    k as f64 * exp.dt,
+                    params.join(", ")
+                ));
+            }
+            at -= len * exp.channels.len();
+        }
+        IdentError::ModelFailure(format!(
+            "the response of the model of {} is not finite",
+            v.path().display()
+        ))
+    }
+
     /// Sets up the problem. `sigma[e][c]` is the weight scale of channel c of experiment e
     /// (must be positive and finite).
     pub fn new(
@@ -490,10 +525,8 @@ impl LeastSquaresProblem for VehicleFitProblem {
                 Ok(())
             })?;
         }
-        if r[..off].iter().any(|v| !v.is_finite()) {
-            return Err(IdentError::ModelFailure(
-                "the model response is not finite".into(),
-            ));
+        if let Some(i) = r[..off].iter().position(|v| !v.is_finite()) {
+            return Err(self.not_finite(&v, i));
         }
         Ok(())
     }
@@ -605,10 +638,12 @@ impl VehicleFitProblem {
             for (c, y) in exp.measured.iter().enumerate() {
                 rbuf.clear();
                 rbuf.extend(nominal[e][c].iter().zip(y).map(|(a, m)| (a - m) * inv[c]));
-                if rbuf.iter().any(|v| !v.is_finite()) {
-                    return Err(IdentError::ModelFailure(
-                        "the model response is not finite".into(),
-                    ));
+                if let Some(k) = rbuf.iter().position(|v| !v.is_finite()) {
+                    let at: usize = self.experiments[..e]
+                        .iter()
+                        .map(|x| x.len() * x.channels.len())
+                        .sum();
+                    return Err(self.not_finite(&self.vehicle_at(p)?, at + c * exp.len() + k));
                 }
                 cols.clear();
                 cols.extend(columns.iter().map(|col| col[e][c].as_slice()));

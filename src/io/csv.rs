@@ -12,6 +12,27 @@ pub(crate) struct CsvLayout {
     pub start: usize,
     /// Byte offset just past the last non-blank record (trailing blank lines excluded).
     pub end: usize,
+    /// Byte offset just past the header record (its line end not included).
+    pub header_end: usize,
+}
+
+/// The first repeated header name: `(name, first column, repeated column)`, 1-based.
+pub(crate) fn duplicate(names: &[String]) -> Option<(&str, usize, usize)> {
+    names.iter().enumerate().find_map(|(i, name)| {
+        names[..i]
+            .iter()
+            .position(|n| n == name)
+            .map(|p| (name.as_str(), p + 1, i + 1))
+    })
+}
+
+/// `name` as one CSV field (quoted when it holds a comma, a quote or a line end).
+pub(crate) fn field(name: &str) -> String {
+    if name.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", name.replace('"', "\"\""))
+    } else {
+        name.to_string()
+    }
 }
 
 /// One record: its field count (0 for a blank line), the 1-based line it starts on, and
@@ -120,8 +141,9 @@ fn header_names(line: &str) -> Vec<String> {
 
 /// Checks the structure of a CSV file's text (already made UTF-8 by the caller). Errors are
 /// one line (without the file name, which the caller adds): empty file, binary content,
-/// missing or duplicate header names, an unclosed quote, blank rows between data rows, and
-/// rows whose field count differs from the header's.
+/// a missing header, an unclosed quote, blank rows between data rows, and rows whose field
+/// count differs from the header's. Repeated header names are the caller's to judge
+/// ([`duplicate`]): only a column a command reads must be unique.
 pub(crate) fn scan(file: &str) -> Result<CsvLayout, String> {
     let start = if file.starts_with('\u{FEFF}') { 3 } else { 0 };
     let text = &file[start..];
@@ -160,18 +182,6 @@ pub(crate) fn scan(file: &str) -> Result<CsvLayout, String> {
         None => return Err("empty file (no header and no data)".into()),
     };
     let names = header_names(text.get(..header.end).unwrap_or_default());
-    for (i, name) in names.iter().enumerate() {
-        if names[..i].contains(name) {
-            return Err(format!(
-                "header: duplicate column '{name}' (columns {} and {})",
-                names[..i]
-                    .iter()
-                    .position(|n| n == name)
-                    .map_or(0, |p| p + 1),
-                i + 1
-            ));
-        }
-    }
     let mut rows = 0usize;
     let mut end = header.end;
     for (i, rec) in iter.enumerate() {
@@ -198,6 +208,7 @@ pub(crate) fn scan(file: &str) -> Result<CsvLayout, String> {
         rows,
         start,
         end: end + start,
+        header_end: header.end + start,
     })
 }
 

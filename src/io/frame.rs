@@ -76,7 +76,14 @@ pub(crate) fn read_csv(bytes: Vec<u8>, columns: usize) -> Result<DataFrame, Stri
 /// dates, decimals, nested types, 8- and 16-bit integers, ... — which are left unread: a
 /// table's other columns are ignored, and these are not read as numbers.
 pub(crate) fn read_parquet(bytes: Vec<u8>) -> Result<(DataFrame, Vec<(String, String)>), String> {
-    let bad = |e: PolarsError| format!("not a valid Parquet file ({})", one_line(&e.to_string()));
+    let bad = |e: PolarsError| match e {
+        // The file is valid, but polars reads no frame with two columns of one name.
+        PolarsError::Duplicate(m) => format!(
+            "two columns have the same name ({}): rename one to read the file",
+            one_line(&m)
+        ),
+        e => format!("not a valid Parquet file ({})", one_line(&e.to_string())),
+    };
     let mut reader = ParquetReader::new(Cursor::new(bytes));
     let schema = reader.schema().map_err(bad)?;
     let mut keep = Vec::new();

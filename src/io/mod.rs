@@ -447,7 +447,9 @@ pub fn read_table_with(
     if bytes.is_empty() {
         return Err(IoError::format(path, "empty file"));
     }
-    // `unread`: the Parquet columns of types that are not read (named in `ignored`).
+    // `unread`: the columns that are not read, (name in the frame, name in the file): the
+    // Parquet columns of types that are not read, and repeated CSV header names after the
+    // first (named in `ignored`).
     let (df, lossy, unread) = match format {
         Format::Csv => {
             // Classic Mac OS line ends (CR only, no LF anywhere) are line ends too.
@@ -481,11 +483,37 @@ pub fn read_table_with(
             if layout.rows == 0 {
                 return Err(IoError::format(path, "header but no data rows"));
             }
-            let mut body = text
-                .as_bytes()
-                .get(layout.start..layout.end)
-                .unwrap_or_default()
-                .to_vec();
+            // A repeated header name is an error only for a column the command reads; the
+            // others (two `note` columns of a logger) are ignored, under placeholder names.
+            let reads = |n: &str| required.contains(&n.trim()) || recognised.contains(&n.trim());
+            let mut header = layout.header.clone();
+            let mut dups = Vec::new();
+            while let Some((name, a, b)) = csv::duplicate(&header) {
+                if reads(name) {
+                    return Err(IoError::format(
+                        path,
+                        format!("header: duplicate column '{name}' (columns {a} and {b})"),
+                    ));
+                }
+                let original = name.to_string();
+                header[b - 1] = format!("{original}\u{1}{b}");
+                dups.push((header[b - 1].clone(), original));
+            }
+            let mut body = if dups.is_empty() {
+                text.as_bytes()
+                    .get(layout.start..layout.end)
+                    .unwrap_or_default()
+                    .to_vec()
+            } else {
+                let line: Vec<String> = header.iter().map(|n| csv::field(n)).collect();
+                let mut b = line.join(",").into_bytes();
+                b.extend_from_slice(
+                    text.as_bytes()
+                        .get(layout.header_end..layout.end)
+                        .unwrap_or_default(),
+                );
+                b
+            };
             body.push(b'\n');
             let df =
                 frame::read_csv(body, layout.header.len()).map_err(|m| IoError::format(path, m))?;
@@ -499,7 +527,7 @@ pub fn read_table_with(
                     ),
                 ));
             }
-            (df, lossy, Vec::new())
+            (df, lossy, dups)
         }
         Format::Parquet => {
             let (df, skipped) = frame::read_parquet(bytes).map_err(|m| IoError::format(path, m))?;
@@ -512,7 +540,11 @@ pub fn read_table_with(
             if df.height() == 0 {
                 return Err(IoError::format(path, "no data rows"));
             }
-            (df, false, skipped.into_iter().map(|(n, _)| n).collect())
+            (
+                df,
+                false,
+                skipped.into_iter().map(|(n, _)| (n.clone(), n)).collect(),
+            )
         }
     };
     let mut names = Vec::new();
@@ -520,6 +552,9 @@ pub fn read_table_with(
     let mut ignored: Vec<String> = Vec::new();
     for col in df.columns() {
         let name = col.name().trim().to_string();
+        if unread.iter().any(|(placeholder, _)| *placeholder == name) {
+            continue;
+        }
         // Required and recognised columns are checked; others are kept only if numeric.
         let checked = required.contains(&name.as_str()) || recognised.contains(&name.as_str());
         match frame::to_f64(col) {
@@ -533,6 +568,19 @@ pub fn read_table_with(
                         i + 1,
                         format!("value is {what} (every value must be finite)"),
                     ));
+                }
+                if checked {
+                    if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| x.abs() > MAX_VALUE) {
+                        return Err(IoError::value(
+                            path,
+                            &name,
+                            i + 1,
+                            format!(
+                                "value {x:e} is out of range (|value| ≤ 1e100: a value that \
+                                 large overflows the squares and sums the analyses take)"
+                            ),
+                        ));
+                    }
                 }
                 // An unchecked column with a NaN, an infinity or a gap is ignored, as one
                 // with text is: it is not one of the columns this command reads.
@@ -570,7 +618,7 @@ pub fn read_table_with(
             return Err(missing_column(path, req, &names));
         }
     }
-    ignored.extend(unread);
+    ignored.extend(unread.into_iter().map(|(_, original)| original));
     Ok(Table {
         path: path.to_path_buf(),
         names,
@@ -578,6 +626,11 @@ pub fn read_table_with(
         ignored,
     })
 }
+
+/// The largest magnitude a value of a column a command reads may have. Its square and the
+/// sums of squares over any record stay finite (f64 ends at 1.8e308); no physical quantity
+/// in SI units comes near it, so a larger value is a sentinel or a corrupted cell.
+pub const MAX_VALUE: f64 = 1e100;
 
 /// Reads a time series (CSV or Parquet by extension), validated as `CONTRACT.md` §2 says:
 /// `t` and every column in `required` present, finite, at least 16 rows, `t` strictly

@@ -169,8 +169,10 @@ fn axis_range(
     pad: f64,
 ) -> Result<(f64, f64), ReportError> {
     if let Some((lo, hi)) = explicit {
-        let ok =
-            lo.is_finite() && hi.is_finite() && lo < hi && (scale == Scale::Linear || lo > 0.0);
+        let ok = lo.is_finite()
+            && hi.is_finite()
+            && lo < hi
+            && (scale == Scale::Linear || (lo > 0.0 && (hi / lo).is_finite()));
         if !ok {
             return Err(render_err(name, format!("invalid axis range [{lo}, {hi}]")));
         }
@@ -201,6 +203,13 @@ fn axis_range(
             }
         }
     }?;
+    // A log axis spans at most 300 decades: plotters' tick search loops without end when
+    // the ratio of its ends overflows (a record with a value near 1e300 hung a run); data
+    // below the cut is clipped.
+    let range = match scale {
+        Scale::Log if !(range.1 / range.0).is_finite() => (range.1 * 1e-300, range.1),
+        _ => range,
+    };
     if range.0.is_finite() && range.1.is_finite() && range.0 < range.1 {
         Ok(range)
     } else {
@@ -595,6 +604,34 @@ mod tests {
         assert_eq!(log_tick(0.002), "0.002");
         assert_eq!(log_tick(30.0), "");
         assert_eq!(log_tick(0.0), "");
+    }
+
+    /// A log axis over data spanning f64's whole range (a fit's cost from 1e-310 up to 1e300
+    /// once a record held a value of 1e140) is drawn over its top 300 decades; before, the
+    /// ratio of its ends overflowed and plotters' tick search never returned. Likewise an
+    /// explicit log range whose ends' ratio overflows is refused.
+    #[test]
+    fn log_axis_over_the_whole_f64_range_renders() {
+        use super::super::{Scale, Series};
+        let chart = Chart::new("cost", "iteration", "cost")
+            .scales(Scale::Linear, Scale::Log)
+            .with(Series::line(
+                "cost",
+                &[1.0, 2.0, 3.0],
+                &[1e300, 1.0, 1e-310],
+            ));
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let _ = tx.send(chart_svg(&chart, 400, 300).map(|s| s.len()));
+        });
+        let done = rx.recv_timeout(std::time::Duration::from_secs(30));
+        assert!(matches!(done, Ok(Ok(n)) if n > 0), "{done:?}");
+        let (a, b) = axis_range("c", (1e-310, 1e300), Scale::Log, None, 0.05).unwrap();
+        assert!(
+            b >= 1e300 && (b / a).is_finite() && b / a <= 1.01e300,
+            "{a:e} {b:e}"
+        );
+        assert!(axis_range("c", (1.0, 2.0), Scale::Log, Some((1e-300, 1e300)), 0.0).is_err());
     }
 
     #[test]

@@ -493,8 +493,23 @@ impl RigPlant {
             None => self.sys.simulate(&x0, &inputs, |k, x| record(k, x, &[]))?,
             Some(nl) => play_nonlinear(&self.sys.stepper(), nl, n, &x0, &inputs, &mut record),
         }
-        let mut limits = Vec::new();
         let t = |k: usize| k as f64 / self.rate;
+        // A model that blows up (a bump stop or spring too stiff for the rate, parameters
+        // far from physical values) is the vehicle's fault, not the drive's: say so here,
+        // before the iteration turns it into a non-finite drive.
+        for (i, a) in acc.iter().enumerate() {
+            if let Some(k) = a.iter().position(|v| !v.is_finite()) {
+                return Err(RigError::Vehicle(format!(
+                    "the rig's response is not finite from t = {} s (corner {}'s spindle \
+                     acceleration): the vehicle's corners (a bump stop or spring too stiff \
+                     for the rate of {} Hz) or its parameters make the rig model blow up",
+                    t(k),
+                    self.names[i],
+                    self.rate
+                )));
+            }
+        }
+        let mut limits = Vec::new();
         for i in 0..m {
             let checks = [
                 (LimitKind::Stroke, self.actuator.stroke, &disp[i], 0.0),

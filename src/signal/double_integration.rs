@@ -408,6 +408,23 @@ mod tests {
         }
     }
 
+    /// With a pole so slow (a = 1e-9 rad/s) that G2's response to a unit sample does not die
+    /// away within the longest response evaluated, no estimate is made (0): the transform of
+    /// the cut response is not G2's gain, and the estimate read 6.7e6 % high. The same record
+    /// at a = 4 rad/s is estimated (50 Hz at 200 Hz: several per cent low).
+    #[test]
+    fn sampling_error_of_an_unsettled_filter_is_not_estimated() {
+        let (fs, f) = (200.0, 50.0);
+        let dt = 1.0 / fs;
+        let a: Vec<f64> = (0..4000)
+            .map(|k| (2.0 * PI * f * k as f64 * dt).sin())
+            .collect();
+        let slow = DoubleIntegrator::new(1.0, 1e-9).unwrap();
+        assert_eq!(slow.sampling_error(&a, dt).unwrap(), 0.0);
+        let e = DoubleIntegrator::default().sampling_error(&a, dt).unwrap();
+        assert!(e < -0.05, "{e}");
+    }
+
     /// A pure sine in the band: the reconstructed acceleration is K s⁴/(s+a)⁴ applied to it,
     /// so the correlation is cos(∠) = cos(4 atan(a/ω)).
     #[test]

@@ -37,7 +37,9 @@ const SEGMENT: usize = 4096;
 /// gain `exact(f)` (f in Hz), for a record `x` sampled every `dt` s (module docs).
 /// `filter` runs the sampled filter on a record from rest; `settle_s` is a time after which
 /// its response to a unit sample has died away (e.g. 30 / min |Re pole|). 0 when the record
-/// has no content away from DC.
+/// has no content away from DC, and when that response outlasts the longest evaluated (2²²
+/// samples): its transform would not be the filter's gain (G2 with `a` = 1e-9 rad/s read
+/// 6.7e6 % high), so no estimate is made.
 pub fn rms_gain_error<E: From<SignalError>>(
     filter: impl Fn(&[f64]) -> Result<Vec<f64>, E>,
     exact: impl Fn(f64) -> f64,
@@ -56,10 +58,14 @@ pub fn rms_gain_error<E: From<SignalError>>(
     }
     let segment = SEGMENT.min(1 << x.len().ilog2());
     let settle = if settle_s.is_finite() && settle_s > 0.0 {
-        (settle_s / dt).ceil().min(MAX_IMPULSE as f64) as usize
+        (settle_s / dt).ceil()
     } else {
-        0
+        0.0
     };
+    if settle > (MAX_IMPULSE - 64) as f64 {
+        return Ok(0.0);
+    }
+    let settle = settle as usize;
     let len = (settle + 64)
         .next_power_of_two()
         .clamp(segment, MAX_IMPULSE);

@@ -1,0 +1,375 @@
+//! Inputs and environments that once crashed, hung or misled a command: streams that cannot
+//! be written, negative option values, sentinel-sized values, models that blow up, constant
+//! excitations and repeated column names. Each ends in the failure contract (exit 1, one
+//! line naming the file, column, row or key, no output left) or, where the input is fine,
+//! in a normal run.
+
+mod support;
+use support::{
+    assert_one_line_error, assert_usage_error, data_path, fixture_path, no_files_but, roadsim,
+    stderr, write,
+};
+
+use std::fs::File;
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+
+/// Runs `roadsim args` with stdout and/or stderr going to `/dev/full` (every write fails
+/// with "no space left on device"), the other stream captured.
+fn run_full(args: &[&str], full_stdout: bool, full_stderr: bool) -> Output {
+    let full = || Stdio::from(File::create("/dev/full").expect("/dev/full"));
+    let mut c = Command::new(env!("CARGO_BIN_EXE_roadsim"));
+    c.args(args).env_remove("RUST_BACKTRACE");
+    if full_stdout {
+        c.stdout(full());
+    } else {
+        c.stdout(Stdio::piped());
+    }
+    if full_stderr {
+        c.stderr(full());
+    } else {
+        c.stderr(Stdio::piped());
+    }
+    c.output().expect("run roadsim")
+}
+
+/// The first `rows` data rows of a fixture, with `edit` applied to each line (line 0 is the
+/// header).
+fn fixture_head(name: &str, rows: usize, edit: impl Fn(usize, &str) -> String) -> String {
+    let text = std::fs::read_to_string(fixture_path(name)).unwrap();
+    let mut out: Vec<String> = text
+        .lines()
+        .take(rows + 1)
+        .enumerate()
+        .map(|(i, l)| edit(i, l))
+        .collect();
+    out.push(String::new());
+    out.join("\n")
+}
+
+/// `roadsim rig --vehicle veh --target target --iterations iterations --out out`.
+fn rig(veh: &Path, target: &Path, out: &Path, iterations: &str) -> Output {
+    roadsim(&[
+        "rig",
+        "--vehicle",
+        veh.to_str().unwrap(),
+        "--target",
+        target.to_str().unwrap(),
+        "--iterations",
+        iterations,
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
+/// Field `field` of CSV line `line` replaced by `value`.
+fn set_field(line: &str, field: usize, value: &str) -> String {
+    let mut f: Vec<&str> = line.split(',').collect();
+    f[field] = value;
+    f.join(",")
+}
+
+/// `eprintln!` and `print!` panic when their stream cannot be written; a panic while
+/// reporting an error aborted the process (SIGABRT, exit 134) with its outputs in place, and
+/// `comfort` with a full stdout panicked and kept its JSON. Now: a full stderr loses the
+/// message but not the exit status, and a full stdout is an error of the run, with nothing
+/// written.
+#[test]
+#[cfg(target_os = "linux")]
+fn unwritable_stdout_or_stderr_is_no_crash_and_leaves_nothing() {
+    if !Path::new("/dev/full").exists() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let veh = fixture_path("m151.toml");
+    let run = fixture_path("m151_rig_run.csv");
+    // A failure whose one line cannot be written: still exit 1, nothing left.
+    let bad = write(
+        dir.path(),
+        "nan.csv",
+        &fixture_head("m151_rig_run.csv", 100, |i, l| {
+            if i == 7 {
+                set_field(l, 1, "NaN")
+            } else {
+                l.to_string()
+            }
+        }),
+    );
+    let out = dir.path().join("sim.csv");
+    let args = [
+        "simulate",
+        "--vehicle",
+        veh.to_str().unwrap(),
+        "--data",
+        bad.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let o = run_full(&args, false, true);
+    assert_eq!(o.status.code(), Some(1), "{:?}", o.status);
+    assert!(!out.exists());
+    // A success whose warnings cannot be written (times in milliseconds) still succeeds.
+    let ms = write(
+        dir.path(),
+        "ms.csv",
+        &fixture_head("m151_rig_run.csv", 100, |i, l| {
+            if i == 0 {
+                return l.to_string();
+            }
+            let t: f64 = l.split(',').next().unwrap().parse().unwrap();
+            set_field(l, 0, &format!("{}", t * 1000.0))
+        }),
+    );
+    let args = [
+        "simulate",
+        "--vehicle",
+        veh.to_str().unwrap(),
+        "--data",
+        ms.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let warned = roadsim(&args);
+    assert!(stderr(&warned).contains("warning:"), "{}", stderr(&warned));
+    std::fs::remove_file(&out).unwrap();
+    let o = run_full(&args, false, true);
+    assert_eq!(o.status.code(), Some(0), "{:?}", o.status);
+    assert!(out.exists());
+    // comfort prints its JSON: with stdout full the run fails, and --out is not written.
+    let json = dir.path().join("c.json");
+    let o = run_full(
+        &[
+            "comfort",
+            "--data",
+            run.to_str().unwrap(),
+            "--column",
+            "seat_az",
+            "--out",
+            json.to_str().unwrap(),
+        ],
+        true,
+        false,
+    );
+    assert_one_line_error(&o, "standard output");
+    assert!(!json.exists());
+    no_files_but(dir.path(), &["nan.csv", "ms.csv", "sim.csv", "sim.svg"]);
+}
+
+/// A negative value of a numeric option was read by the parser as an unknown flag
+/// ("unexpected argument '-1' found", several lines with a usage block); now the option is
+/// named, in one line, exit 2.
+#[test]
+fn negative_option_values_name_the_option_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let veh = fixture_path("m151.toml");
+    let run = fixture_path("m151_rig_run.csv");
+    let target = fixture_path("rig_target.csv");
+    let out = dir.path().join("o");
+    let o = rig(&veh, &target, &out, "-1");
+    assert_usage_error(&o, "--iterations");
+    let o = roadsim(&[
+        "psd",
+        "--data",
+        run.to_str().unwrap(),
+        "--column",
+        "seat_az",
+        "--segment",
+        "-4",
+    ]);
+    assert_usage_error(&o, "--segment");
+    let b = dir.path().join("b.csv");
+    let o = roadsim(&[
+        "bode",
+        "--filter",
+        "double-integrator",
+        "--points",
+        "-5",
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    assert_usage_error(&o, "--points");
+    // Any other usage error is one line too.
+    let o = roadsim(&["simulate", "--no-such-option"]);
+    assert_usage_error(&o, "--no-such-option");
+    no_files_but(dir.path(), &[]);
+}
+
+/// A value beyond 1e100 in a read column (here a spindle input of 1e140, a sentinel) hung
+/// `fit` (its report's log axis spanned more than f64 can divide) and misled it at 1e160
+/// ("parameter has no effect"); it is refused at reading, naming the file, column and row.
+/// 1e100 itself fits, and its warning writes the resulting fit percent compactly.
+#[test]
+fn sentinel_values_are_refused_and_large_ones_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let veh = fixture_path("m151.toml");
+    let with = |v: &str| {
+        fixture_head("m151_rig_run.csv", 1000, |i, l| {
+            if i == 11 {
+                set_field(l, 3, v)
+            } else {
+                l.to_string()
+            }
+        })
+    };
+    let huge = write(dir.path(), "huge.csv", &with("1e140"));
+    let out = dir.path().join("fit");
+    let fit = |data: &Path| support::fit(&veh, &[data], &out, &["--free", "body.iyy"]);
+    let o = fit(&huge);
+    assert_one_line_error(&o, "huge.csv: column 'u_rl', row 11");
+    assert!(!out.exists());
+    let large = write(dir.path(), "large.csv", &with("1e100"));
+    let o = fit(&large);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let j = support::read_json(out.join("fit.json"));
+    for w in j["warnings"].as_array().unwrap() {
+        let w = w.as_str().unwrap();
+        let longest_digits = w
+            .split(|c: char| !c.is_ascii_digit())
+            .map(str::len)
+            .max()
+            .unwrap_or(0);
+        assert!(longest_digits < 20, "{w}");
+    }
+}
+
+/// A non-linear model that blows up (bump stops of 1e12 N/m at zero clearance) said
+/// "model evaluation failed: the model response is not finite" in `fit`, naming nothing,
+/// and in `rig` blamed the target file and a `--drive` option that does not exist. Both now
+/// name the vehicle file (and `fit` the record, channel, time and parameter values).
+#[test]
+fn a_model_that_blows_up_names_the_vehicle() {
+    let dir = tempfile::tempdir().unwrap();
+    let stiff = |name: &str| {
+        let text = std::fs::read_to_string(data_path(name)).unwrap();
+        let text: Vec<String> = text
+            .lines()
+            .map(|l| {
+                if l.starts_with("bumpstop_rate") {
+                    "bumpstop_rate = 1e12".to_string()
+                } else if l.starts_with("bumpstop_clearance") {
+                    "bumpstop_clearance = 0.0".to_string()
+                } else {
+                    l.to_string()
+                }
+            })
+            .collect();
+        write(dir.path(), name, &(text.join("\n") + "\n"))
+    };
+    let veh = stiff("vehicle_stiff_stop.toml");
+    let data = data_path("vehicle_stiff_stop.csv");
+    let out = dir.path().join("fit");
+    let o = support::fit(&veh, &[&data], &out, &["--free", "corner.*.damper"]);
+    assert_one_line_error(&o, "vehicle_stiff_stop.csv: the response of the model of");
+    assert!(
+        stderr(&o).contains("vehicle_stiff_stop.toml is not finite"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!out.exists());
+    let veh = stiff("rig_plant_nonlinear.toml");
+    let target = write(
+        dir.path(),
+        "target.csv",
+        &fixture_head("rig_target.csv", 1000, |_, l| l.to_string()),
+    );
+    let out = dir.path().join("rig");
+    let o = rig(&veh, &target, &out, "2");
+    assert_one_line_error(
+        &o,
+        "rig_plant_nonlinear.toml: the rig's response is not finite",
+    );
+    assert!(!stderr(&o).contains("--drive"), "{}", stderr(&o));
+    assert!(!out.exists());
+}
+
+/// `terrain` errors of the vehicle named no file, and a traverse too long for the options
+/// named neither the profile nor the options; `sensitivity` with constant inputs named no
+/// file.
+#[test]
+fn terrain_and_sensitivity_errors_name_their_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(fixture_path("m151.toml")).unwrap();
+    let heavy = write(
+        dir.path(),
+        "heavy.toml",
+        &text.replacen("mass = 1050.0", "mass = 1e300", 1),
+    );
+    assert!(std::fs::read_to_string(&heavy).unwrap().contains("1e300"));
+    let profile = fixture_path("belgian_block.csv");
+    let out = dir.path().join("t.csv");
+    let terrain = |veh: &Path, speed: &str| {
+        roadsim(&[
+            "terrain",
+            "--vehicle",
+            veh.to_str().unwrap(),
+            "--profile",
+            profile.to_str().unwrap(),
+            "--speed",
+            speed,
+            "--rate",
+            "500",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    let o = terrain(&heavy, "5");
+    assert_one_line_error(&o, "heavy.toml: vehicle parameter body.mass");
+    let o = terrain(&fixture_path("m151.toml"), "1e-9");
+    assert_one_line_error(&o, "belgian_block.csv at --speed");
+    assert!(!out.exists());
+    let constant = write(
+        dir.path(),
+        "constant.csv",
+        &fixture_head("m151_rig_run.csv", 600, |i, l| {
+            if i == 0 {
+                return l.to_string();
+            }
+            (1..5).fold(l.to_string(), |l, c| set_field(&l, c, "0.01"))
+        }),
+    );
+    let sens = dir.path().join("sens");
+    let o = roadsim(&[
+        "sensitivity",
+        "--vehicle",
+        fixture_path("m151.toml").to_str().unwrap(),
+        "--excitation",
+        constant.to_str().unwrap(),
+        "--out",
+        sens.to_str().unwrap(),
+    ]);
+    assert_one_line_error(&o, "constant.csv: every spindle input");
+    assert!(stderr(&o).contains("is constant"), "{}", stderr(&o));
+    assert!(!sens.exists());
+}
+
+/// Repeated header names: a column no command reads may repeat (two `note` columns of a
+/// logger: before, the file was refused); a repeated column the command reads is an error
+/// naming both columns.
+#[test]
+fn repeated_column_names_matter_only_where_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let veh = fixture_path("m151.toml");
+    let noted = fixture_head("m151_rig_run.csv", 200, |i, l| {
+        if i == 0 {
+            format!("{l},note,note")
+        } else {
+            format!("{l},a,b")
+        }
+    });
+    let data = write(dir.path(), "noted.csv", &noted);
+    let out = dir.path().join("sim.csv");
+    let sim = |data: &Path| support::simulate(&veh, data, &out);
+    let o = sim(&data);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let (names, cols) = support::read_csv(&out);
+    assert!(names.iter().any(|n| n == "bounce") && cols[0].len() == 200);
+    std::fs::remove_file(&out).unwrap();
+    let twice = noted.replacen("u_rr,", "u_fl,", 1);
+    let data = write(dir.path(), "twice.csv", &twice);
+    let o = sim(&data);
+    assert_one_line_error(
+        &o,
+        "twice.csv: header: duplicate column 'u_fl' (columns 2 and 5)",
+    );
+    assert!(!out.exists());
+}
