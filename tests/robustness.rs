@@ -373,3 +373,147 @@ fn repeated_column_names_matter_only_where_read() {
     );
     assert!(!out.exists());
 }
+
+/// Options without an upper bound made runs that never end on small inputs: `batch --jobs`
+/// started a pool of that many threads (10 000 for two jobs did not finish in two minutes),
+/// `optimize --pareto-points 1000` runs a constrained optimisation per point. Both are now
+/// usage errors beyond their bound. A road excitation whose traverse gives too few or too
+/// many samples depends on the options alone: a usage error naming them (it failed later,
+/// exit 1, naming none).
+#[test]
+fn unbounded_options_are_bounded() {
+    let dir = tempfile::tempdir().unwrap();
+    let manifest = write(dir.path(), "m.toml", "[[job]]\nname = \"a\"\n");
+    let o = roadsim(&["batch", manifest.to_str().unwrap(), "--jobs", "2000"]);
+    assert_usage_error(&o, "--jobs");
+    let veh = fixture_path("m151.toml");
+    let run = fixture_path("m151_rig_run.csv");
+    let out = dir.path().join("opt");
+    let o = roadsim(&[
+        "optimize",
+        "--vehicle",
+        veh.to_str().unwrap(),
+        "--excitation",
+        run.to_str().unwrap(),
+        "--pareto-points",
+        "1000",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_usage_error(&o, "--pareto-points");
+    for speed in ["1e5", "1e-3"] {
+        let o = roadsim(&[
+            "sensitivity",
+            "--vehicle",
+            veh.to_str().unwrap(),
+            "--road-class",
+            "C",
+            "--speed",
+            speed,
+            "--no-sobol",
+            "--no-morris",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_usage_error(&o, "options --length/--speed/--rate");
+    }
+    assert!(!out.exists());
+}
+
+/// A rig target of accelerations scaled by 1e-100 (finite, within the limits) failed in
+/// the report ("series 'correlation': point 1 (0, inf) is not finite"): the correlation's
+/// √(Σx² Σy²) underflowed. It now iterates; a target whose r.m.s. is below 1e-100 m/s²
+/// (scaled by 1e-300) is refused naming the file and the column.
+#[test]
+fn tiny_rig_targets_iterate_or_are_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let veh = fixture_path("m151.toml");
+    let scaled = |s: f64| {
+        fixture_head("rig_target.csv", 1000, |i, l| {
+            if i == 0 {
+                return l.to_string();
+            }
+            l.split(',')
+                .enumerate()
+                .map(|(c, v)| {
+                    if c == 0 {
+                        v.to_string()
+                    } else {
+                        format!("{:e}", v.parse::<f64>().unwrap() * s)
+                    }
+                })
+                .collect::<Vec<_>>()
+                .join(",")
+        })
+    };
+    let out = dir.path().join("rig");
+    let tiny = write(dir.path(), "tiny.csv", &scaled(1e-100));
+    let o = rig(&veh, &tiny, &out, "2");
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let j = support::read_json(out.join("rig.json"));
+    assert!(j.to_string().len() > 100);
+    let vanishing = write(dir.path(), "vanishing.csv", &scaled(1e-300));
+    let out2 = dir.path().join("rig2");
+    let o = rig(&veh, &vanishing, &out2, "2");
+    assert_one_line_error(&o, "vanishing.csv: column a_fl has an r.m.s. of");
+    assert!(!out2.exists());
+}
+
+/// `batch-merge` read a shard's cells with a lenient cast: a cost of `abc` or iterations of
+/// `four` became empty cells, a status of `bogus` and a finished job without a cost were
+/// copied through, all with exit 0. Each is now an error naming the shard, row and column.
+#[test]
+fn corrupt_shard_cells_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let header = "index,job,status,error,cost,iterations,wall_time_s,min_fit_percent,body.iyy\n";
+    let good = "0,a,converged,,6.5,4,0.07,98.4,1814.6\n1,b,failed,no data,,,0.01,,\n";
+    let merge = |name: &str, rows: &str| {
+        let shard = write(
+            dir.path(),
+            &format!("{name}.shard-0-of-1.csv"),
+            &(header.to_string() + rows),
+        );
+        let out = dir.path().join(name).join("merged");
+        let o = roadsim(&[
+            "batch-merge",
+            shard.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        (o, out)
+    };
+    let (o, out) = merge("good", good);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let merged = std::fs::read_to_string(out.with_extension("csv")).unwrap();
+    let first = merged.lines().nth(1).unwrap_or_default();
+    assert!(
+        first.starts_with("0,a,converged,") && first.contains(",6.5,4,"),
+        "{merged}"
+    );
+    for (name, from, to, needle) in [
+        (
+            "cost",
+            ",6.5,",
+            ",abc,",
+            "row 1: column `cost`: \"abc\" is not a finite number",
+        ),
+        ("iter", ",4,", ",four,", "row 1: column `iterations`"),
+        (
+            "status",
+            "converged",
+            "bogus",
+            "row 1: column `status`: `bogus` is not a job status",
+        ),
+        (
+            "nocost",
+            ",6.5,",
+            ",,",
+            "row 1: column `cost` is empty for a finished job",
+        ),
+        ("inf", "1814.6", "1e999", "row 1: column `body.iyy`"),
+    ] {
+        let (o, out) = merge(name, &good.replacen(from, to, 1));
+        assert_one_line_error(&o, &format!("{name}.shard-0-of-1.csv: {needle}"));
+        assert!(!out.parent().unwrap().exists(), "{name}");
+    }
+}

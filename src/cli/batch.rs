@@ -22,9 +22,9 @@ pub struct Args {
     /// `--shard $SLURM_ARRAY_TASK_ID/16`.
     #[arg(long, value_parser = parse_shard, allow_hyphen_values = true)]
     pub shard: Option<Shard>,
-    /// Worker threads, at least 1 (default: all cores): at most this many jobs run at once,
+    /// Worker threads, 1 to 1024 (default: all cores): at most this many jobs run at once,
     /// sharing the threads for their own parallel work.
-    #[arg(long, value_parser = super::at_least_one)]
+    #[arg(long, value_parser = worker_threads)]
     pub jobs: Option<usize>,
     /// Refit jobs whose output folder already holds fit.json.
     #[arg(long)]
@@ -224,8 +224,11 @@ pub fn run(args: Args) -> roadsim::Result<()> {
     // thread that waits inside one job — e.g. for polars' reader pool — start the next
     // ones, holding every job's data at once.)
     let threads = args.jobs.unwrap_or_else(rayon::current_num_threads);
+    // No more pool threads than jobs or cores, whichever is more: idle threads only cost
+    // (a pool of 10 000 threads for two jobs took minutes to start and stop).
+    let cores = std::thread::available_parallelism().map_or(1, usize::from);
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
+        .num_threads(threads.min(jobs.len().max(cores)).max(1))
         .build()
         .map_err(|e| roadsim::Error::Invalid(format!("--jobs {threads}: {e}")))?;
     let next = AtomicUsize::new(0);
@@ -389,6 +392,17 @@ pub fn merge(args: MergeArgs) -> roadsim::Result<()> {
 }
 
 /// `--shard I/N` as clap parses it: a malformed value is a usage error (exit 2).
+/// Most worker threads of `--jobs`.
+const MAX_WORKERS: usize = 1024;
+
+/// `--jobs`: 1 to [`MAX_WORKERS`] (a usage error otherwise, exit 2).
+fn worker_threads(s: &str) -> Result<usize, String> {
+    match super::at_least_one(s)? {
+        n if n <= MAX_WORKERS => Ok(n),
+        n => Err(format!("{n} worker threads: at most {MAX_WORKERS}")),
+    }
+}
+
 fn parse_shard(text: &str) -> Result<Shard, String> {
     Shard::parse(text).map_err(|e| e.to_string().trim_start_matches("--shard: ").to_string())
 }

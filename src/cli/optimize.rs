@@ -43,7 +43,7 @@ pub struct Args {
     /// tests only: a rig test has no tire loads) [default: 0.3]
     #[arg(long, value_name = "F", allow_negative_numbers = true)]
     tire_load_fraction: Option<f64>,
-    /// Points of the comfort–travel Pareto front (0: none, else at least 2).
+    /// Points of the comfort–travel Pareto front (0: none, else 2 to 100).
     #[arg(long, default_value_t = 6, value_name = "N", value_parser = pareto_points)]
     pareto_points: usize,
     /// SQP iteration limit.
@@ -275,10 +275,17 @@ fn starts(s: &str) -> Result<usize, String> {
     }
 }
 
-/// `--pareto-points`: 0 (no front) or at least 2 (a usage error otherwise, exit 2).
+/// Most points of `--pareto-points` (each is a constrained optimisation of a few seconds).
+const MAX_PARETO_POINTS: usize = 100;
+
+/// `--pareto-points`: 0 (no front) or 2 to [`MAX_PARETO_POINTS`] (a usage error otherwise,
+/// exit 2).
 fn pareto_points(s: &str) -> Result<usize, String> {
     match s.trim().parse::<usize>() {
         Ok(1) => Err("must be 0 (no front) or at least 2 (a front needs two travel limits)".into()),
+        Ok(n) if n > MAX_PARETO_POINTS => Err(format!(
+            "{n} points: at most {MAX_PARETO_POINTS} (each is a constrained optimisation)"
+        )),
         Ok(n) => Ok(n),
         Err(_) => Err(format!("`{s}` is not a whole number")),
     }

@@ -156,6 +156,18 @@ impl SourceArgs {
                     "no excitation: give --excitation, --profile or --road-class".into(),
                 )
             })?;
+            // The generated road depends on the options alone: a traverse too short or too
+            // long for a record is a usage error naming them (it failed later, exit 1,
+            // naming none).
+            let samples = self.length / self.speed * self.rate;
+            let most = roadsim::vehicle::terrain::MAX_SAMPLES as f64;
+            if !(16.0..=most).contains(&samples) {
+                return Err(roadsim::Error::Usage(format!(
+                    "options --length/--speed/--rate: a road of {} m at {} m/s, sampled at {} \
+                     Hz, gives {samples:.3e} samples (need 16 to {most:.0})",
+                    self.length, self.speed, self.rate
+                )));
+            }
             let dx = (self.speed / self.rate).min(0.05);
             iso8608_profile(class, self.length, dx, self.road_seed)
                 .map_err(super::usage("options --road-class/--length"))?

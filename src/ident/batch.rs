@@ -52,7 +52,7 @@ use std::path::{Path, PathBuf};
 use polars::prelude::*;
 use serde::Deserialize;
 
-use super::lm::LmSettings;
+use super::lm::{LmSettings, LmStatus};
 use super::study::{FitJson, FitRequest};
 use super::vehicle_fit::Weighting;
 use super::IdentError;
@@ -715,11 +715,26 @@ pub fn rows_from_frame(df: &DataFrame, label: &str) -> Result<Vec<SummaryRow>, I
             one_line(&e.to_string())
         ))
     };
+    // A cell that is not a finite number is an error naming it (a cast would make it
+    // empty, and the merged summary would silently lose it); an empty cell stays empty.
     let num = |c: &str| -> Result<Vec<Option<f64>>, IdentError> {
         match df.column(c) {
             Ok(col) => {
                 let cast = col.cast(&DataType::Float64).map_err(|e| bad(c, e))?;
-                Ok(cast.f64().map_err(|e| bad(c, e))?.iter().collect())
+                let values: Vec<Option<f64>> = cast.f64().map_err(|e| bad(c, e))?.iter().collect();
+                let was_null = col.is_null();
+                for (r, v) in values.iter().enumerate() {
+                    let lost = v.is_none() && !was_null.get(r).unwrap_or(true);
+                    if lost || v.is_some_and(|x| !x.is_finite()) {
+                        let cell = col.get(r).map(|a| a.to_string()).unwrap_or_default();
+                        return Err(IdentError::Invalid(format!(
+                            "{label}: row {}: column `{c}`: {} is not a finite number",
+                            r + 1,
+                            one_line(&cell)
+                        )));
+                    }
+                }
+                Ok(values)
             }
             Err(_) => Ok(vec![None; df.height()]),
         }
@@ -766,6 +781,28 @@ pub fn rows_from_frame(df: &DataFrame, label: &str) -> Result<Vec<SummaryRow>, I
     }
     let mut rows = Vec::with_capacity(df.height());
     for r in 0..df.height() {
+        // The statuses a summary row can hold: a fit's, or `failed`.
+        let known = [
+            LmStatus::Converged.as_str(),
+            LmStatus::MaxIterations.as_str(),
+            LmStatus::Stalled.as_str(),
+            "failed",
+        ];
+        if !known.contains(&status[r].as_str()) {
+            return Err(IdentError::Invalid(format!(
+                "{label}: row {}: column `status`: `{}` is not a job status ({})",
+                r + 1,
+                one_line(&status[r]),
+                known.join(", ")
+            )));
+        }
+        if status[r] != "failed" && cost[r].is_none() {
+            return Err(IdentError::Invalid(format!(
+                "{label}: row {}: column `cost` is empty for a finished job (status {})",
+                r + 1,
+                status[r]
+            )));
+        }
         let idx = index[r]
             .filter(|v| *v >= 0.0 && v.fract() == 0.0)
             .ok_or_else(|| {

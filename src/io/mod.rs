@@ -552,7 +552,10 @@ pub fn read_table_with(
     let mut ignored: Vec<String> = Vec::new();
     for col in df.columns() {
         let name = col.name().trim().to_string();
-        if unread.iter().any(|(placeholder, _)| placeholder.trim() == name) {
+        if unread
+            .iter()
+            .any(|(placeholder, _)| placeholder.trim() == name)
+        {
             continue;
         }
         // Required and recognised columns are checked; others are kept only if numeric.

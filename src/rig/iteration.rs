@@ -284,7 +284,8 @@ pub fn pearson(a: &[f64], b: &[f64]) -> f64 {
         sbb += (y - mb) * (y - mb);
     }
     if saa > 0.0 && sbb > 0.0 {
-        sab / (saa * sbb).sqrt()
+        // √saa √sbb, not √(saa sbb): the product underflows for records of 1e-100.
+        sab / (saa.sqrt() * sbb.sqrt())
     } else {
         0.0
     }

@@ -187,7 +187,8 @@ pub fn correlation_coefficient(x: &[f64], y: &[f64]) -> Result<f64, SignalError>
             "correlation of a constant signal is undefined".into(),
         ));
     }
-    Ok(sxy / (sxx * syy).sqrt())
+    // √sxx √syy, not √(sxx syy): the product underflows for signals of 1e-100.
+    Ok(sxy / (sxx.sqrt() * syy.sqrt()))
 }
 
 #[cfg(test)]
