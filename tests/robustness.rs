@@ -517,3 +517,35 @@ fn corrupt_shard_cells_are_named() {
         assert!(!out.parent().unwrap().exists(), "{name}");
     }
 }
+
+/// A road excitation sampled below the body's modes (`--rate 1`) gave a comfort index of
+/// 0.036 m/s² against 0.77 at 200 Hz without a word; it now warns, naming the vehicle file
+/// and the option, as `simulate` does for a record.
+#[test]
+fn a_road_rate_below_the_body_modes_is_warned_of() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sens");
+    let o = roadsim(&[
+        "sensitivity",
+        "--vehicle",
+        fixture_path("m151.toml").to_str().unwrap(),
+        "--road-class",
+        "C",
+        "--rate",
+        "1",
+        "--no-sobol",
+        "--no-morris",
+        "--params",
+        "corner.fl.spring",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.lines().any(|l| l.starts_with("warning: ")
+            && l.contains("m151.toml")
+            && l.contains("Nyquist frequency of --rate 1 Hz")),
+        "{err}"
+    );
+}

@@ -143,6 +143,19 @@ impl SourceArgs {
         vehicle.check_terrain_keys()?;
         let settings = TerrainSettings::new(self.speed, self.rate)
             .map_err(super::usage("options --speed/--rate"))?;
+        // A rate whose Nyquist frequency is below the body's modes gives a comfort index of
+        // the record's samples, not of the ride (--rate 1: a_w 0.036 m/s² against 0.77).
+        let top = roadsim::vehicle::model::RigModel::new(vehicle).highest_mode_hz();
+        if top.is_finite() && top > 0.5 * self.rate {
+            super::warn(&format!(
+                "{}: the body's fastest mode ({top:.4e} Hz) lies above the Nyquist frequency of \
+                 --rate {} Hz, so the traverse cannot resolve it and the comfort index is \
+                 unreliable: give a --rate of at least {:.0} Hz",
+                vehicle_path.display(),
+                roadsim::io::ten_digits(self.rate),
+                (10.0 * top).ceil()
+            ));
+        }
         let profile = if let Some(path) = &self.profile {
             let table = roadsim::io::read_table_with(
                 path,
