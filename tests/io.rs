@@ -837,6 +837,31 @@ fn list_dir_is_sorted_and_skips_folders() {
     );
 }
 
+/// A set that owns a single optional file removes it when this run did not write it (an
+/// earlier `rig --band-limit-target` run's `target_band_limited.csv`), keeps it when it
+/// did, and touches nothing else.
+#[test]
+fn an_owned_file_goes_when_a_rerun_does_not_write_it() {
+    let d = tmp();
+    for name in ["target_band_limited.csv", "notes.csv"] {
+        std::fs::write(d.path().join(name), "old").unwrap();
+    }
+    let mut set = OutputSet::new();
+    set.add_text("rig.json", "{}");
+    set.own_file("target_band_limited.csv");
+    set.commit(d.path()).unwrap();
+    assert!(!d.path().join("target_band_limited.csv").exists());
+    assert!(d.path().join("notes.csv").exists() && d.path().join("rig.json").exists());
+    let mut set = OutputSet::new();
+    set.add_text("target_band_limited.csv", "new");
+    set.own_file("target_band_limited.csv");
+    set.commit(d.path()).unwrap();
+    assert_eq!(
+        std::fs::read_to_string(d.path().join("target_band_limited.csv")).unwrap(),
+        "new"
+    );
+}
+
 /// A set that owns a family of numbered files removes the ones it did not write (an earlier
 /// run's `fit_overlay_1.svg` after a one-experiment refit), and only those.
 #[test]

@@ -160,6 +160,8 @@ pub fn run(args: Args) -> roadsim::Result<()> {
             .collect();
         set.add_table("target_band_limited.csv", &cols)?;
     }
+    // A run without --band-limit-target does not leave an earlier run's band-limited target.
+    set.own_file("target_band_limited.csv");
     set.commit(&args.out)?;
     let s = &study.summary;
     if s.status == roadsim::rig::IterationStatus::LimitsExceeded {

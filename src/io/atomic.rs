@@ -220,6 +220,8 @@ pub struct OutputSet {
     files: Vec<(PathBuf, Vec<u8>)>,
     /// File families `(prefix, suffix)` this set owns in its folder (see [`Self::own_family`]).
     families: Vec<(String, String)>,
+    /// Single files this set owns in its folder (see [`Self::own_file`]).
+    owned: Vec<String>,
 }
 
 impl OutputSet {
@@ -289,6 +291,13 @@ impl OutputSet {
     pub fn own_family(&mut self, prefix: impl Into<String>, suffix: impl Into<String>) {
         self.families.push((prefix.into(), suffix.into()));
     }
+    /// Declares that the file `name` directly in the output folder is this set's even when
+    /// this run does not write it (an optional output, such as `rig`'s
+    /// `target_band_limited.csv`): after a successful commit it is removed if the set did not
+    /// write it, so the folder never holds an earlier run's optional output.
+    pub fn own_file(&mut self, name: impl Into<String>) {
+        self.owned.push(name.into());
+    }
     /// The relative paths gathered so far.
     pub fn paths(&self) -> impl Iterator<Item = &Path> {
         self.files.iter().map(|(p, _)| p.as_path())
@@ -339,21 +348,22 @@ impl OutputSet {
         self.remove_stale(dir)
     }
 
-    /// Removes the files of the set's families that it did not write (see
-    /// [`Self::own_family`]).
+    /// Removes the files of the set's families and its owned files that it did not write
+    /// (see [`Self::own_family`], [`Self::own_file`]).
     fn remove_stale(&self, dir: &Path) -> Result<(), IoError> {
-        if self.families.is_empty() {
+        if self.families.is_empty() && self.owned.is_empty() {
             return Ok(());
         }
         let entries = fs::read_dir(dir).map_err(|e| IoError::write(dir, io_msg(&e)))?;
         for entry in entries.flatten() {
             let name = entry.file_name();
             let Some(name) = name.to_str() else { continue };
-            let owned = self.families.iter().any(|(p, s)| {
-                name.len() > p.len() + s.len()
-                    && name.starts_with(p.as_str())
-                    && name.ends_with(s.as_str())
-            });
+            let owned = self.owned.iter().any(|o| o == name)
+                || self.families.iter().any(|(p, s)| {
+                    name.len() > p.len() + s.len()
+                        && name.starts_with(p.as_str())
+                        && name.ends_with(s.as_str())
+                });
             let written = self.files.iter().any(|(rel, _)| rel.as_os_str() == name);
             if owned && !written && entry.path().is_file() {
                 fs::remove_file(entry.path())
