@@ -62,6 +62,25 @@ fn rig(veh: &Path, target: &Path, out: &Path, iterations: &str) -> Output {
     ])
 }
 
+/// `roadsim sensitivity` of the M151 over a class-C road, local elasticities only, into
+/// `out`, then `extra` options.
+fn road_sensitivity(out: &Path, extra: &[&str]) -> Output {
+    let veh = fixture_path("m151.toml");
+    let mut args = vec![
+        "sensitivity",
+        "--vehicle",
+        veh.to_str().unwrap(),
+        "--road-class",
+        "C",
+        "--no-sobol",
+        "--no-morris",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    roadsim(&args)
+}
+
 /// Field `field` of CSV line `line` replaced by `value`.
 fn set_field(line: &str, field: usize, value: &str) -> String {
     let mut f: Vec<&str> = line.split(',').collect();
@@ -402,19 +421,7 @@ fn unbounded_options_are_bounded() {
     ]);
     assert_usage_error(&o, "--pareto-points");
     for speed in ["1e5", "1e-3"] {
-        let o = roadsim(&[
-            "sensitivity",
-            "--vehicle",
-            veh.to_str().unwrap(),
-            "--road-class",
-            "C",
-            "--speed",
-            speed,
-            "--no-sobol",
-            "--no-morris",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let o = road_sensitivity(&out, &["--speed", speed]);
         assert_usage_error(&o, "options --length/--speed/--rate");
     }
     assert!(!out.exists());
@@ -451,11 +458,12 @@ fn tiny_rig_targets_iterate_or_are_refused_by_name() {
     let o = rig(&veh, &tiny, &out, "2");
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let j = support::read_json(out.join("rig.json"));
-    assert!(j.to_string().len() > 100);
+    let corr = j["iterations"][0]["correlation"].as_f64().unwrap();
+    assert!(corr.is_finite() && corr > 0.5, "{corr}");
     let vanishing = write(dir.path(), "vanishing.csv", &scaled(1e-300));
     let out2 = dir.path().join("rig2");
     let o = rig(&veh, &vanishing, &out2, "2");
-    assert_one_line_error(&o, "vanishing.csv: column a_fl has an r.m.s. of");
+    assert_one_line_error(&o, "vanishing.csv: column a_fl has an r.m.s. below 1e-100");
     assert!(!out2.exists());
 }
 
@@ -525,21 +533,7 @@ fn corrupt_shard_cells_are_named() {
 fn a_road_rate_below_the_body_modes_is_warned_of() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sens");
-    let o = roadsim(&[
-        "sensitivity",
-        "--vehicle",
-        fixture_path("m151.toml").to_str().unwrap(),
-        "--road-class",
-        "C",
-        "--rate",
-        "1",
-        "--no-sobol",
-        "--no-morris",
-        "--params",
-        "corner.fl.spring",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = road_sensitivity(&out, &["--rate", "1", "--params", "corner.fl.spring"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let err = stderr(&o);
     assert!(

@@ -92,26 +92,18 @@ pub fn run(args: Args) -> roadsim::Result<()> {
         .collect();
     // A corner without motion, or with so little that its square underflows (an r.m.s.
     // below 1e-100 m/s², e.g. a unit slip), has no error to iterate on.
-    let rms = |c: &[f64]| {
-        // Scaled by the peak, so that the r.m.s. itself does not underflow.
-        let peak = c.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        if peak == 0.0 {
-            return 0.0;
-        }
-        let ms = c.iter().map(|v| (v / peak).powi(2)).sum::<f64>() / c.len().max(1) as f64;
-        peak * ms.sqrt()
-    };
     if let Some((name, c)) = required
         .iter()
         .zip(&target)
-        .find(|(_, c)| rms(c) < MIN_TARGET_RMS)
+        .find(|(_, c)| roadsim::comfort::metrics::rms(c) < MIN_TARGET_RMS)
     {
-        let what = if c.iter().all(|&v| v == 0.0) {
+        let peak = c.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let what = if peak == 0.0 {
             "is zero throughout".to_string()
         } else {
             format!(
-                "has an r.m.s. of {:e} m/s² (below {MIN_TARGET_RMS:e}: is it in m/s²?)",
-                rms(c)
+                "has an r.m.s. below {MIN_TARGET_RMS:e} m/s² (its largest value is {peak:e}: \
+                 is it in m/s²?)"
             )
         };
         return Err(roadsim::Error::Invalid(format!(

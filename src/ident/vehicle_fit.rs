@@ -151,37 +151,43 @@ fn vehicle_err(e: crate::vehicle::VehicleError) -> IdentError {
 
 impl VehicleFitProblem {
     /// The error for a response that is not finite at residual `index` (experiments and
-    /// channels stacked): the vehicle file, the record, the channel and the time, and the
-    /// free parameters' values, so that the cause can be found.
+    /// channels stacked, as [`Self::residuals`] lays them out).
     fn not_finite(&self, v: &Vehicle, index: usize) -> IdentError {
         let mut at = index;
-        for exp in &self.experiments {
-            let len = exp.len();
+        for (e, exp) in self.experiments.iter().enumerate() {
+            let len = exp.len().max(1);
             if at < len * exp.channels.len() {
-                let (c, k) = (at / len.max(1), at % len.max(1));
-                let params: Vec<String> = self
-                    .free
-                    .names()
-                    .iter()
-                    .zip(self.free.values(v))
-                    .map(|(n, x)| format!("{n} = {x:e}"))
-                    .collect();
-                return IdentError::ModelFailure(format!(
-                    "{}: the response of the model of {} is not finite in {} from t = {} s, \
-                     at {} (a bump stop or spring too stiff for the record's rate, or a \
-                     parameter far from physical values)",
-                    exp.label,
-                    v.path().display(),
-                    exp.channels[c].name(v),
-                    k as f64 * exp.dt,
-                    params.join(", ")
-                ));
+                return self.not_finite_at(v, e, at / len, at % len);
             }
             at -= len * exp.channels.len();
         }
         IdentError::ModelFailure(format!(
             "the response of the model of {} is not finite",
             v.path().display()
+        ))
+    }
+
+    /// The error for a response that is not finite in channel `c` of experiment `e` from
+    /// sample `k`: the vehicle file, the record, the channel and the time, and the free
+    /// parameters' values, so that the cause can be found.
+    fn not_finite_at(&self, v: &Vehicle, e: usize, c: usize, k: usize) -> IdentError {
+        let exp = &self.experiments[e];
+        let params: Vec<String> = self
+            .free
+            .names()
+            .iter()
+            .zip(self.free.values(v))
+            .map(|(n, x)| format!("{n} = {x:e}"))
+            .collect();
+        IdentError::ModelFailure(format!(
+            "{}: the response of the model of {} is not finite in {} from t = {} s, at {} (a \
+             bump stop or spring too stiff for the record's rate, or a parameter far from \
+             physical values)",
+            exp.label,
+            v.path().display(),
+            exp.channels[c].name(v),
+            k as f64 * exp.dt,
+            params.join(", ")
         ))
     }
 
@@ -639,11 +645,7 @@ impl VehicleFitProblem {
                 rbuf.clear();
                 rbuf.extend(nominal[e][c].iter().zip(y).map(|(a, m)| (a - m) * inv[c]));
                 if let Some(k) = rbuf.iter().position(|v| !v.is_finite()) {
-                    let at: usize = self.experiments[..e]
-                        .iter()
-                        .map(|x| x.len() * x.channels.len())
-                        .sum();
-                    return Err(self.not_finite(&self.vehicle_at(p)?, at + c * exp.len() + k));
+                    return Err(self.not_finite_at(&self.vehicle_at(p)?, e, c, k));
                 }
                 cols.clear();
                 cols.extend(columns.iter().map(|col| col[e][c].as_slice()));

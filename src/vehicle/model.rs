@@ -1727,13 +1727,8 @@ impl GroupData {
             std::array::from_fn(|r| al[r].iter().zip(t).map(|(a, tj)| a * tj[c]).sum())
         });
         self.s0 = std::array::from_fn(|r| (0..6).map(|j| tinv[r][j] * p.s0[j]).sum());
-        // The direct part of ∂q̈, [∂A_l | ∂B_l | ∂E_l] (x, u, u̇), in physical sources: with
-        // M⁻¹F = q̈ (F the generalised forces, F = −K q − C q̇ + B_k u + B_c u̇), it is
-        // Λ q̈ + M⁻¹ ∂F (x, u, u̇), Λ = −diag(∂m / m), ∂F = [−∂K | −∂C | ∂B_k | ∂B_c]. A mass
-        // or inertia needs q̈ alone; ∂F = Σ_k a_k ψ_k with ψ_k = b_kᵀ (x, u, u̇) has the rank of
-        // the corner forces the parameter moves (one for a spring or damper) and sparse b_k
-        // (a spring's ψ is its corner's deflection: q and one u), so an acceleration channel
-        // needs 6 + rank sources and each ψ_k only the non-zero entries of b_k.
+        // The direct part of ∂q̈ in physical sources ([`direct_split`]); each ψ_k keeps only
+        // the non-zero terms of b_k.
         let (lam, a_k, b_k) = direct_split(d, mass);
         let rank = a_k.len();
         self.psi_src.clear();
@@ -1793,11 +1788,17 @@ impl GroupData {
     }
 }
 
-/// The direct part of ∂q̈ (see [`GroupData::set`]): `Λ` (the q̈ multiples) and the rank
-/// split `(a_k, b_k)` of `M⁻¹ ∂F` on (q, q̇, u, u̇), for the body masses `mass`.
+/// The direct part of ∂q̈: `Λ` (the q̈ multiples) and the rank split `(a_k, b_k)` of
+/// `M⁻¹ ∂F` on (q, q̇, u, u̇) (see [`direct_split`]).
 type DirectSplit = ([f64; 3], Vec<[f64; 3]>, Vec<Vec<f64>>);
 
-/// [`DirectSplit`] of the group derivative `d`.
+/// The direct part `[∂A_l | ∂B_l | ∂E_l] (x, u, u̇)` of ∂q̈ for the group derivative `d` and
+/// the body masses `mass`, in physical sources: with `M⁻¹F = q̈` (F the generalised forces,
+/// `F = −K q − C q̇ + B_k u + B_c u̇`) it is `Λ q̈ + M⁻¹ ∂F (x, u, u̇)`, `Λ = −diag(∂m / m)`,
+/// `∂F = [−∂K | −∂C | ∂B_k | ∂B_c]`. A mass or inertia needs q̈ alone; `M⁻¹ ∂F = Σ_k a_k b_kᵀ`
+/// ([`low_rank`]) has the rank of the corner forces the parameter moves (one for a spring or
+/// a damper) and sparse `b_k` (a spring's ψ is its corner's deflection: q and one u), so an
+/// acceleration channel needs 6 + rank sources.
 fn direct_split(d: &GroupDerivative, mass: &[f64; 3]) -> DirectSplit {
     let n = d.dbk.ncols();
     let lam: [f64; 3] = std::array::from_fn(|r| -d.dmass[r] / mass[r]);
